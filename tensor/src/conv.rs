@@ -1,0 +1,290 @@
+//! 2-D convolution (and 1-D, as height 1), NCHW, no bias: forward as im2col + GEMM, backward
+//! as GEMMs over the same columns (dW = dY x Col^T; dX = col2im(W^T x dY)).
+//!
+//! Work is tiled into bands of output rows (a few hundred pixels a band) so that a band's
+//! columns stay in cache; workers take contiguous runs of bands (see [`crate::scratch`]) and
+//! each GEMM inside is single-threaded.
+
+use crate::error::ensure;
+use crate::gemm::{gemm, gemm_raw, View};
+use crate::scratch::{Scratch, SyncPtr};
+use crate::{Result, Shape};
+
+/// Floats of im2col columns a band aims at (fits L2 with room for the output).
+const BAND_FLOATS: usize = 64 * 1024;
+
+/// Everything about one convolution's shapes, checked once.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Conv2dGeom {
+    pub n: usize,
+    pub cin: usize,
+    pub h: usize,
+    pub w: usize,
+    pub cout: usize,
+    pub kh: usize,
+    pub kw: usize,
+    pub sh: usize,
+    pub sw: usize,
+    pub ph: usize,
+    pub pw: usize,
+    pub oh: usize,
+    pub ow: usize,
+}
+
+impl Conv2dGeom {
+    /// Geometry of `x [N, Cin, H, W]` convolved with `w [Cout, Cin, kh, kw]`.
+    pub fn new(x: Shape, w: Shape, stride: [usize; 2], pad: [usize; 2]) -> Result<Self> {
+        const OP: &str = "conv2d";
+        ensure(x.rank() == 4, OP, || format!("input must be [N, C, H, W], got {x}"))?;
+        ensure(w.rank() == 4, OP, || format!("weight must be [Cout, Cin, kh, kw], got {w}"))?;
+        let (xd, wd) = (x.dims(), w.dims());
+        ensure(xd[1] == wd[1], OP, || format!("input {x} has {} channels, weight {w} wants {}", xd[1], wd[1]))?;
+        Self::build(OP, xd, wd, stride, pad)
+    }
+
+    /// Geometry of a 1-D convolution of `x [N, Cin, L]` with `w [Cout, Cin, k]`, as height 1.
+    pub fn conv1d(x: Shape, w: Shape, stride: usize, pad: usize) -> Result<Self> {
+        const OP: &str = "conv1d";
+        ensure(x.rank() == 3, OP, || format!("input must be [N, C, L], got {x}"))?;
+        ensure(w.rank() == 3, OP, || format!("weight must be [Cout, Cin, k], got {w}"))?;
+        let (xd, wd) = (x.dims(), w.dims());
+        ensure(xd[1] == wd[1], OP, || format!("input {x} has {} channels, weight {w} wants {}", xd[1], wd[1]))?;
+        Self::build(OP, &[xd[0], xd[1], 1, xd[2]], &[wd[0], wd[1], 1, wd[2]], [1, stride], [0, pad])
+    }
+
+    fn build(op: &'static str, x: &[usize], w: &[usize], s: [usize; 2], p: [usize; 2]) -> Result<Self> {
+        let (n, cin, h, wi) = (x[0], x[1], x[2], x[3]);
+        let (cout, kh, kw) = (w[0], w[2], w[3]);
+        ensure(s[0] > 0 && s[1] > 0, op, || "stride must be positive".into())?;
+        ensure(n > 0 && cin > 0 && cout > 0 && kh > 0 && kw > 0, op, || format!("empty input {x:?} or weight {w:?}"))?;
+        ensure(h + 2 * p[0] >= kh && wi + 2 * p[1] >= kw, op, || {
+            format!("kernel {kh}x{kw} larger than padded input {h}x{wi} (padding {p:?})")
+        })?;
+        let oh = (h + 2 * p[0] - kh) / s[0] + 1;
+        let ow = (wi + 2 * p[1] - kw) / s[1] + 1;
+        Ok(Conv2dGeom { n, cin, h, w: wi, cout, kh, kw, sh: s[0], sw: s[1], ph: p[0], pw: p[1], oh, ow })
+    }
+
+    /// Rows of the im2col matrix: `Cin * kh * kw`.
+    pub fn k(&self) -> usize {
+        self.cin * self.kh * self.kw
+    }
+
+    /// Multiply-accumulates of the forward pass.
+    pub fn macs(&self) -> usize {
+        self.n * self.cout * self.oh * self.ow * self.k()
+    }
+
+    /// `[N, Cout, OH, OW]`.
+    pub fn out_shape(&self) -> Shape {
+        Shape::from([self.n, self.cout, self.oh, self.ow])
+    }
+
+    /// Output rows per band: about [`BAND_FLOATS`] of columns, and tall enough that bands two
+    /// apart never touch the same input rows (the backward scatters even bands, then odd ones).
+    fn band_rows(&self) -> usize {
+        let min = (self.kh.saturating_sub(self.sh)).div_ceil(self.sh).max(1);
+        let want = (BAND_FLOATS / self.k()) / self.ow;
+        want.max(min).min(self.oh)
+    }
+
+    fn bands(&self) -> usize {
+        self.oh.div_ceil(self.band_rows())
+    }
+
+    fn band(&self, b: usize) -> (usize, usize) {
+        let r = self.band_rows();
+        (b * r, ((b + 1) * r).min(self.oh))
+    }
+
+    /// The output columns `ox` whose input column `ox * sw + kx - pw` lies inside the image.
+    #[inline]
+    fn valid_cols(&self, kx: usize) -> (usize, usize) {
+        let lo = if kx >= self.pw { 0 } else { (self.pw - kx).div_ceil(self.sw) };
+        let last = self.w - 1 + self.pw;
+        let hi = if last >= kx { ((last - kx) / self.sw + 1).min(self.ow) } else { 0 };
+        (lo.min(self.ow), hi.max(lo.min(self.ow)))
+    }
+
+    /// The input row of output row `oy` and kernel row `ky`, if inside the image.
+    #[inline]
+    fn in_row(&self, oy: usize, ky: usize) -> Option<usize> {
+        (oy * self.sh + ky).checked_sub(self.ph).filter(|&iy| iy < self.h)
+    }
+}
+
+/// Unfolds output rows `oy0..oy1` of one image `x [Cin, H, W]` into `col [K, P]`: row
+/// `(ci, ky, kx)` holds, for each output pixel, the input value it multiplies. Copies row
+/// segments; nothing is divided per element.
+fn im2col(g: &Conv2dGeom, x: &[f32], oy0: usize, oy1: usize, col: &mut [f32]) {
+    let (ow, p) = (g.ow, (oy1 - oy0) * g.ow);
+    for ci in 0..g.cin {
+        let plane = &x[ci * g.h * g.w..(ci + 1) * g.h * g.w];
+        for ky in 0..g.kh {
+            for kx in 0..g.kw {
+                let r = (ci * g.kh + ky) * g.kw + kx;
+                let dst = &mut col[r * p..(r + 1) * p];
+                let (lo, hi) = g.valid_cols(kx);
+                for (seg, oy) in dst.chunks_exact_mut(ow).zip(oy0..oy1) {
+                    let Some(iy) = g.in_row(oy, ky) else {
+                        seg.fill(0.0);
+                        continue;
+                    };
+                    let row = &plane[iy * g.w..(iy + 1) * g.w];
+                    seg[..lo].fill(0.0);
+                    seg[hi..].fill(0.0);
+                    let start = lo * g.sw + kx - g.pw;
+                    if g.sw == 1 {
+                        seg[lo..hi].copy_from_slice(&row[start..start + hi - lo]);
+                    } else {
+                        for (o, &v) in seg[lo..hi].iter_mut().zip(row[start..].iter().step_by(g.sw)) {
+                            *o = v;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The adjoint of [`im2col`]: adds `col [K, P]` back into the image at `dx [Cin, H, W]`.
+///
+/// # Safety
+/// `dx` must point to a whole image gradient, and no other thread may touch the input rows
+/// that output rows `oy0..oy1` reach, in any channel, meanwhile.
+unsafe fn col2im_add(g: &Conv2dGeom, col: &[f32], oy0: usize, oy1: usize, dx: *mut f32) {
+    let (ow, p) = (g.ow, (oy1 - oy0) * g.ow);
+    // The input rows this band reaches: only they are borrowed.
+    let r0 = (oy0 * g.sh).saturating_sub(g.ph).min(g.h);
+    let r1 = ((oy1 - 1) * g.sh + g.kh).saturating_sub(g.ph).min(g.h);
+    for ci in 0..g.cin {
+        let rows = std::slice::from_raw_parts_mut(dx.add((ci * g.h + r0) * g.w), (r1 - r0) * g.w);
+        for ky in 0..g.kh {
+            for kx in 0..g.kw {
+                let r = (ci * g.kh + ky) * g.kw + kx;
+                let src = &col[r * p..(r + 1) * p];
+                let (lo, hi) = g.valid_cols(kx);
+                for (seg, oy) in src.chunks_exact(ow).zip(oy0..oy1) {
+                    let Some(iy) = g.in_row(oy, ky) else { continue };
+                    let row = &mut rows[(iy - r0) * g.w..(iy - r0 + 1) * g.w];
+                    let start = lo * g.sw + kx - g.pw;
+                    if g.sw == 1 {
+                        for (o, &v) in row[start..start + hi - lo].iter_mut().zip(&seg[lo..hi]) {
+                            *o += v;
+                        }
+                    } else {
+                        for (o, &v) in row[start..].iter_mut().step_by(g.sw).zip(&seg[lo..hi]) {
+                            *o += v;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn check_len(op: &'static str, what: &str, got: usize, want: usize) -> Result<()> {
+    ensure(got == want, op, || format!("{what} has {got} values, the geometry wants {want}"))
+}
+
+/// `y [N, Cout, OH, OW] = conv(x [N, Cin, H, W], w [Cout, Cin, kh, kw])`; `y` is overwritten.
+pub fn conv2d_forward(g: &Conv2dGeom, x: &[f32], w: &[f32], y: &mut [f32], scratch: &mut Scratch) -> Result<()> {
+    const OP: &str = "conv2d_forward";
+    let (k, ohw) = (g.k(), g.oh * g.ow);
+    check_len(OP, "input", x.len(), g.n * g.cin * g.h * g.w)?;
+    check_len(OP, "weight", w.len(), g.cout * k)?;
+    check_len(OP, "output", y.len(), g.n * g.cout * ohw)?;
+    let bands = g.bands();
+    // Too few bands to keep every thread busy (the small late layers): split output channels.
+    let threads = rayon::current_num_threads();
+    let spatial = g.n * bands;
+    let co_chunks = if spatial >= threads { 1 } else { threads.div_ceil(spatial).min(g.cout.div_ceil(8)).max(1) };
+    let co_per = g.cout.div_ceil(co_chunks);
+    let yp = SyncPtr(y.as_mut_ptr());
+    let col_len = k * g.band_rows() * g.ow;
+    scratch.run(spatial * co_chunks, col_len, 0, |t, buf| {
+        let (s, cc) = (t / co_chunks, t % co_chunks);
+        let (ni, b) = (s / bands, s % bands);
+        let (oy0, oy1) = g.band(b);
+        let (co0, co1) = (cc * co_per, ((cc + 1) * co_per).min(g.cout));
+        if co0 >= co1 {
+            return;
+        }
+        let p = (oy1 - oy0) * g.ow;
+        let col = &mut buf.col[..k * p];
+        im2col(g, &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w], oy0, oy1, col);
+        let wv = View { data: &w[co0 * k..co1 * k], rows: co1 - co0, cols: k, stride: k };
+        // SAFETY: task (ni, b, cc) writes only rows co0..co1, pixels of band b, of image ni.
+        unsafe {
+            let dst = yp.get().add(ni * g.cout * ohw + co0 * ohw + oy0 * g.ow);
+            gemm_raw(dst, ohw, wv, false, View::new(col, k, p), false, false);
+        }
+    });
+    Ok(())
+}
+
+/// `dw (+)= dY x Col^T`, summed over the batch: the weight gradient. With `accumulate` false
+/// `dw` is overwritten.
+pub fn conv2d_backward_weight(
+    g: &Conv2dGeom,
+    x: &[f32],
+    dy: &[f32],
+    dw: &mut [f32],
+    accumulate: bool,
+    scratch: &mut Scratch,
+) -> Result<()> {
+    const OP: &str = "conv2d_backward_weight";
+    let (k, ohw) = (g.k(), g.oh * g.ow);
+    check_len(OP, "input", x.len(), g.n * g.cin * g.h * g.w)?;
+    check_len(OP, "output gradient", dy.len(), g.n * g.cout * ohw)?;
+    check_len(OP, "weight gradient", dw.len(), g.cout * k)?;
+    let bands = g.bands();
+    let col_len = k * g.band_rows() * g.ow;
+    let workers = scratch.run(g.n * bands, col_len, g.cout * k, |t, buf| {
+        let (ni, b) = (t / bands, t % bands);
+        let (oy0, oy1) = g.band(b);
+        let p = (oy1 - oy0) * g.ow;
+        let col = &mut buf.col[..k * p];
+        im2col(g, &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w], oy0, oy1, col);
+        let off = ni * g.cout * ohw + oy0 * g.ow;
+        let dyv = View { data: &dy[off..off + (g.cout - 1) * ohw + p], rows: g.cout, cols: p, stride: ohw };
+        gemm(&mut buf.acc, k, dyv, false, View::new(col, k, p), true, true);
+    });
+    if !accumulate {
+        dw.fill(0.0);
+    }
+    for wb in workers {
+        for (d, a) in dw.iter_mut().zip(&wb.acc) {
+            *d += a;
+        }
+    }
+    Ok(())
+}
+
+/// `dx += col2im(W^T x dY)`: the input gradient, added to what `dx` holds.
+pub fn conv2d_backward_input(g: &Conv2dGeom, w: &[f32], dy: &[f32], dx: &mut [f32], scratch: &mut Scratch) -> Result<()> {
+    const OP: &str = "conv2d_backward_input";
+    let (k, ohw, chw) = (g.k(), g.oh * g.ow, g.cin * g.h * g.w);
+    check_len(OP, "weight", w.len(), g.cout * k)?;
+    check_len(OP, "output gradient", dy.len(), g.n * g.cout * ohw)?;
+    check_len(OP, "input gradient", dx.len(), g.n * chw)?;
+    let bands = g.bands();
+    let col_len = k * g.band_rows() * g.ow;
+    let dxp = SyncPtr(dx.as_mut_ptr());
+    // Even bands first, then odd: bands two apart touch disjoint input rows.
+    for phase in 0..2 {
+        let per_image = (bands + 1 - phase) / 2;
+        scratch.run(g.n * per_image, col_len, 0, |t, buf| {
+            let (ni, b) = (t / per_image, 2 * (t % per_image) + phase);
+            let (oy0, oy1) = g.band(b);
+            let p = (oy1 - oy0) * g.ow;
+            let col = &mut buf.col[..k * p];
+            let off = ni * g.cout * ohw + oy0 * g.ow;
+            let dyv = View { data: &dy[off..off + (g.cout - 1) * ohw + p], rows: g.cout, cols: p, stride: ohw };
+            gemm(col, p, View::new(w, g.cout, k), true, dyv, false, false);
+            // SAFETY: within a phase, tasks reach disjoint input rows of their image.
+            unsafe { col2im_add(g, col, oy0, oy1, dxp.get().add(ni * chw)) };
+        });
+    }
+    Ok(())
+}

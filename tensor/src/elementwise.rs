@@ -1,0 +1,80 @@
+//! Elementwise kernels: LeakyReLU, add, multiply, scale. Outputs are overwritten; the
+//! `*_backward` kernels add into their gradient buffers.
+
+use crate::error::ensure;
+use crate::Result;
+
+fn same(op: &'static str, a: usize, b: usize) -> Result<()> {
+    ensure(a == b, op, || format!("lengths differ: {a} and {b}"))
+}
+
+/// `y = x if x > 0 else slope * x`.
+pub fn leaky_relu(x: &[f32], slope: f32, y: &mut [f32]) -> Result<()> {
+    same("leaky_relu", x.len(), y.len())?;
+    y.iter_mut().zip(x).for_each(|(o, &v)| *o = if v > 0.0 { v } else { slope * v });
+    Ok(())
+}
+
+/// `dx += dy * (1 if x > 0 else slope)`.
+pub fn leaky_relu_backward(x: &[f32], dy: &[f32], slope: f32, dx: &mut [f32]) -> Result<()> {
+    same("leaky_relu_backward", x.len(), dy.len())?;
+    same("leaky_relu_backward", x.len(), dx.len())?;
+    for ((d, &g), &v) in dx.iter_mut().zip(dy).zip(x) {
+        *d += if v > 0.0 { g } else { slope * g };
+    }
+    Ok(())
+}
+
+/// `y = a + b`.
+pub fn add(a: &[f32], b: &[f32], y: &mut [f32]) -> Result<()> {
+    same("add", a.len(), b.len())?;
+    same("add", a.len(), y.len())?;
+    y.iter_mut().zip(a.iter().zip(b)).for_each(|(o, (p, q))| *o = p + q);
+    Ok(())
+}
+
+/// `y = a * b`.
+pub fn mul(a: &[f32], b: &[f32], y: &mut [f32]) -> Result<()> {
+    same("mul", a.len(), b.len())?;
+    same("mul", a.len(), y.len())?;
+    y.iter_mut().zip(a.iter().zip(b)).for_each(|(o, (p, q))| *o = p * q);
+    Ok(())
+}
+
+/// `y += s * x` (axpy): the backward of add and scale.
+pub fn add_scaled(x: &[f32], s: f32, y: &mut [f32]) -> Result<()> {
+    same("add_scaled", x.len(), y.len())?;
+    y.iter_mut().zip(x).for_each(|(o, &v)| *o += s * v);
+    Ok(())
+}
+
+/// `y += a * b`: the backward of mul.
+pub fn add_product(a: &[f32], b: &[f32], y: &mut [f32]) -> Result<()> {
+    same("add_product", a.len(), b.len())?;
+    same("add_product", a.len(), y.len())?;
+    y.iter_mut().zip(a.iter().zip(b)).for_each(|(o, (p, q))| *o += p * q);
+    Ok(())
+}
+
+/// Adds `bias[c]` to every value of channel `c` of an `[N, C, S]` buffer.
+pub fn add_channel_bias(y: &mut [f32], c: usize, s: usize, bias: &[f32]) -> Result<()> {
+    ensure(bias.len() == c && y.len() % (c * s).max(1) == 0, "add_channel_bias", || {
+        format!("bias of {} for {} values of {c} channels x {s}", bias.len(), y.len())
+    })?;
+    for (i, p) in y.chunks_exact_mut(s).enumerate() {
+        let b = bias[i % c];
+        p.iter_mut().for_each(|v| *v += b);
+    }
+    Ok(())
+}
+
+/// `db[c] += sum of dy over channel c`: the backward of [`add_channel_bias`].
+pub fn channel_bias_backward(dy: &[f32], c: usize, s: usize, db: &mut [f32]) -> Result<()> {
+    ensure(db.len() == c && dy.len() % (c * s).max(1) == 0, "channel_bias_backward", || {
+        format!("bias gradient of {} for {} values of {c} channels x {s}", db.len(), dy.len())
+    })?;
+    for (i, p) in dy.chunks_exact(s).enumerate() {
+        db[i % c] += p.iter().sum::<f32>();
+    }
+    Ok(())
+}

@@ -1,0 +1,70 @@
+//! Row-major GEMM on faer, single-threaded inside: the callers parallelise over tiles.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+/// A row-major matrix view: `rows x cols`, rows `stride` apart. `t` reads it transposed.
+#[derive(Clone, Copy)]
+pub struct View<'a> {
+    pub data: &'a [f32],
+    pub rows: usize,
+    pub cols: usize,
+    pub stride: usize,
+}
+
+impl<'a> View<'a> {
+    /// A dense row-major `rows x cols` matrix.
+    pub fn new(data: &'a [f32], rows: usize, cols: usize) -> Self {
+        View { data, rows, cols, stride: cols }
+    }
+
+    fn faer(self) -> MatRef<'a, f32> {
+        assert!(self.cols <= self.stride && self.data.len() >= span(self.rows, self.cols, self.stride));
+        // SAFETY: checked just above that every (i, j) at i * stride + j lies in `data`.
+        // (faer 0.24's own `from_row_major_slice_with_stride_mut` lays rows out as columns.)
+        unsafe { MatRef::from_raw_parts(self.data.as_ptr(), self.rows, self.cols, self.stride as isize, 1) }
+    }
+}
+
+/// Elements a `rows x cols` row-major block with row stride `stride` reaches.
+fn span(rows: usize, cols: usize, stride: usize) -> usize {
+    if rows == 0 || cols == 0 {
+        0
+    } else {
+        (rows - 1) * stride + cols
+    }
+}
+
+/// `dst (m x n, row stride dst_stride) (+)= a (m x k) * b (k x n)`, where `ta`/`tb` say that
+/// the stored view is the transpose of the operand.
+pub fn gemm(
+    dst: &mut [f32],
+    dst_stride: usize,
+    a: View<'_>,
+    ta: bool,
+    b: View<'_>,
+    tb: bool,
+    accumulate: bool,
+) {
+    let a = if ta { a.faer().transpose() } else { a.faer() };
+    let b = if tb { b.faer().transpose() } else { b.faer() };
+    let (m, n) = (a.nrows(), b.ncols());
+    assert!(n <= dst_stride && dst.len() >= span(m, n, dst_stride));
+    // SAFETY: the block lies inside `dst`, checked above.
+    let d = unsafe { MatMut::from_raw_parts_mut(dst.as_mut_ptr(), m, n, dst_stride as isize, 1) };
+    let acc = if accumulate { Accum::Add } else { Accum::Replace };
+    matmul(d, acc, a, b, 1.0f32, Par::Seq);
+}
+
+/// Like [`gemm`] but into a raw destination shared by tasks that write disjoint blocks.
+///
+/// # Safety
+/// `dst` must be valid for an `a.rows x b.cols` block with row stride `dst_stride`, and no
+/// other thread may touch that block meanwhile.
+pub(crate) unsafe fn gemm_raw(dst: *mut f32, dst_stride: usize, a: View<'_>, ta: bool, b: View<'_>, tb: bool, accumulate: bool) {
+    let a = if ta { a.faer().transpose() } else { a.faer() };
+    let b = if tb { b.faer().transpose() } else { b.faer() };
+    let d = MatMut::from_raw_parts_mut(dst, a.nrows(), b.ncols(), dst_stride as isize, 1);
+    let acc = if accumulate { Accum::Add } else { Accum::Replace };
+    matmul(d, acc, a, b, 1.0f32, Par::Seq);
+}

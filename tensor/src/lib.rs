@@ -1,0 +1,34 @@
+//! A minimal f32 tensor engine for UL-VIO.
+//!
+//! Contiguous row-major tensors ([`Tensor`], [`Shape`]) and the kernels the network needs, each
+//! a small function over slices that writes into a buffer the caller owns:
+//! - [`conv`]: 2-D and 1-D convolution as im2col + faer GEMM, tiled over bands of output rows
+//!   with rayon across bands, and its input- and weight-gradients as GEMMs over the same columns;
+//! - [`linear`], [`batchnorm`] (PyTorch's train and eval semantics), [`elementwise`]
+//!   (LeakyReLU, add, mul, bias), [`reduce`] (global average pool, per-channel mean/std),
+//!   [`layout`] (concat, transpose), [`dropout`] (seeded masks).
+//!
+//! Parallel kernels run on the rayon pool they are called in: all cores by default, or a
+//! [`Threads`] pool of the caller's size. Buffers that outlive a call live in a [`Scratch`],
+//! so a warm caller does not allocate.
+
+pub mod batchnorm;
+pub mod conv;
+pub mod dropout;
+pub mod elementwise;
+mod error;
+pub mod gemm;
+pub mod layout;
+pub mod linear;
+pub mod reduce;
+pub mod scratch;
+mod shape;
+#[allow(clippy::module_inception)]
+mod tensor;
+mod threads;
+
+pub use error::{Result, TensorError};
+pub use scratch::Scratch;
+pub use shape::{Shape, MAX_RANK};
+pub use tensor::Tensor;
+pub use threads::{current_threads, Threads};

@@ -1,0 +1,132 @@
+//! The tiled im2col convolution and its two gradients against a naive direct convolution
+//! computed in f64 (an independent formula: one loop nest per output, no columns).
+
+use proptest::prelude::*;
+use tensor::conv::{conv2d_backward_input, conv2d_backward_weight, conv2d_forward, Conv2dGeom};
+use tensor::dropout::SplitMix64;
+use tensor::{Scratch, Shape, Threads};
+
+fn rand_vec(n: usize, seed: u64) -> Vec<f32> {
+    let mut r = SplitMix64(seed);
+    (0..n).map(|_| r.uniform() * 2.0 - 1.0).collect()
+}
+
+/// For each output and each tap, the input index it reads (None in the padding).
+fn taps(g: &Conv2dGeom, mut f: impl FnMut(usize, usize, Option<usize>)) {
+    for n in 0..g.n {
+        for co in 0..g.cout {
+            for oy in 0..g.oh {
+                for ox in 0..g.ow {
+                    let yi = ((n * g.cout + co) * g.oh + oy) * g.ow + ox;
+                    for ci in 0..g.cin {
+                        for ky in 0..g.kh {
+                            for kx in 0..g.kw {
+                                let wi = ((co * g.cin + ci) * g.kh + ky) * g.kw + kx;
+                                let iy = (oy * g.sh + ky) as isize - g.ph as isize;
+                                let ix = (ox * g.sw + kx) as isize - g.pw as isize;
+                                let inside = iy >= 0 && ix >= 0 && (iy as usize) < g.h && (ix as usize) < g.w;
+                                let xi = inside.then(|| ((n * g.cin + ci) * g.h + iy as usize) * g.w + ix as usize);
+                                f(yi, wi, xi);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn direct(g: &Conv2dGeom, x: &[f32], w: &[f32], dy: &[f32]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut y = vec![0f64; g.n * g.cout * g.oh * g.ow];
+    let mut dx = vec![0f64; x.len()];
+    let mut dw = vec![0f64; w.len()];
+    taps(g, |yi, wi, xi| {
+        if let Some(xi) = xi {
+            y[yi] += x[xi] as f64 * w[wi] as f64;
+            dx[xi] += dy[yi] as f64 * w[wi] as f64;
+            dw[wi] += dy[yi] as f64 * x[xi] as f64;
+        }
+    });
+    (y, dx, dw)
+}
+
+fn max_err(a: &[f32], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(&p, &q)| (p as f64 - q).abs()).fold(0.0, f64::max)
+}
+
+fn check(g: Conv2dGeom, seed: u64, threads: usize) {
+    let x = rand_vec(g.n * g.cin * g.h * g.w, seed);
+    let w = rand_vec(g.cout * g.k(), seed + 1);
+    let dy = rand_vec(g.n * g.cout * g.oh * g.ow, seed + 2);
+    let (ry, rdx, rdw) = direct(&g, &x, &w, &dy);
+    let pool = Threads::new(threads).unwrap();
+    let mut s = Scratch::new();
+    let mut y = vec![f32::NAN; ry.len()];
+    let mut dx = vec![0.0; x.len()];
+    let mut dw = vec![f32::NAN; w.len()];
+    pool.install(|| {
+        conv2d_forward(&g, &x, &w, &mut y, &mut s).unwrap();
+        conv2d_backward_input(&g, &w, &dy, &mut dx, &mut s).unwrap();
+        conv2d_backward_weight(&g, &x, &dy, &mut dw, false, &mut s).unwrap();
+    });
+    // Sums of up to a few thousand products of values in [-1, 1]: f32 rounding stays below 1e-5
+    // relative to the sum's scale.
+    let tol = |k: usize| 1e-5 * (k as f64).sqrt().max(1.0) * 4.0;
+    assert!(max_err(&y, &ry) < tol(g.k()), "forward {g:?}: {}", max_err(&y, &ry));
+    assert!(max_err(&dx, &rdx) < tol(g.cout * g.kh * g.kw), "input grad {g:?}: {}", max_err(&dx, &rdx));
+    let pix = g.n * g.oh * g.ow;
+    assert!(max_err(&dw, &rdw) < tol(pix), "weight grad {g:?}: {}", max_err(&dw, &rdw));
+}
+
+fn geom(n: usize, cin: usize, h: usize, w: usize, cout: usize, k: usize, s: usize, p: usize) -> Conv2dGeom {
+    Conv2dGeom::new(Shape::from([n, cin, h, w]), Shape::from([cout, cin, k, k]), [s, s], [p, p]).unwrap()
+}
+
+#[test]
+fn ulvio_layer_shapes_at_small_size() {
+    // The eight visual-encoder layers (channels, kernel, stride) on a 32 x 64 input chain.
+    let layers = [(6, 8, 5, 2), (8, 16, 3, 2), (16, 64, 5, 2), (64, 64, 3, 2), (64, 64, 3, 1), (64, 192, 3, 2), (192, 64, 3, 1), (64, 378, 3, 2)];
+    let (mut h, mut w) = (37, 75);
+    for (i, &(cin, cout, k, s)) in layers.iter().enumerate() {
+        let g = geom(1, cin, h, w, cout, k, s, k / 2);
+        check(g, i as u64, 2);
+        (h, w) = (g.oh, g.ow);
+    }
+}
+
+#[test]
+fn many_bands_and_batch() {
+    // Wide enough for several bands per image: exercises the even/odd scatter of the backward.
+    check(geom(3, 2, 41, 300, 8, 5, 1, 2), 7, 2);
+    check(geom(2, 6, 64, 256, 8, 5, 2, 2), 8, 2);
+    check(geom(2, 3, 30, 400, 4, 3, 1, 0), 9, 1);
+}
+
+#[test]
+fn conv1d_as_height_one() {
+    let g = Conv2dGeom::conv1d(Shape::from([3, 6, 11]), Shape::from([32, 6, 3]), 1, 1).unwrap();
+    assert_eq!((g.oh, g.ow), (1, 11));
+    check(g, 3, 2);
+}
+
+#[test]
+fn bad_shapes_are_errors() {
+    assert!(Conv2dGeom::new(Shape::from([1, 3, 8, 8]), Shape::from([4, 2, 3, 3]), [1, 1], [1, 1]).is_err());
+    assert!(Conv2dGeom::new(Shape::from([1, 3, 2, 2]), Shape::from([4, 3, 5, 5]), [1, 1], [0, 0]).is_err());
+    assert!(Conv2dGeom::new(Shape::from([1, 3, 8, 8]), Shape::from([4, 3, 3, 3]), [0, 1], [1, 1]).is_err());
+    let g = geom(1, 3, 8, 8, 4, 3, 1, 1);
+    let mut s = Scratch::new();
+    let err = conv2d_forward(&g, &[0.0; 10], &[0.0; 108], &mut [0.0; 256], &mut s).unwrap_err();
+    assert!(err.to_string().contains("input has 10 values"), "{err}");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+    #[test]
+    fn random_geometries(n in 1usize..4, cin in 1usize..5, h in 1usize..23, w in 1usize..23,
+                         cout in 1usize..20, k in 1usize..6, s in 1usize..4, p in 0usize..3,
+                         threads in 1usize..4, seed in 0u64..1000) {
+        prop_assume!(h + 2 * p >= k && w + 2 * p >= k);
+        check(geom(n, cin, h, w, cout, k, s, p), seed, threads);
+    }
+}

@@ -1,0 +1,1 @@
+//! The UL-VIO network, its weights and training (filled by the vio-model issue).
