@@ -1,1 +1,124 @@
-fn main(){}
+//! conv2d forward, input-gradient and weight-gradient for the eight UL-VIO visual-encoder
+//! layers at 256 x 512, batch 1, on 2 threads (`ULVIO_THREADS` to change), in GFLOP/s; and the
+//! whole encoder's conv + BatchNorm + LeakyReLU chain.
+//!
+//! `cargo bench -p benches --bench conv`; criterion's "elem/s" is FLOP/s (2 per MAC). A table
+//! of medians is printed first.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use std::time::Instant;
+use tensor::batchnorm::batch_norm_eval;
+use tensor::conv::{conv2d_backward_input, conv2d_backward_weight, conv2d_forward, Conv2dGeom};
+use tensor::dropout::SplitMix64;
+use tensor::elementwise::leaky_relu;
+use tensor::{Scratch, Shape, Threads};
+
+const LAYERS: [(&str, usize, usize, usize, usize); 8] = [
+    ("conv1", 6, 8, 5, 2),
+    ("conv2", 8, 16, 3, 2),
+    ("conv3", 16, 64, 5, 2),
+    ("conv4", 64, 64, 3, 2),
+    ("conv4_1", 64, 64, 3, 1),
+    ("conv5", 64, 192, 3, 2),
+    ("conv5_1", 192, 64, 3, 1),
+    ("conv6", 64, 378, 3, 2),
+];
+
+struct Layer {
+    name: &'static str,
+    g: Conv2dGeom,
+    x: Vec<f32>,
+    w: Vec<f32>,
+    y: Vec<f32>,
+    dx: Vec<f32>,
+    dw: Vec<f32>,
+}
+
+fn layers(h: usize, w: usize) -> Vec<Layer> {
+    let mut rng = SplitMix64(1);
+    let (mut h, mut w) = (h, w);
+    LAYERS
+        .iter()
+        .map(|&(name, cin, cout, k, s)| {
+            let g = Conv2dGeom::new(Shape::from([1, cin, h, w]), Shape::from([cout, cin, k, k]), [s, s], [k / 2, k / 2]).unwrap();
+            (h, w) = (g.oh, g.ow);
+            let mut v = |n: usize| (0..n).map(|_| rng.uniform() - 0.5).collect::<Vec<f32>>();
+            Layer { name, g, x: v(cin * g.h * g.w), w: v(cout * g.k()), y: v(cout * g.oh * g.ow), dx: v(cin * g.h * g.w), dw: v(cout * g.k()) }
+        })
+        .collect()
+}
+
+fn median_ms(mut f: impl FnMut()) -> f64 {
+    for _ in 0..5 {
+        f();
+    }
+    let mut t: Vec<f64> = (0..30)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+fn encoder_forward(ls: &mut [Layer], s: &mut Scratch) {
+    // The activations chain: each layer's output feeds the next layer's input buffer.
+    for i in 0..ls.len() {
+        let (head, tail) = ls.split_at_mut(i + 1);
+        let l = &mut head[i];
+        conv2d_forward(&l.g, &l.x, &l.w, &mut l.y, s).unwrap();
+        let c = l.g.cout;
+        let ones = [1.0f32; 512];
+        let zeros = [0.0f32; 512];
+        let out: &mut [f32] = match tail.first_mut() {
+            Some(next) => &mut next.x,
+            None => &mut l.dx[..0],
+        };
+        if !out.is_empty() {
+            batch_norm_eval(&l.y, l.g.out_shape(), &ones[..c], &zeros[..c], &zeros[..c], &ones[..c], 1e-5, out).unwrap();
+            let tmp = out.to_vec();
+            leaky_relu(&tmp, 0.1, out).unwrap();
+        }
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let threads: usize = std::env::var("ULVIO_THREADS").ok().and_then(|v| v.parse().ok()).unwrap_or(2);
+    let pool = Threads::new(threads).unwrap();
+    let mut ls = layers(256, 512);
+    let mut s = Scratch::new();
+    pool.install(|| {
+        println!("\n{threads} threads, 256 x 512, batch 1: median ms (GFLOP/s)");
+        println!("{:<8} {:>8} {:>18} {:>18} {:>18}", "layer", "MMAC", "forward", "input grad", "weight grad");
+        let mut total = 0.0;
+        for l in ls.iter_mut() {
+            let gf = 2.0 * l.g.macs() as f64 / 1e9;
+            let f = median_ms(|| conv2d_forward(&l.g, &l.x, &l.w, &mut l.y, &mut s).unwrap());
+            let di = median_ms(|| conv2d_backward_input(&l.g, &l.w, &l.y, &mut l.dx, &mut s).unwrap());
+            let dw = median_ms(|| conv2d_backward_weight(&l.g, &l.x, &l.y, &mut l.dw, false, &mut s).unwrap());
+            total += f;
+            let cell = |ms: f64| format!("{ms:.3} ({:.0})", gf / ms * 1e3);
+            println!("{:<8} {:>8.1} {:>18} {:>18} {:>18}", l.name, l.g.macs() as f64 / 1e6, cell(f), cell(di), cell(dw));
+        }
+        let enc = median_ms(|| encoder_forward(&mut ls, &mut s));
+        println!("sum of conv forwards {total:.3} ms; encoder convs + BN + LeakyReLU {enc:.3} ms\n");
+    });
+    let mut group = c.benchmark_group("conv2d_256x512");
+    for l in ls.iter_mut() {
+        group.throughput(Throughput::Elements(2 * l.g.macs() as u64));
+        group.bench_function(format!("{}/forward", l.name), |b| b.iter(|| pool.install(|| conv2d_forward(&l.g, &l.x, &l.w, &mut l.y, &mut s).unwrap())));
+        group.bench_function(format!("{}/input_grad", l.name), |b| b.iter(|| pool.install(|| conv2d_backward_input(&l.g, &l.w, &l.y, &mut l.dx, &mut s).unwrap())));
+        group.bench_function(format!("{}/weight_grad", l.name), |b| b.iter(|| pool.install(|| conv2d_backward_weight(&l.g, &l.x, &l.y, &mut l.dw, false, &mut s).unwrap())));
+    }
+    group.finish();
+    c.bench_function("visual_encoder_convs_256x512", |b| b.iter(|| pool.install(|| encoder_forward(&mut ls, &mut s))));
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(20).warm_up_time(std::time::Duration::from_millis(300)).measurement_time(std::time::Duration::from_secs(1));
+    targets = bench
+}
+criterion_main!(benches);
