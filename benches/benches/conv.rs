@@ -40,10 +40,24 @@ fn layers(h: usize, w: usize) -> Vec<Layer> {
     LAYERS
         .iter()
         .map(|&(name, cin, cout, k, s)| {
-            let g = Conv2dGeom::new(Shape::from([1, cin, h, w]), Shape::from([cout, cin, k, k]), [s, s], [k / 2, k / 2]).unwrap();
+            let g = Conv2dGeom::new(
+                Shape::from([1, cin, h, w]),
+                Shape::from([cout, cin, k, k]),
+                [s, s],
+                [k / 2, k / 2],
+            )
+            .unwrap();
             (h, w) = (g.oh, g.ow);
             let mut v = |n: usize| (0..n).map(|_| rng.uniform() - 0.5).collect::<Vec<f32>>();
-            Layer { name, g, x: v(cin * g.h * g.w), w: v(cout * g.k()), y: v(cout * g.oh * g.ow), dx: v(cin * g.h * g.w), dw: v(cout * g.k()) }
+            Layer {
+                name,
+                g,
+                x: v(cin * g.h * g.w),
+                w: v(cout * g.k()),
+                y: v(cout * g.oh * g.ow),
+                dx: v(cin * g.h * g.w),
+                dw: v(cout * g.k()),
+            }
         })
         .collect()
 }
@@ -77,7 +91,17 @@ fn encoder_forward(ls: &mut [Layer], s: &mut Scratch) {
             None => &mut l.dx[..0],
         };
         if !out.is_empty() {
-            batch_norm_eval(&l.y, l.g.out_shape(), &ones[..c], &zeros[..c], &zeros[..c], &ones[..c], 1e-5, out).unwrap();
+            batch_norm_eval(
+                &l.y,
+                l.g.out_shape(),
+                &ones[..c],
+                &zeros[..c],
+                &zeros[..c],
+                &ones[..c],
+                1e-5,
+                out,
+            )
+            .unwrap();
             let tmp = out.to_vec();
             leaky_relu(&tmp, 0.1, out).unwrap();
         }
@@ -85,35 +109,67 @@ fn encoder_forward(ls: &mut [Layer], s: &mut Scratch) {
 }
 
 fn bench(c: &mut Criterion) {
-    let threads: usize = std::env::var("ULVIO_THREADS").ok().and_then(|v| v.parse().ok()).unwrap_or(2);
+    let threads: usize = std::env::var("ULVIO_THREADS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2);
     let pool = Threads::new(threads).unwrap();
     let mut ls = layers(256, 512);
     let mut s = Scratch::new();
     pool.install(|| {
         println!("\n{threads} threads, 256 x 512, batch 1: median ms (GFLOP/s)");
-        println!("{:<8} {:>8} {:>18} {:>18} {:>18}", "layer", "MMAC", "forward", "input grad", "weight grad");
+        println!(
+            "{:<8} {:>8} {:>18} {:>18} {:>18}",
+            "layer", "MMAC", "forward", "input grad", "weight grad"
+        );
         let mut total = 0.0;
         for l in ls.iter_mut() {
             let gf = 2.0 * l.g.macs() as f64 / 1e9;
             let f = median_ms(|| conv2d_forward(&l.g, &l.x, &l.w, &mut l.y, &mut s).unwrap());
-            let di = median_ms(|| conv2d_backward_input(&l.g, &l.w, &l.y, &mut l.dx, &mut s).unwrap());
-            let dw = median_ms(|| conv2d_backward_weight(&l.g, &l.x, &l.y, &mut l.dw, false, &mut s).unwrap());
+            let di =
+                median_ms(|| conv2d_backward_input(&l.g, &l.w, &l.y, &mut l.dx, &mut s).unwrap());
+            let dw = median_ms(|| {
+                conv2d_backward_weight(&l.g, &l.x, &l.y, &mut l.dw, false, &mut s).unwrap()
+            });
             total += f;
             let cell = |ms: f64| format!("{ms:.3} ({:.0})", gf / ms * 1e3);
-            println!("{:<8} {:>8.1} {:>18} {:>18} {:>18}", l.name, l.g.macs() as f64 / 1e6, cell(f), cell(di), cell(dw));
+            println!(
+                "{:<8} {:>8.1} {:>18} {:>18} {:>18}",
+                l.name,
+                l.g.macs() as f64 / 1e6,
+                cell(f),
+                cell(di),
+                cell(dw)
+            );
         }
         let enc = median_ms(|| encoder_forward(&mut ls, &mut s));
-        println!("sum of conv forwards {total:.3} ms; encoder convs + BN + LeakyReLU {enc:.3} ms\n");
+        println!(
+            "sum of conv forwards {total:.3} ms; encoder convs + BN + LeakyReLU {enc:.3} ms\n"
+        );
     });
     let mut group = c.benchmark_group("conv2d_256x512");
     for l in ls.iter_mut() {
         group.throughput(Throughput::Elements(2 * l.g.macs() as u64));
-        group.bench_function(format!("{}/forward", l.name), |b| b.iter(|| pool.install(|| conv2d_forward(&l.g, &l.x, &l.w, &mut l.y, &mut s).unwrap())));
-        group.bench_function(format!("{}/input_grad", l.name), |b| b.iter(|| pool.install(|| conv2d_backward_input(&l.g, &l.w, &l.y, &mut l.dx, &mut s).unwrap())));
-        group.bench_function(format!("{}/weight_grad", l.name), |b| b.iter(|| pool.install(|| conv2d_backward_weight(&l.g, &l.x, &l.y, &mut l.dw, false, &mut s).unwrap())));
+        group.bench_function(format!("{}/forward", l.name), |b| {
+            b.iter(|| pool.install(|| conv2d_forward(&l.g, &l.x, &l.w, &mut l.y, &mut s).unwrap()))
+        });
+        group.bench_function(format!("{}/input_grad", l.name), |b| {
+            b.iter(|| {
+                pool.install(|| conv2d_backward_input(&l.g, &l.w, &l.y, &mut l.dx, &mut s).unwrap())
+            })
+        });
+        group.bench_function(format!("{}/weight_grad", l.name), |b| {
+            b.iter(|| {
+                pool.install(|| {
+                    conv2d_backward_weight(&l.g, &l.x, &l.y, &mut l.dw, false, &mut s).unwrap()
+                })
+            })
+        });
     }
     group.finish();
-    c.bench_function("visual_encoder_convs_256x512", |b| b.iter(|| pool.install(|| encoder_forward(&mut ls, &mut s))));
+    c.bench_function("visual_encoder_convs_256x512", |b| {
+        b.iter(|| pool.install(|| encoder_forward(&mut ls, &mut s)))
+    });
 }
 
 criterion_group! {

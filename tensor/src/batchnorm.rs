@@ -15,7 +15,9 @@ where
     F: Fn(usize) -> f64 + Sync,
 {
     if total >= PAR_MIN {
-        out.par_iter_mut().enumerate().for_each(|(ci, o)| *o = f(ci));
+        out.par_iter_mut()
+            .enumerate()
+            .for_each(|(ci, o)| *o = f(ci));
     } else {
         for (ci, o) in out.iter_mut().enumerate().take(c) {
             *o = f(ci);
@@ -29,9 +31,13 @@ where
     F: Fn(usize, &mut [f32]) + Sync + Send,
 {
     if y.len() >= PAR_MIN {
-        y.par_chunks_exact_mut(s).enumerate().for_each(|(i, p)| f(i % c, p));
+        y.par_chunks_exact_mut(s)
+            .enumerate()
+            .for_each(|(i, p)| f(i % c, p));
     } else {
-        y.chunks_exact_mut(s).enumerate().for_each(|(i, p)| f(i % c, p));
+        y.chunks_exact_mut(s)
+            .enumerate()
+            .for_each(|(i, p)| f(i % c, p));
     }
 }
 
@@ -47,20 +53,20 @@ fn with_sums<R>(len: usize, f: impl FnOnce(&mut [f64], &mut [f64]) -> R) -> R {
     }
 }
 
-/// The per-channel statistics a training-mode forward saves for its backward.
-#[derive(Clone, Debug, Default)]
-pub struct BnSaved {
-    /// Batch mean per channel.
-    pub mean: Vec<f32>,
-    /// `1 / sqrt(biased batch variance + eps)` per channel.
-    pub invstd: Vec<f32>,
-}
-
-fn check(op: &'static str, shape: Shape, len: usize, params: &[(&str, usize)]) -> Result<(usize, usize, usize)> {
+fn check(
+    op: &'static str,
+    shape: Shape,
+    len: usize,
+    params: &[(&str, usize)],
+) -> Result<(usize, usize, usize)> {
     let (n, c, s) = shape.ncs(op)?;
-    ensure(len == n * c * s, op, || format!("buffer has {len} values, shape {shape} wants {}", n * c * s))?;
+    ensure(len == n * c * s, op, || {
+        format!("buffer has {len} values, shape {shape} wants {}", n * c * s)
+    })?;
     for (name, l) in params {
-        ensure(*l == c, op, || format!("{name} has {l} values, the input has {c} channels"))?;
+        ensure(*l == c, op, || {
+            format!("{name} has {l} values, the input has {c} channels")
+        })?;
     }
     Ok((n, c, s))
 }
@@ -77,9 +83,16 @@ pub fn batch_norm_eval(
     eps: f32,
     y: &mut [f32],
 ) -> Result<()> {
-    let lens = [("gamma", gamma.len()), ("beta", beta.len()), ("running_mean", running_mean.len()), ("running_var", running_var.len())];
+    let lens = [
+        ("gamma", gamma.len()),
+        ("beta", beta.len()),
+        ("running_mean", running_mean.len()),
+        ("running_var", running_var.len()),
+    ];
     let (_, c, s) = check("batch_norm_eval", shape, x.len(), &lens)?;
-    ensure(y.len() == x.len(), "batch_norm_eval", || "output length differs from input".into())?;
+    ensure(y.len() == x.len(), "batch_norm_eval", || {
+        "output length differs from input".into()
+    })?;
     y.copy_from_slice(x);
     per_plane(y, c, s, |ci, p| {
         let k = gamma[ci] / (running_var[ci] + eps).sqrt();
@@ -90,7 +103,8 @@ pub fn batch_norm_eval(
 }
 
 /// Training mode: normalises with the batch statistics, updates the running statistics in
-/// place and fills `saved` for the backward. Errors when a channel has a single value.
+/// place and writes, for the backward, the batch mean and `1 / sqrt(biased variance + eps)` per
+/// channel into `saved_mean` and `saved_invstd`. Errors when a channel has a single value.
 #[allow(clippy::too_many_arguments)]
 pub fn batch_norm_train(
     x: &[f32],
@@ -102,35 +116,56 @@ pub fn batch_norm_train(
     eps: f32,
     momentum: f32,
     y: &mut [f32],
-    saved: &mut BnSaved,
+    saved_mean: &mut [f32],
+    saved_invstd: &mut [f32],
 ) -> Result<()> {
     const OP: &str = "batch_norm_train";
-    let lens = [("gamma", gamma.len()), ("beta", beta.len()), ("running_mean", running_mean.len()), ("running_var", running_var.len())];
+    let lens = [
+        ("gamma", gamma.len()),
+        ("beta", beta.len()),
+        ("running_mean", running_mean.len()),
+        ("running_var", running_var.len()),
+        ("saved_mean", saved_mean.len()),
+        ("saved_invstd", saved_invstd.len()),
+    ];
     let (n, c, s) = check(OP, shape, x.len(), &lens)?;
-    ensure(y.len() == x.len(), OP, || "output length differs from input".into())?;
+    ensure(y.len() == x.len(), OP, || {
+        "output length differs from input".into()
+    })?;
     let m = n * s;
     if m < 2 {
         return Err(TensorError::SingleValueChannel(m, shape));
     }
     let plane = |ni: usize, ci: usize| &x[(ni * c + ci) * s..(ni * c + ci + 1) * s];
     with_sums(c, |mean, var| {
-    per_channel(c, x.len(), mean, |ci| (0..n).map(|ni| plane(ni, ci).iter().map(|&v| v as f64).sum::<f64>()).sum::<f64>() / m as f64);
-    per_channel(c, x.len(), var, |ci| {
-        let mu = mean[ci];
-        (0..n).map(|ni| plane(ni, ci).iter().map(|&v| (v as f64 - mu).powi(2)).sum::<f64>()).sum::<f64>() / m as f64
-    });
-    saved.mean.clear();
-    saved.invstd.clear();
-    for ci in 0..c {
-        saved.mean.push(mean[ci] as f32);
-        saved.invstd.push((1.0 / (var[ci] + eps as f64).sqrt()) as f32);
-        running_mean[ci] = (1.0 - momentum) * running_mean[ci] + momentum * mean[ci] as f32;
-        let unbiased = var[ci] * m as f64 / (m - 1) as f64;
-        running_var[ci] = (1.0 - momentum) * running_var[ci] + momentum * unbiased as f32;
-    }
+        per_channel(c, x.len(), mean, |ci| {
+            (0..n)
+                .map(|ni| plane(ni, ci).iter().map(|&v| v as f64).sum::<f64>())
+                .sum::<f64>()
+                / m as f64
+        });
+        per_channel(c, x.len(), var, |ci| {
+            let mu = mean[ci];
+            (0..n)
+                .map(|ni| {
+                    plane(ni, ci)
+                        .iter()
+                        .map(|&v| (v as f64 - mu).powi(2))
+                        .sum::<f64>()
+                })
+                .sum::<f64>()
+                / m as f64
+        });
+        for ci in 0..c {
+            saved_mean[ci] = mean[ci] as f32;
+            saved_invstd[ci] = (1.0 / (var[ci] + eps as f64).sqrt()) as f32;
+            running_mean[ci] = (1.0 - momentum) * running_mean[ci] + momentum * mean[ci] as f32;
+            let unbiased = var[ci] * m as f64 / (m - 1) as f64;
+            running_var[ci] = (1.0 - momentum) * running_var[ci] + momentum * unbiased as f32;
+        }
     });
     y.copy_from_slice(x);
-    let (mu, is) = (&saved.mean, &saved.invstd);
+    let (mu, is) = (&*saved_mean, &*saved_invstd);
     per_plane(y, c, s, |ci, p| {
         let k = gamma[ci] * is[ci];
         let b = beta[ci] - mu[ci] * k;
@@ -156,29 +191,54 @@ pub fn batch_norm_backward(
     dbeta: Option<&mut [f32]>,
 ) -> Result<()> {
     const OP: &str = "batch_norm_backward";
-    let (n, c, s) = check(OP, shape, x.len(), &[("gamma", gamma.len()), ("mean", mean.len()), ("invstd", invstd.len())])?;
-    ensure(dy.len() == x.len(), OP, || "output gradient length differs from input".into())?;
+    let (n, c, s) = check(
+        OP,
+        shape,
+        x.len(),
+        &[
+            ("gamma", gamma.len()),
+            ("mean", mean.len()),
+            ("invstd", invstd.len()),
+        ],
+    )?;
+    ensure(dy.len() == x.len(), OP, || {
+        "output gradient length differs from input".into()
+    })?;
     let m = (n * s) as f64;
     let pl = |ni: usize, ci: usize| (ni * c + ci) * s..(ni * c + ci + 1) * s;
     let need_sums = dgamma.is_some() || dbeta.is_some() || (training && dx.is_some());
     with_sums(c, |sdy, sdyx| {
         // sum(dy) and sum(dy * xhat) per channel.
         if need_sums {
-            per_channel(c, x.len(), sdy, |ci| (0..n).map(|ni| dy[pl(ni, ci)].iter().map(|&g| g as f64).sum::<f64>()).sum());
+            per_channel(c, x.len(), sdy, |ci| {
+                (0..n)
+                    .map(|ni| dy[pl(ni, ci)].iter().map(|&g| g as f64).sum::<f64>())
+                    .sum()
+            });
             per_channel(c, x.len(), sdyx, |ci| {
                 let (mu, is) = (mean[ci], invstd[ci]);
                 (0..n)
-                    .map(|ni| dy[pl(ni, ci)].iter().zip(&x[pl(ni, ci)]).map(|(&g, &v)| g as f64 * ((v - mu) * is) as f64).sum::<f64>())
+                    .map(|ni| {
+                        dy[pl(ni, ci)]
+                            .iter()
+                            .zip(&x[pl(ni, ci)])
+                            .map(|(&g, &v)| g as f64 * ((v - mu) * is) as f64)
+                            .sum::<f64>()
+                    })
                     .sum()
             });
         }
         if let Some(dg) = dgamma {
             ensure(dg.len() == c, OP, || "gamma gradient length".into())?;
-            dg.iter_mut().zip(sdyx.iter()).for_each(|(d, v)| *d += *v as f32);
+            dg.iter_mut()
+                .zip(sdyx.iter())
+                .for_each(|(d, v)| *d += *v as f32);
         }
         if let Some(db) = dbeta {
             ensure(db.len() == c, OP, || "beta gradient length".into())?;
-            db.iter_mut().zip(sdy.iter()).for_each(|(d, v)| *d += *v as f32);
+            db.iter_mut()
+                .zip(sdy.iter())
+                .for_each(|(d, v)| *d += *v as f32);
         }
         let Some(dx) = dx else { return Ok(()) };
         ensure(dx.len() == x.len(), OP, || "input gradient length".into())?;
@@ -198,9 +258,13 @@ pub fn batch_norm_backward(
             }
         };
         if x.len() >= PAR_MIN {
-            dx.par_chunks_exact_mut(s).enumerate().for_each(|(i, p)| body(i, p));
+            dx.par_chunks_exact_mut(s)
+                .enumerate()
+                .for_each(|(i, p)| body(i, p));
         } else {
-            dx.chunks_exact_mut(s).enumerate().for_each(|(i, p)| body(i, p));
+            dx.chunks_exact_mut(s)
+                .enumerate()
+                .for_each(|(i, p)| body(i, p));
         }
         Ok(())
     })

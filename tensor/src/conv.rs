@@ -35,34 +35,82 @@ impl Conv2dGeom {
     /// Geometry of `x [N, Cin, H, W]` convolved with `w [Cout, Cin, kh, kw]`.
     pub fn new(x: Shape, w: Shape, stride: [usize; 2], pad: [usize; 2]) -> Result<Self> {
         const OP: &str = "conv2d";
-        ensure(x.rank() == 4, OP, || format!("input must be [N, C, H, W], got {x}"))?;
-        ensure(w.rank() == 4, OP, || format!("weight must be [Cout, Cin, kh, kw], got {w}"))?;
+        ensure(x.rank() == 4, OP, || {
+            format!("input must be [N, C, H, W], got {x}")
+        })?;
+        ensure(w.rank() == 4, OP, || {
+            format!("weight must be [Cout, Cin, kh, kw], got {w}")
+        })?;
         let (xd, wd) = (x.dims(), w.dims());
-        ensure(xd[1] == wd[1], OP, || format!("input {x} has {} channels, weight {w} wants {}", xd[1], wd[1]))?;
+        ensure(xd[1] == wd[1], OP, || {
+            format!(
+                "input {x} has {} channels, weight {w} wants {}",
+                xd[1], wd[1]
+            )
+        })?;
         Self::build(OP, xd, wd, stride, pad)
     }
 
     /// Geometry of a 1-D convolution of `x [N, Cin, L]` with `w [Cout, Cin, k]`, as height 1.
     pub fn conv1d(x: Shape, w: Shape, stride: usize, pad: usize) -> Result<Self> {
         const OP: &str = "conv1d";
-        ensure(x.rank() == 3, OP, || format!("input must be [N, C, L], got {x}"))?;
-        ensure(w.rank() == 3, OP, || format!("weight must be [Cout, Cin, k], got {w}"))?;
+        ensure(x.rank() == 3, OP, || {
+            format!("input must be [N, C, L], got {x}")
+        })?;
+        ensure(w.rank() == 3, OP, || {
+            format!("weight must be [Cout, Cin, k], got {w}")
+        })?;
         let (xd, wd) = (x.dims(), w.dims());
-        ensure(xd[1] == wd[1], OP, || format!("input {x} has {} channels, weight {w} wants {}", xd[1], wd[1]))?;
-        Self::build(OP, &[xd[0], xd[1], 1, xd[2]], &[wd[0], wd[1], 1, wd[2]], [1, stride], [0, pad])
+        ensure(xd[1] == wd[1], OP, || {
+            format!(
+                "input {x} has {} channels, weight {w} wants {}",
+                xd[1], wd[1]
+            )
+        })?;
+        Self::build(
+            OP,
+            &[xd[0], xd[1], 1, xd[2]],
+            &[wd[0], wd[1], 1, wd[2]],
+            [1, stride],
+            [0, pad],
+        )
     }
 
-    fn build(op: &'static str, x: &[usize], w: &[usize], s: [usize; 2], p: [usize; 2]) -> Result<Self> {
+    fn build(
+        op: &'static str,
+        x: &[usize],
+        w: &[usize],
+        s: [usize; 2],
+        p: [usize; 2],
+    ) -> Result<Self> {
         let (n, cin, h, wi) = (x[0], x[1], x[2], x[3]);
         let (cout, kh, kw) = (w[0], w[2], w[3]);
-        ensure(s[0] > 0 && s[1] > 0, op, || "stride must be positive".into())?;
-        ensure(n > 0 && cin > 0 && cout > 0 && kh > 0 && kw > 0, op, || format!("empty input {x:?} or weight {w:?}"))?;
+        ensure(s[0] > 0 && s[1] > 0, op, || {
+            "stride must be positive".into()
+        })?;
+        ensure(n > 0 && cin > 0 && cout > 0 && kh > 0 && kw > 0, op, || {
+            format!("empty input {x:?} or weight {w:?}")
+        })?;
         ensure(h + 2 * p[0] >= kh && wi + 2 * p[1] >= kw, op, || {
             format!("kernel {kh}x{kw} larger than padded input {h}x{wi} (padding {p:?})")
         })?;
         let oh = (h + 2 * p[0] - kh) / s[0] + 1;
         let ow = (wi + 2 * p[1] - kw) / s[1] + 1;
-        Ok(Conv2dGeom { n, cin, h, w: wi, cout, kh, kw, sh: s[0], sw: s[1], ph: p[0], pw: p[1], oh, ow })
+        Ok(Conv2dGeom {
+            n,
+            cin,
+            h,
+            w: wi,
+            cout,
+            kh,
+            kw,
+            sh: s[0],
+            sw: s[1],
+            ph: p[0],
+            pw: p[1],
+            oh,
+            ow,
+        })
     }
 
     /// Rows of the im2col matrix: `Cin * kh * kw`.
@@ -100,16 +148,26 @@ impl Conv2dGeom {
     /// The output columns `ox` whose input column `ox * sw + kx - pw` lies inside the image.
     #[inline]
     fn valid_cols(&self, kx: usize) -> (usize, usize) {
-        let lo = if kx >= self.pw { 0 } else { (self.pw - kx).div_ceil(self.sw) };
+        let lo = if kx >= self.pw {
+            0
+        } else {
+            (self.pw - kx).div_ceil(self.sw)
+        };
         let last = self.w - 1 + self.pw;
-        let hi = if last >= kx { ((last - kx) / self.sw + 1).min(self.ow) } else { 0 };
+        let hi = if last >= kx {
+            ((last - kx) / self.sw + 1).min(self.ow)
+        } else {
+            0
+        };
         (lo.min(self.ow), hi.max(lo.min(self.ow)))
     }
 
     /// The input row of output row `oy` and kernel row `ky`, if inside the image.
     #[inline]
     fn in_row(&self, oy: usize, ky: usize) -> Option<usize> {
-        (oy * self.sh + ky).checked_sub(self.ph).filter(|&iy| iy < self.h)
+        (oy * self.sh + ky)
+            .checked_sub(self.ph)
+            .filter(|&iy| iy < self.h)
     }
 }
 
@@ -126,7 +184,7 @@ fn im2col(g: &Conv2dGeom, x: &[f32], oy0: usize, oy1: usize, col: &mut [f32]) {
                 let dst = &mut col[r * p..(r + 1) * p];
                 let (lo, hi) = g.valid_cols(kx);
                 for (seg, oy) in dst.chunks_exact_mut(ow).zip(oy0..oy1) {
-                    let Some(iy) = g.in_row(oy, ky) else {
+                    let Some(iy) = g.in_row(oy, ky).filter(|_| lo < hi) else {
                         seg.fill(0.0);
                         continue;
                     };
@@ -137,7 +195,10 @@ fn im2col(g: &Conv2dGeom, x: &[f32], oy0: usize, oy1: usize, col: &mut [f32]) {
                     if g.sw == 1 {
                         seg[lo..hi].copy_from_slice(&row[start..start + hi - lo]);
                     } else {
-                        for (o, &v) in seg[lo..hi].iter_mut().zip(row[start..].iter().step_by(g.sw)) {
+                        for (o, &v) in seg[lo..hi]
+                            .iter_mut()
+                            .zip(row[start..].iter().step_by(g.sw))
+                        {
                             *o = v;
                         }
                     }
@@ -165,7 +226,9 @@ unsafe fn col2im_add(g: &Conv2dGeom, col: &[f32], oy0: usize, oy1: usize, dx: *m
                 let src = &col[r * p..(r + 1) * p];
                 let (lo, hi) = g.valid_cols(kx);
                 for (seg, oy) in src.chunks_exact(ow).zip(oy0..oy1) {
-                    let Some(iy) = g.in_row(oy, ky) else { continue };
+                    let Some(iy) = g.in_row(oy, ky).filter(|_| lo < hi) else {
+                        continue;
+                    };
                     let row = &mut rows[(iy - r0) * g.w..(iy - r0 + 1) * g.w];
                     let start = lo * g.sw + kx - g.pw;
                     if g.sw == 1 {
@@ -184,11 +247,19 @@ unsafe fn col2im_add(g: &Conv2dGeom, col: &[f32], oy0: usize, oy1: usize, dx: *m
 }
 
 fn check_len(op: &'static str, what: &str, got: usize, want: usize) -> Result<()> {
-    ensure(got == want, op, || format!("{what} has {got} values, the geometry wants {want}"))
+    ensure(got == want, op, || {
+        format!("{what} has {got} values, the geometry wants {want}")
+    })
 }
 
 /// `y [N, Cout, OH, OW] = conv(x [N, Cin, H, W], w [Cout, Cin, kh, kw])`; `y` is overwritten.
-pub fn conv2d_forward(g: &Conv2dGeom, x: &[f32], w: &[f32], y: &mut [f32], scratch: &mut Scratch) -> Result<()> {
+pub fn conv2d_forward(
+    g: &Conv2dGeom,
+    x: &[f32],
+    w: &[f32],
+    y: &mut [f32],
+    scratch: &mut Scratch,
+) -> Result<()> {
     const OP: &str = "conv2d_forward";
     let (k, ohw) = (g.k(), g.oh * g.ow);
     check_len(OP, "input", x.len(), g.n * g.cin * g.h * g.w)?;
@@ -198,7 +269,11 @@ pub fn conv2d_forward(g: &Conv2dGeom, x: &[f32], w: &[f32], y: &mut [f32], scrat
     // Too few bands to keep every thread busy (the small late layers): split output channels.
     let threads = rayon::current_num_threads();
     let spatial = g.n * bands;
-    let co_chunks = if spatial >= threads { 1 } else { threads.div_ceil(spatial).min(g.cout.div_ceil(8)).max(1) };
+    let co_chunks = if spatial >= threads {
+        1
+    } else {
+        threads.div_ceil(spatial).min(g.cout.div_ceil(8)).max(1)
+    };
     let co_per = g.cout.div_ceil(co_chunks);
     let yp = SyncPtr(y.as_mut_ptr());
     let col_len = k * g.band_rows() * g.ow;
@@ -212,8 +287,19 @@ pub fn conv2d_forward(g: &Conv2dGeom, x: &[f32], w: &[f32], y: &mut [f32], scrat
         }
         let p = (oy1 - oy0) * g.ow;
         let col = &mut buf.col[..k * p];
-        im2col(g, &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w], oy0, oy1, col);
-        let wv = View { data: &w[co0 * k..co1 * k], rows: co1 - co0, cols: k, stride: k };
+        im2col(
+            g,
+            &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w],
+            oy0,
+            oy1,
+            col,
+        );
+        let wv = View {
+            data: &w[co0 * k..co1 * k],
+            rows: co1 - co0,
+            cols: k,
+            stride: k,
+        };
         // SAFETY: task (ni, b, cc) writes only rows co0..co1, pixels of band b, of image ni.
         unsafe {
             let dst = yp.get().add(ni * g.cout * ohw + co0 * ohw + oy0 * g.ow);
@@ -245,10 +331,29 @@ pub fn conv2d_backward_weight(
         let (oy0, oy1) = g.band(b);
         let p = (oy1 - oy0) * g.ow;
         let col = &mut buf.col[..k * p];
-        im2col(g, &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w], oy0, oy1, col);
+        im2col(
+            g,
+            &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w],
+            oy0,
+            oy1,
+            col,
+        );
         let off = ni * g.cout * ohw + oy0 * g.ow;
-        let dyv = View { data: &dy[off..off + (g.cout - 1) * ohw + p], rows: g.cout, cols: p, stride: ohw };
-        gemm(&mut buf.acc, k, dyv, false, View::new(col, k, p), true, true);
+        let dyv = View {
+            data: &dy[off..off + (g.cout - 1) * ohw + p],
+            rows: g.cout,
+            cols: p,
+            stride: ohw,
+        };
+        gemm(
+            &mut buf.acc,
+            k,
+            dyv,
+            false,
+            View::new(col, k, p),
+            true,
+            true,
+        );
     });
     if !accumulate {
         dw.fill(0.0);
@@ -262,7 +367,13 @@ pub fn conv2d_backward_weight(
 }
 
 /// `dx += col2im(W^T x dY)`: the input gradient, added to what `dx` holds.
-pub fn conv2d_backward_input(g: &Conv2dGeom, w: &[f32], dy: &[f32], dx: &mut [f32], scratch: &mut Scratch) -> Result<()> {
+pub fn conv2d_backward_input(
+    g: &Conv2dGeom,
+    w: &[f32],
+    dy: &[f32],
+    dx: &mut [f32],
+    scratch: &mut Scratch,
+) -> Result<()> {
     const OP: &str = "conv2d_backward_input";
     let (k, ohw, chw) = (g.k(), g.oh * g.ow, g.cin * g.h * g.w);
     check_len(OP, "weight", w.len(), g.cout * k)?;
@@ -280,7 +391,12 @@ pub fn conv2d_backward_input(g: &Conv2dGeom, w: &[f32], dy: &[f32], dx: &mut [f3
             let p = (oy1 - oy0) * g.ow;
             let col = &mut buf.col[..k * p];
             let off = ni * g.cout * ohw + oy0 * g.ow;
-            let dyv = View { data: &dy[off..off + (g.cout - 1) * ohw + p], rows: g.cout, cols: p, stride: ohw };
+            let dyv = View {
+                data: &dy[off..off + (g.cout - 1) * ohw + p],
+                rows: g.cout,
+                cols: p,
+                stride: ohw,
+            };
             gemm(col, p, View::new(w, g.cout, k), true, dyv, false, false);
             // SAFETY: within a phase, tasks reach disjoint input rows of their image.
             unsafe { col2im_add(g, col, oy0, oy1, dxp.get().add(ni * chw)) };

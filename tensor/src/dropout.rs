@@ -33,10 +33,14 @@ impl SplitMix64 {
 /// dropout scales the kept values.
 pub fn dropout_mask(p: f32, seed: u64, mask: &mut [f32]) -> Result<()> {
     if !(0.0..1.0).contains(&p) {
-        return Err(TensorError::Arg { op: "dropout", msg: format!("probability {p} outside [0, 1)") });
+        return Err(TensorError::Arg {
+            op: "dropout",
+            msg: format!("probability {p} outside [0, 1)"),
+        });
     }
     let keep = 1.0 / (1.0 - p);
     let mut rng = SplitMix64(seed);
-    mask.iter_mut().for_each(|m| *m = if rng.uniform() < p { 0.0 } else { keep });
+    mask.iter_mut()
+        .for_each(|m| *m = if rng.uniform() < p { 0.0 } else { keep });
     Ok(())
 }

@@ -11,7 +11,9 @@ fn same(op: &'static str, a: usize, b: usize) -> Result<()> {
 /// `y = x if x > 0 else slope * x`.
 pub fn leaky_relu(x: &[f32], slope: f32, y: &mut [f32]) -> Result<()> {
     same("leaky_relu", x.len(), y.len())?;
-    y.iter_mut().zip(x).for_each(|(o, &v)| *o = if v > 0.0 { v } else { slope * v });
+    y.iter_mut()
+        .zip(x)
+        .for_each(|(o, &v)| *o = if v > 0.0 { v } else { slope * v });
     Ok(())
 }
 
@@ -29,7 +31,9 @@ pub fn leaky_relu_backward(x: &[f32], dy: &[f32], slope: f32, dx: &mut [f32]) ->
 pub fn add(a: &[f32], b: &[f32], y: &mut [f32]) -> Result<()> {
     same("add", a.len(), b.len())?;
     same("add", a.len(), y.len())?;
-    y.iter_mut().zip(a.iter().zip(b)).for_each(|(o, (p, q))| *o = p + q);
+    y.iter_mut()
+        .zip(a.iter().zip(b))
+        .for_each(|(o, (p, q))| *o = p + q);
     Ok(())
 }
 
@@ -37,7 +41,9 @@ pub fn add(a: &[f32], b: &[f32], y: &mut [f32]) -> Result<()> {
 pub fn mul(a: &[f32], b: &[f32], y: &mut [f32]) -> Result<()> {
     same("mul", a.len(), b.len())?;
     same("mul", a.len(), y.len())?;
-    y.iter_mut().zip(a.iter().zip(b)).for_each(|(o, (p, q))| *o = p * q);
+    y.iter_mut()
+        .zip(a.iter().zip(b))
+        .for_each(|(o, (p, q))| *o = p * q);
     Ok(())
 }
 
@@ -52,15 +58,25 @@ pub fn add_scaled(x: &[f32], s: f32, y: &mut [f32]) -> Result<()> {
 pub fn add_product(a: &[f32], b: &[f32], y: &mut [f32]) -> Result<()> {
     same("add_product", a.len(), b.len())?;
     same("add_product", a.len(), y.len())?;
-    y.iter_mut().zip(a.iter().zip(b)).for_each(|(o, (p, q))| *o += p * q);
+    y.iter_mut()
+        .zip(a.iter().zip(b))
+        .for_each(|(o, (p, q))| *o += p * q);
     Ok(())
 }
 
 /// Adds `bias[c]` to every value of channel `c` of an `[N, C, S]` buffer.
 pub fn add_channel_bias(y: &mut [f32], c: usize, s: usize, bias: &[f32]) -> Result<()> {
-    ensure(bias.len() == c && y.len() % (c * s).max(1) == 0, "add_channel_bias", || {
-        format!("bias of {} for {} values of {c} channels x {s}", bias.len(), y.len())
-    })?;
+    ensure(
+        bias.len() == c && y.len().is_multiple_of((c * s).max(1)),
+        "add_channel_bias",
+        || {
+            format!(
+                "bias of {} for {} values of {c} channels x {s}",
+                bias.len(),
+                y.len()
+            )
+        },
+    )?;
     for (i, p) in y.chunks_exact_mut(s).enumerate() {
         let b = bias[i % c];
         p.iter_mut().for_each(|v| *v += b);
@@ -70,9 +86,17 @@ pub fn add_channel_bias(y: &mut [f32], c: usize, s: usize, bias: &[f32]) -> Resu
 
 /// `db[c] += sum of dy over channel c`: the backward of [`add_channel_bias`].
 pub fn channel_bias_backward(dy: &[f32], c: usize, s: usize, db: &mut [f32]) -> Result<()> {
-    ensure(db.len() == c && dy.len() % (c * s).max(1) == 0, "channel_bias_backward", || {
-        format!("bias gradient of {} for {} values of {c} channels x {s}", db.len(), dy.len())
-    })?;
+    ensure(
+        db.len() == c && dy.len().is_multiple_of((c * s).max(1)),
+        "channel_bias_backward",
+        || {
+            format!(
+                "bias gradient of {} for {} values of {c} channels x {s}",
+                db.len(),
+                dy.len()
+            )
+        },
+    )?;
     for (i, p) in dy.chunks_exact(s).enumerate() {
         db[i % c] += p.iter().sum::<f32>();
     }

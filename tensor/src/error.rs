@@ -17,7 +17,9 @@ pub enum TensorError {
     #[error("{op}: {msg}")]
     Arg { op: &'static str, msg: String },
     /// BatchNorm in training mode saw a channel with a single value: its variance is undefined.
-    #[error("batch_norm: training mode needs more than one value per channel, got {0} (shape {1})")]
+    #[error(
+        "batch_norm: training mode needs more than one value per channel, got {0} (shape {1})"
+    )]
     SingleValueChannel(usize, Shape),
     /// The thread pool could not be built.
     #[error("thread pool: {0}")]
@@ -28,7 +30,10 @@ pub enum TensorError {
 pub type Result<T> = std::result::Result<T, TensorError>;
 
 pub(crate) fn shape_err<T>(op: &'static str, msg: impl Into<String>) -> Result<T> {
-    Err(TensorError::Shape { op, msg: msg.into() })
+    Err(TensorError::Shape {
+        op,
+        msg: msg.into(),
+    })
 }
 
 /// Fails with a shape error unless `cond` holds.

@@ -15,14 +15,29 @@ pub struct View<'a> {
 impl<'a> View<'a> {
     /// A dense row-major `rows x cols` matrix.
     pub fn new(data: &'a [f32], rows: usize, cols: usize) -> Self {
-        View { data, rows, cols, stride: cols }
+        View {
+            data,
+            rows,
+            cols,
+            stride: cols,
+        }
     }
 
     fn faer(self) -> MatRef<'a, f32> {
-        assert!(self.cols <= self.stride && self.data.len() >= span(self.rows, self.cols, self.stride));
+        assert!(
+            self.cols <= self.stride && self.data.len() >= span(self.rows, self.cols, self.stride)
+        );
         // SAFETY: checked just above that every (i, j) at i * stride + j lies in `data`.
         // (faer 0.24's own `from_row_major_slice_with_stride_mut` lays rows out as columns.)
-        unsafe { MatRef::from_raw_parts(self.data.as_ptr(), self.rows, self.cols, self.stride as isize, 1) }
+        unsafe {
+            MatRef::from_raw_parts(
+                self.data.as_ptr(),
+                self.rows,
+                self.cols,
+                self.stride as isize,
+                1,
+            )
+        }
     }
 }
 
@@ -52,7 +67,11 @@ pub fn gemm(
     assert!(n <= dst_stride && dst.len() >= span(m, n, dst_stride));
     // SAFETY: the block lies inside `dst`, checked above.
     let d = unsafe { MatMut::from_raw_parts_mut(dst.as_mut_ptr(), m, n, dst_stride as isize, 1) };
-    let acc = if accumulate { Accum::Add } else { Accum::Replace };
+    let acc = if accumulate {
+        Accum::Add
+    } else {
+        Accum::Replace
+    };
     matmul(d, acc, a, b, 1.0f32, Par::Seq);
 }
 
@@ -61,10 +80,22 @@ pub fn gemm(
 /// # Safety
 /// `dst` must be valid for an `a.rows x b.cols` block with row stride `dst_stride`, and no
 /// other thread may touch that block meanwhile.
-pub(crate) unsafe fn gemm_raw(dst: *mut f32, dst_stride: usize, a: View<'_>, ta: bool, b: View<'_>, tb: bool, accumulate: bool) {
+pub(crate) unsafe fn gemm_raw(
+    dst: *mut f32,
+    dst_stride: usize,
+    a: View<'_>,
+    ta: bool,
+    b: View<'_>,
+    tb: bool,
+    accumulate: bool,
+) {
     let a = if ta { a.faer().transpose() } else { a.faer() };
     let b = if tb { b.faer().transpose() } else { b.faer() };
     let d = MatMut::from_raw_parts_mut(dst, a.nrows(), b.ncols(), dst_stride as isize, 1);
-    let acc = if accumulate { Accum::Add } else { Accum::Replace };
+    let acc = if accumulate {
+        Accum::Add
+    } else {
+        Accum::Replace
+    };
     matmul(d, acc, a, b, 1.0f32, Par::Seq);
 }

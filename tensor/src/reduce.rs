@@ -20,7 +20,13 @@ pub fn global_avg_pool(x: &[f32], n: usize, c: usize, s: usize, y: &mut [f32]) -
 }
 
 /// `dx[n, c, :] += dy[n, c] / S`.
-pub fn global_avg_pool_backward(dy: &[f32], n: usize, c: usize, s: usize, dx: &mut [f32]) -> Result<()> {
+pub fn global_avg_pool_backward(
+    dy: &[f32],
+    n: usize,
+    c: usize,
+    s: usize,
+    dx: &mut [f32],
+) -> Result<()> {
     check("global_avg_pool_backward", dx.len(), n, c, s, dy.len())?;
     for (p, &g) in dx.chunks_exact_mut(s).zip(dy) {
         let g = g / s as f32;
@@ -30,7 +36,14 @@ pub fn global_avg_pool_backward(dy: &[f32], n: usize, c: usize, s: usize, dx: &m
 }
 
 /// Per `(n, c)`: the mean and the population (biased) standard deviation over S.
-pub fn channel_mean_std(x: &[f32], n: usize, c: usize, s: usize, mean: &mut [f32], std: &mut [f32]) -> Result<()> {
+pub fn channel_mean_std(
+    x: &[f32],
+    n: usize,
+    c: usize,
+    s: usize,
+    mean: &mut [f32],
+    std: &mut [f32],
+) -> Result<()> {
     check("channel_mean_std", x.len(), n, c, s, mean.len())?;
     check("channel_mean_std", x.len(), n, c, s, std.len())?;
     for ((p, m), sd) in x.chunks_exact(s).zip(mean.iter_mut()).zip(std.iter_mut()) {
@@ -56,10 +69,21 @@ pub fn channel_mean_std_backward(
     dx: &mut [f32],
 ) -> Result<()> {
     check("channel_mean_std_backward", x.len(), n, c, s, mean.len())?;
-    ensure(dx.len() == x.len() && std.len() == mean.len() && dmean.len() == mean.len() && dstd.len() == mean.len(), "channel_mean_std_backward", || "buffer lengths differ".into())?;
+    ensure(
+        dx.len() == x.len()
+            && std.len() == mean.len()
+            && dmean.len() == mean.len()
+            && dstd.len() == mean.len(),
+        "channel_mean_std_backward",
+        || "buffer lengths differ".into(),
+    )?;
     for (i, (d, p)) in dx.chunks_exact_mut(s).zip(x.chunks_exact(s)).enumerate() {
         let gm = dmean[i] / s as f32;
-        let gs = if std[i] > 0.0 { dstd[i] / (s as f32 * std[i]) } else { 0.0 };
+        let gs = if std[i] > 0.0 {
+            dstd[i] / (s as f32 * std[i])
+        } else {
+            0.0
+        };
         for (o, &v) in d.iter_mut().zip(p) {
             *o += gm + gs * (v - mean[i]);
         }

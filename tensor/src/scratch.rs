@@ -29,13 +29,22 @@ impl Scratch {
 
     /// Bytes held, for memory reports.
     pub fn bytes(&self) -> usize {
-        self.workers.iter().map(|w| 4 * (w.col.capacity() + w.acc.capacity())).sum()
+        self.workers
+            .iter()
+            .map(|w| 4 * (w.col.capacity() + w.acc.capacity()))
+            .sum()
     }
 
     /// Runs `ntasks` tasks over the current pool's threads, each worker taking a contiguous
     /// run, with buffers of at least `col_len` and `acc_len` floats (`acc` zeroed). With one
     /// worker it runs inline. Returns the workers' buffers used, for reducing `acc`.
-    pub(crate) fn run<F>(&mut self, ntasks: usize, col_len: usize, acc_len: usize, f: F) -> &[WorkerBuf]
+    pub(crate) fn run<F>(
+        &mut self,
+        ntasks: usize,
+        col_len: usize,
+        acc_len: usize,
+        f: F,
+    ) -> &[WorkerBuf]
     where
         F: Fn(usize, &mut WorkerBuf) + Sync,
     {

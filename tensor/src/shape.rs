@@ -24,7 +24,10 @@ impl Shape {
         }
         let mut d = [0; MAX_RANK];
         d[..dims.len()].copy_from_slice(dims);
-        Ok(Shape { dims: d, rank: dims.len() })
+        Ok(Shape {
+            dims: d,
+            rank: dims.len(),
+        })
     }
 
     /// The dimensions.
@@ -53,7 +56,11 @@ impl Shape {
         if self.rank < 2 {
             return crate::error::shape_err(op, format!("needs [N, C, ...], got {self}"));
         }
-        Ok((self.dims[0], self.dims[1], self.dims()[2..].iter().product()))
+        Ok((
+            self.dims[0],
+            self.dims[1],
+            self.dims()[2..].iter().product(),
+        ))
     }
 }
 

@@ -14,13 +14,19 @@ impl Tensor {
     /// A tensor of zeros.
     pub fn zeros(shape: impl Into<Shape>) -> Self {
         let shape = shape.into();
-        Tensor { shape, data: vec![0.0; shape.numel()] }
+        Tensor {
+            shape,
+            data: vec![0.0; shape.numel()],
+        }
     }
 
     /// A tensor with every element `v`.
     pub fn full(shape: impl Into<Shape>, v: f32) -> Self {
         let shape = shape.into();
-        Tensor { shape, data: vec![v; shape.numel()] }
+        Tensor {
+            shape,
+            data: vec![v; shape.numel()],
+        }
     }
 
     /// A tensor over `data`; errors when the length is not the shape's element count.

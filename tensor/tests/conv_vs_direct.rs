@@ -24,8 +24,13 @@ fn taps(g: &Conv2dGeom, mut f: impl FnMut(usize, usize, Option<usize>)) {
                                 let wi = ((co * g.cin + ci) * g.kh + ky) * g.kw + kx;
                                 let iy = (oy * g.sh + ky) as isize - g.ph as isize;
                                 let ix = (ox * g.sw + kx) as isize - g.pw as isize;
-                                let inside = iy >= 0 && ix >= 0 && (iy as usize) < g.h && (ix as usize) < g.w;
-                                let xi = inside.then(|| ((n * g.cin + ci) * g.h + iy as usize) * g.w + ix as usize);
+                                let inside = iy >= 0
+                                    && ix >= 0
+                                    && (iy as usize) < g.h
+                                    && (ix as usize) < g.w;
+                                let xi = inside.then(|| {
+                                    ((n * g.cin + ci) * g.h + iy as usize) * g.w + ix as usize
+                                });
                                 f(yi, wi, xi);
                             }
                         }
@@ -51,7 +56,10 @@ fn direct(g: &Conv2dGeom, x: &[f32], w: &[f32], dy: &[f32]) -> (Vec<f64>, Vec<f6
 }
 
 fn max_err(a: &[f32], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(&p, &q)| (p as f64 - q).abs()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(&p, &q)| (p as f64 - q).abs())
+        .fold(0.0, f64::max)
 }
 
 fn check(g: Conv2dGeom, seed: u64, threads: usize) {
@@ -72,20 +80,57 @@ fn check(g: Conv2dGeom, seed: u64, threads: usize) {
     // Sums of up to a few thousand products of values in [-1, 1]: f32 rounding stays below 1e-5
     // relative to the sum's scale.
     let tol = |k: usize| 1e-5 * (k as f64).sqrt().max(1.0) * 4.0;
-    assert!(max_err(&y, &ry) < tol(g.k()), "forward {g:?}: {}", max_err(&y, &ry));
-    assert!(max_err(&dx, &rdx) < tol(g.cout * g.kh * g.kw), "input grad {g:?}: {}", max_err(&dx, &rdx));
+    assert!(
+        max_err(&y, &ry) < tol(g.k()),
+        "forward {g:?}: {}",
+        max_err(&y, &ry)
+    );
+    assert!(
+        max_err(&dx, &rdx) < tol(g.cout * g.kh * g.kw),
+        "input grad {g:?}: {}",
+        max_err(&dx, &rdx)
+    );
     let pix = g.n * g.oh * g.ow;
-    assert!(max_err(&dw, &rdw) < tol(pix), "weight grad {g:?}: {}", max_err(&dw, &rdw));
+    assert!(
+        max_err(&dw, &rdw) < tol(pix),
+        "weight grad {g:?}: {}",
+        max_err(&dw, &rdw)
+    );
 }
 
-fn geom(n: usize, cin: usize, h: usize, w: usize, cout: usize, k: usize, s: usize, p: usize) -> Conv2dGeom {
-    Conv2dGeom::new(Shape::from([n, cin, h, w]), Shape::from([cout, cin, k, k]), [s, s], [p, p]).unwrap()
+#[allow(clippy::too_many_arguments)]
+fn geom(
+    n: usize,
+    cin: usize,
+    h: usize,
+    w: usize,
+    cout: usize,
+    k: usize,
+    s: usize,
+    p: usize,
+) -> Conv2dGeom {
+    Conv2dGeom::new(
+        Shape::from([n, cin, h, w]),
+        Shape::from([cout, cin, k, k]),
+        [s, s],
+        [p, p],
+    )
+    .unwrap()
 }
 
 #[test]
 fn ulvio_layer_shapes_at_small_size() {
     // The eight visual-encoder layers (channels, kernel, stride) on a 32 x 64 input chain.
-    let layers = [(6, 8, 5, 2), (8, 16, 3, 2), (16, 64, 5, 2), (64, 64, 3, 2), (64, 64, 3, 1), (64, 192, 3, 2), (192, 64, 3, 1), (64, 378, 3, 2)];
+    let layers = [
+        (6, 8, 5, 2),
+        (8, 16, 3, 2),
+        (16, 64, 5, 2),
+        (64, 64, 3, 2),
+        (64, 64, 3, 1),
+        (64, 192, 3, 2),
+        (192, 64, 3, 1),
+        (64, 378, 3, 2),
+    ];
     let (mut h, mut w) = (37, 75);
     for (i, &(cin, cout, k, s)) in layers.iter().enumerate() {
         let g = geom(1, cin, h, w, cout, k, s, k / 2);
@@ -111,9 +156,27 @@ fn conv1d_as_height_one() {
 
 #[test]
 fn bad_shapes_are_errors() {
-    assert!(Conv2dGeom::new(Shape::from([1, 3, 8, 8]), Shape::from([4, 2, 3, 3]), [1, 1], [1, 1]).is_err());
-    assert!(Conv2dGeom::new(Shape::from([1, 3, 2, 2]), Shape::from([4, 3, 5, 5]), [1, 1], [0, 0]).is_err());
-    assert!(Conv2dGeom::new(Shape::from([1, 3, 8, 8]), Shape::from([4, 3, 3, 3]), [0, 1], [1, 1]).is_err());
+    assert!(Conv2dGeom::new(
+        Shape::from([1, 3, 8, 8]),
+        Shape::from([4, 2, 3, 3]),
+        [1, 1],
+        [1, 1]
+    )
+    .is_err());
+    assert!(Conv2dGeom::new(
+        Shape::from([1, 3, 2, 2]),
+        Shape::from([4, 3, 5, 5]),
+        [1, 1],
+        [0, 0]
+    )
+    .is_err());
+    assert!(Conv2dGeom::new(
+        Shape::from([1, 3, 8, 8]),
+        Shape::from([4, 3, 3, 3]),
+        [0, 1],
+        [1, 1]
+    )
+    .is_err());
     let g = geom(1, 3, 8, 8, 4, 3, 1, 1);
     let mut s = Scratch::new();
     let err = conv2d_forward(&g, &[0.0; 10], &[0.0; 108], &mut [0.0; 256], &mut s).unwrap_err();
@@ -124,7 +187,7 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]
     #[test]
     fn random_geometries(n in 1usize..4, cin in 1usize..5, h in 1usize..23, w in 1usize..23,
-                         cout in 1usize..20, k in 1usize..6, s in 1usize..4, p in 0usize..3,
+                         cout in 1usize..20, k in 1usize..6, s in 1usize..4, p in 0usize..4,
                          threads in 1usize..4, seed in 0u64..1000) {
         prop_assume!(h + 2 * p >= k && w + 2 * p >= k);
         check(geom(n, cin, h, w, cout, k, s, p), seed, threads);

@@ -1,0 +1,855 @@
+//! The tape: every op appends a node holding its output; `backward` walks the nodes in reverse.
+//!
+//! A graph is re-run by [`Graph::reset`] and the same calls again: node `i` reuses node `i`'s
+//! buffers from the last run, so once warm a forward and backward allocate nothing.
+//! Buffers are moved out of the graph while an op writes them (`std::mem::take`, which costs
+//! nothing), so ops read everything else through plain shared borrows.
+
+use crate::{ParamId, Params};
+use std::mem::take;
+use tensor::batchnorm::{batch_norm_backward, batch_norm_eval, batch_norm_train};
+use tensor::conv::{conv2d_backward_input, conv2d_backward_weight, conv2d_forward, Conv2dGeom};
+use tensor::{dropout, elementwise as ew, layout, linear, reduce};
+use tensor::{Result, Scratch, Shape, Tensor, TensorError};
+
+/// A value in the graph: a node's output or a parameter.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Var {
+    Node(usize),
+    Param(ParamId),
+}
+
+/// BatchNorm mode: batch statistics (and running-statistics update) or running statistics.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BnMode {
+    Train,
+    Eval,
+}
+
+/// A BatchNorm layer's parameters and buffers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BnParams {
+    pub gamma: ParamId,
+    pub beta: ParamId,
+    pub running_mean: ParamId,
+    pub running_var: ParamId,
+    pub eps: f32,
+    pub momentum: f32,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Op {
+    Leaf,
+    Conv {
+        x: Var,
+        w: Var,
+        g: Conv2dGeom,
+    },
+    Linear {
+        x: Var,
+        w: Var,
+        b: Option<Var>,
+        n: usize,
+        fin: usize,
+        fout: usize,
+    },
+    BatchNorm {
+        x: Var,
+        bn: BnParams,
+        mode: BnMode,
+    },
+    LeakyRelu {
+        x: Var,
+        slope: f32,
+    },
+    AvgPool {
+        x: Var,
+    },
+    Concat {
+        a: Var,
+        b: Var,
+    },
+    Add {
+        a: Var,
+        b: Var,
+    },
+    Mul {
+        a: Var,
+        b: Var,
+    },
+    Scale {
+        x: Var,
+        s: f32,
+    },
+    ChannelBias {
+        x: Var,
+        b: Var,
+    },
+    MeanStd {
+        x: Var,
+    },
+    Dropout {
+        x: Var,
+    },
+    Reshape {
+        x: Var,
+    },
+    Transpose {
+        x: Var,
+    },
+    Sum {
+        x: Var,
+    },
+    WeightedSqErr {
+        pred: Var,
+        target: Var,
+    },
+}
+
+#[derive(Debug)]
+struct Node {
+    op: Op,
+    value: Tensor,
+    grad: Tensor,
+    /// Saved for the backward: BatchNorm mean, dropout mask, MeanStd mean, loss weights.
+    aux: Tensor,
+    /// BatchNorm invstd, MeanStd std.
+    aux2: Tensor,
+    needs_grad: bool,
+}
+
+/// Parameters plus the tape of the current forward.
+#[derive(Debug, Default)]
+pub struct Graph {
+    /// The model's parameters and buffers.
+    pub params: Params,
+    nodes: Vec<Node>,
+    len: usize,
+    scratch: Scratch,
+}
+
+fn shape_err<T>(op: &'static str, msg: String) -> Result<T> {
+    Err(TensorError::Shape { op, msg })
+}
+
+impl Graph {
+    /// A graph over `params`.
+    pub fn new(params: Params) -> Self {
+        Graph {
+            params,
+            ..Default::default()
+        }
+    }
+
+    /// Starts a new forward, keeping every buffer for reuse.
+    pub fn reset(&mut self) {
+        self.len = 0;
+    }
+
+    /// The number of nodes recorded since the last reset.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether nothing was recorded since the last reset.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Bytes of every node buffer and the scratch, for memory reports.
+    pub fn buffer_bytes(&self) -> usize {
+        let t = |t: &Tensor| 4 * t.numel();
+        self.nodes
+            .iter()
+            .map(|n| t(&n.value) + t(&n.grad) + t(&n.aux) + t(&n.aux2))
+            .sum::<usize>()
+            + self.scratch.bytes()
+    }
+
+    /// The parameter `id` as a graph value.
+    pub fn param(&self, id: ParamId) -> Var {
+        Var::Param(id)
+    }
+
+    /// The value of `v`.
+    pub fn value(&self, v: Var) -> &Tensor {
+        match v {
+            Var::Node(i) => &self.nodes[i].value,
+            Var::Param(p) => &self.params.get(p).value,
+        }
+    }
+
+    /// The gradient of `v` from the last backward (a parameter's accumulates across backwards).
+    pub fn grad(&self, v: Var) -> Option<&Tensor> {
+        match v {
+            Var::Node(i) if self.nodes[i].needs_grad && i < self.len => Some(&self.nodes[i].grad),
+            Var::Param(p) if self.params.get(p).has_grad => Some(&self.params.get(p).grad),
+            _ => None,
+        }
+    }
+
+    fn needs_grad(&self, v: Var) -> bool {
+        match v {
+            Var::Node(i) => self.nodes[i].needs_grad,
+            Var::Param(p) => self.params.get(p).requires_grad,
+        }
+    }
+
+    fn shape(&self, v: Var) -> Shape {
+        self.value(v).shape()
+    }
+
+    /// Appends a node whose value buffer (shape `shape`) is handed to `fill` to compute.
+    fn push(
+        &mut self,
+        op: Op,
+        shape: Shape,
+        inputs: &[Var],
+        fill: impl FnOnce(&Self, &mut Node, &mut Scratch) -> Result<()>,
+    ) -> Result<Var> {
+        let needs_grad = inputs.iter().any(|&v| self.needs_grad(v));
+        let i = self.len;
+        if i == self.nodes.len() {
+            self.nodes.push(Node {
+                op,
+                value: Tensor::default(),
+                grad: Tensor::default(),
+                aux: Tensor::default(),
+                aux2: Tensor::default(),
+                needs_grad,
+            });
+        }
+        let mut node = take(&mut self.nodes[i]);
+        node.op = op;
+        node.needs_grad = needs_grad;
+        node.value.reset_for_overwrite(shape);
+        let mut scratch = take(&mut self.scratch);
+        let r = fill(self, &mut node, &mut scratch);
+        self.scratch = scratch;
+        self.nodes[i] = node;
+        r?;
+        self.len += 1;
+        Ok(Var::Node(i))
+    }
+
+    /// A leaf holding a copy of `t`; `requires_grad` asks for its gradient.
+    pub fn input(&mut self, t: &Tensor, requires_grad: bool) -> Result<Var> {
+        self.input_with(t.shape(), requires_grad, |d| d.copy_from_slice(t.data()))
+    }
+
+    /// A leaf of `shape` whose values `fill` writes in place (no copy of the caller's data).
+    pub fn input_with(
+        &mut self,
+        shape: Shape,
+        requires_grad: bool,
+        fill: impl FnOnce(&mut [f32]),
+    ) -> Result<Var> {
+        let v = self.push(Op::Leaf, shape, &[], |_, n, _| {
+            fill(n.value.data_mut());
+            Ok(())
+        })?;
+        if let Var::Node(i) = v {
+            self.nodes[i].needs_grad = requires_grad;
+        }
+        Ok(v)
+    }
+
+    /// 2-D convolution, no bias, of `x [N, Cin, H, W]` with `w [Cout, Cin, kh, kw]`.
+    pub fn conv2d(&mut self, x: Var, w: Var, stride: usize, pad: usize) -> Result<Var> {
+        let g = Conv2dGeom::new(self.shape(x), self.shape(w), [stride, stride], [pad, pad])?;
+        self.conv(x, w, g)
+    }
+
+    /// 1-D convolution, no bias, of `x [N, Cin, L]` with `w [Cout, Cin, k]`.
+    pub fn conv1d(&mut self, x: Var, w: Var, stride: usize, pad: usize) -> Result<Var> {
+        let g = Conv2dGeom::conv1d(self.shape(x), self.shape(w), stride, pad)?;
+        let v = self.conv(x, w, g)?;
+        if let Var::Node(i) = v {
+            self.nodes[i].value.reshape([g.n, g.cout, g.ow])?;
+        }
+        Ok(v)
+    }
+
+    fn conv(&mut self, x: Var, w: Var, g: Conv2dGeom) -> Result<Var> {
+        self.push(Op::Conv { x, w, g }, g.out_shape(), &[x, w], |gr, n, s| {
+            conv2d_forward(
+                &g,
+                gr.value(x).data(),
+                gr.value(w).data(),
+                n.value.data_mut(),
+                s,
+            )
+        })
+    }
+
+    /// `x [N, in] W^T + b`, `w [out, in]`, `b [out]`.
+    pub fn linear(&mut self, x: Var, w: Var, b: Option<Var>) -> Result<Var> {
+        let (xs, ws) = (self.shape(x), self.shape(w));
+        if xs.rank() != 2 || ws.rank() != 2 || xs.dim(1) != ws.dim(1) {
+            return shape_err(
+                "linear",
+                format!("input {xs} and weight {ws} do not fit [N, in] x [out, in]"),
+            );
+        }
+        let (n, fin, fout) = (xs.dim(0), xs.dim(1), ws.dim(0));
+        let inputs: &[Var] = match b {
+            Some(b) => &[x, w, b],
+            None => &[x, w],
+        };
+        self.push(
+            Op::Linear {
+                x,
+                w,
+                b,
+                n,
+                fin,
+                fout,
+            },
+            Shape::from([n, fout]),
+            inputs,
+            |gr, nd, _| {
+                let b = b.map(|b| gr.value(b).data());
+                linear::linear_forward(
+                    gr.value(x).data(),
+                    n,
+                    fin,
+                    gr.value(w).data(),
+                    fout,
+                    b,
+                    nd.value.data_mut(),
+                )
+            },
+        )
+    }
+
+    /// BatchNorm over `[N, C, ...]`. In [`BnMode::Train`] it normalises with the batch
+    /// statistics and updates the running statistics (PyTorch's semantics).
+    pub fn batch_norm(&mut self, x: Var, bn: BnParams, mode: BnMode) -> Result<Var> {
+        let shape = self.shape(x);
+        let (_, c, _) = shape.ncs("batch_norm")?;
+        let (g, b) = (Var::Param(bn.gamma), Var::Param(bn.beta));
+        // Running statistics are written in training mode: move them out while the op runs.
+        let mut rm = take(&mut self.params.get_mut(bn.running_mean).value);
+        let mut rv = take(&mut self.params.get_mut(bn.running_var).value);
+        let r = self.push(
+            Op::BatchNorm { x, bn, mode },
+            shape,
+            &[x, g, b],
+            |gr, n, _| {
+                let (gamma, beta, xv) =
+                    (gr.value(g).data(), gr.value(b).data(), gr.value(x).data());
+                n.aux.reset_for_overwrite(Shape::from([c]));
+                n.aux2.reset_for_overwrite(Shape::from([c]));
+                match mode {
+                    BnMode::Train => batch_norm_train(
+                        xv,
+                        shape,
+                        gamma,
+                        beta,
+                        rm.data_mut(),
+                        rv.data_mut(),
+                        bn.eps,
+                        bn.momentum,
+                        n.value.data_mut(),
+                        n.aux.data_mut(),
+                        n.aux2.data_mut(),
+                    ),
+                    BnMode::Eval => {
+                        if rm.numel() != c || rv.numel() != c {
+                            return shape_err(
+                                "batch_norm",
+                                format!(
+                                    "running statistics of {} and {} values for {c} channels",
+                                    rm.numel(),
+                                    rv.numel()
+                                ),
+                            );
+                        }
+                        n.aux.data_mut().copy_from_slice(rm.data());
+                        n.aux2
+                            .data_mut()
+                            .iter_mut()
+                            .zip(rv.data())
+                            .for_each(|(o, &v)| *o = 1.0 / (v + bn.eps).sqrt());
+                        batch_norm_eval(
+                            xv,
+                            shape,
+                            gamma,
+                            beta,
+                            rm.data(),
+                            rv.data(),
+                            bn.eps,
+                            n.value.data_mut(),
+                        )
+                    }
+                }
+            },
+        );
+        self.params.get_mut(bn.running_mean).value = rm;
+        self.params.get_mut(bn.running_var).value = rv;
+        r
+    }
+
+    /// LeakyReLU with negative slope `slope`.
+    pub fn leaky_relu(&mut self, x: Var, slope: f32) -> Result<Var> {
+        self.push(
+            Op::LeakyRelu { x, slope },
+            self.shape(x),
+            &[x],
+            |gr, n, _| ew::leaky_relu(gr.value(x).data(), slope, n.value.data_mut()),
+        )
+    }
+
+    /// Global average pool `[N, C, ...]` to `[N, C]`.
+    pub fn avg_pool(&mut self, x: Var) -> Result<Var> {
+        let (n, c, s) = self.shape(x).ncs("avg_pool")?;
+        self.push(Op::AvgPool { x }, Shape::from([n, c]), &[x], |gr, nd, _| {
+            reduce::global_avg_pool(gr.value(x).data(), n, c, s, nd.value.data_mut())
+        })
+    }
+
+    /// Concatenation on the channel axis (axis 1) of two `[N, C, ...]` values.
+    pub fn concat(&mut self, a: Var, b: Var) -> Result<Var> {
+        let (sa, sb) = (self.shape(a), self.shape(b));
+        let (n, ca, s) = sa.ncs("concat")?;
+        let (nb, cb, s2) = sb.ncs("concat")?;
+        if n != nb || s != s2 || sa.dims()[2..] != sb.dims()[2..] {
+            return shape_err(
+                "concat",
+                format!("{sa} and {sb} differ off the channel axis"),
+            );
+        }
+        let mut d = sa.dims().to_vec();
+        d[1] = ca + cb;
+        self.push(
+            Op::Concat { a, b },
+            Shape::new(&d)?,
+            &[a, b],
+            |gr, nd, _| {
+                layout::concat_channels(
+                    gr.value(a).data(),
+                    ca,
+                    gr.value(b).data(),
+                    cb,
+                    n,
+                    s,
+                    nd.value.data_mut(),
+                )
+            },
+        )
+    }
+
+    fn same_shape(&self, op: &'static str, a: Var, b: Var) -> Result<Shape> {
+        let (sa, sb) = (self.shape(a), self.shape(b));
+        if sa != sb {
+            return shape_err(op, format!("shapes {sa} and {sb} differ"));
+        }
+        Ok(sa)
+    }
+
+    /// `a + b`, same shapes.
+    pub fn add(&mut self, a: Var, b: Var) -> Result<Var> {
+        let s = self.same_shape("add", a, b)?;
+        self.push(Op::Add { a, b }, s, &[a, b], |gr, n, _| {
+            ew::add(gr.value(a).data(), gr.value(b).data(), n.value.data_mut())
+        })
+    }
+
+    /// `a * b` elementwise, same shapes.
+    pub fn mul(&mut self, a: Var, b: Var) -> Result<Var> {
+        let s = self.same_shape("mul", a, b)?;
+        self.push(Op::Mul { a, b }, s, &[a, b], |gr, n, _| {
+            ew::mul(gr.value(a).data(), gr.value(b).data(), n.value.data_mut())
+        })
+    }
+
+    /// `s * x`.
+    pub fn scale(&mut self, x: Var, s: f32) -> Result<Var> {
+        self.push(Op::Scale { x, s }, self.shape(x), &[x], |gr, n, _| {
+            n.value
+                .data_mut()
+                .iter_mut()
+                .zip(gr.value(x).data())
+                .for_each(|(o, &v)| *o = s * v);
+            Ok(())
+        })
+    }
+
+    /// Adds `b [C]` to every value of channel `c` of `x [N, C, ...]` (a Conv1d bias).
+    pub fn channel_bias(&mut self, x: Var, b: Var) -> Result<Var> {
+        let (_, c, s) = self.shape(x).ncs("channel_bias")?;
+        self.push(
+            Op::ChannelBias { x, b },
+            self.shape(x),
+            &[x, b],
+            |gr, n, _| {
+                n.value.data_mut().copy_from_slice(gr.value(x).data());
+                ew::add_channel_bias(n.value.data_mut(), c, s, gr.value(b).data())
+            },
+        )
+    }
+
+    /// Per-channel mean and population std of `x [N, C, ...]` over the rest: `[N, 2C]`, means
+    /// first (the ddf's layout).
+    pub fn mean_std(&mut self, x: Var) -> Result<Var> {
+        let (n, c, s) = self.shape(x).ncs("mean_std")?;
+        self.push(
+            Op::MeanStd { x },
+            Shape::from([n, 2 * c]),
+            &[x],
+            |gr, nd, _| {
+                nd.aux.reset_for_overwrite(Shape::from([n, c]));
+                nd.aux2.reset_for_overwrite(Shape::from([n, c]));
+                reduce::channel_mean_std(
+                    gr.value(x).data(),
+                    n,
+                    c,
+                    s,
+                    nd.aux.data_mut(),
+                    nd.aux2.data_mut(),
+                )?;
+                for ((row, m), sd) in nd
+                    .value
+                    .data_mut()
+                    .chunks_exact_mut(2 * c)
+                    .zip(nd.aux.data().chunks_exact(c))
+                    .zip(nd.aux2.data().chunks_exact(c))
+                {
+                    row[..c].copy_from_slice(m);
+                    row[c..].copy_from_slice(sd);
+                }
+                Ok(())
+            },
+        )
+    }
+
+    /// Training-mode dropout: zeroes each value with probability `p` (mask from `seed`) and
+    /// scales the rest by `1 / (1 - p)`.
+    pub fn dropout(&mut self, x: Var, p: f32, seed: u64) -> Result<Var> {
+        self.push(Op::Dropout { x }, self.shape(x), &[x], |gr, n, _| {
+            n.aux.reset_for_overwrite(gr.shape(x));
+            dropout::dropout_mask(p, seed, n.aux.data_mut())?;
+            ew::mul(gr.value(x).data(), n.aux.data(), n.value.data_mut())
+        })
+    }
+
+    /// The same values under another shape of the same element count.
+    pub fn reshape(&mut self, x: Var, shape: impl Into<Shape>) -> Result<Var> {
+        let shape = shape.into();
+        if shape.numel() != self.shape(x).numel() {
+            return shape_err("reshape", format!("{} to {shape}", self.shape(x)));
+        }
+        self.push(Op::Reshape { x }, shape, &[x], |gr, n, _| {
+            n.value.data_mut().copy_from_slice(gr.value(x).data());
+            Ok(())
+        })
+    }
+
+    /// `[N, R, C]` to `[N, C, R]`.
+    pub fn transpose(&mut self, x: Var) -> Result<Var> {
+        let s = self.shape(x);
+        if s.rank() != 3 {
+            return shape_err("transpose", format!("needs [N, R, C], got {s}"));
+        }
+        let (n, r, c) = (s.dim(0), s.dim(1), s.dim(2));
+        self.push(
+            Op::Transpose { x },
+            Shape::from([n, c, r]),
+            &[x],
+            |gr, nd, _| {
+                layout::transpose_last2(gr.value(x).data(), n, r, c, nd.value.data_mut(), false)
+            },
+        )
+    }
+
+    /// The sum of every value, as a scalar `[1]`.
+    pub fn sum(&mut self, x: Var) -> Result<Var> {
+        self.push(Op::Sum { x }, Shape::from([1]), &[x], |gr, n, _| {
+            n.value.data_mut()[0] =
+                gr.value(x).data().iter().map(|&v| v as f64).sum::<f64>() as f32;
+            Ok(())
+        })
+    }
+
+    /// `mean_n sum_d w_d (pred[n, d] - target[n, d])^2`, a scalar: the UL-VIO pose loss with
+    /// `w = [alpha, alpha, alpha, 1, 1, 1]`.
+    pub fn weighted_sq_err(&mut self, pred: Var, target: Var, w: &[f32]) -> Result<Var> {
+        let s = self.same_shape("weighted_sq_err", pred, target)?;
+        if s.rank() != 2 || s.dim(1) != w.len() {
+            return shape_err("weighted_sq_err", format!("{s} for {} weights", w.len()));
+        }
+        let d = w.len();
+        self.push(
+            Op::WeightedSqErr { pred, target },
+            Shape::from([1]),
+            &[pred, target],
+            |gr, n, _| {
+                n.aux.reset_for_overwrite(Shape::from([d]));
+                n.aux.data_mut().copy_from_slice(w);
+                let (p, t) = (gr.value(pred).data(), gr.value(target).data());
+                let sum: f64 = p
+                    .chunks_exact(d)
+                    .zip(t.chunks_exact(d))
+                    .map(|(pr, tr)| {
+                        (0..d)
+                            .map(|j| (w[j] * (pr[j] - tr[j]).powi(2)) as f64)
+                            .sum::<f64>()
+                    })
+                    .sum();
+                n.value.data_mut()[0] = (sum / s.dim(0) as f64) as f32;
+                Ok(())
+            },
+        )
+    }
+}
+
+impl Default for Node {
+    fn default() -> Self {
+        Node {
+            op: Op::Leaf,
+            value: Tensor::default(),
+            grad: Tensor::default(),
+            aux: Tensor::default(),
+            aux2: Tensor::default(),
+            needs_grad: false,
+        }
+    }
+}
+
+/// Where a gradient goes: a node's or a parameter's buffer, moved out while it is written.
+impl Graph {
+    fn take_grad(&mut self, v: Var) -> Option<Tensor> {
+        if !self.needs_grad(v) {
+            return None;
+        }
+        Some(match v {
+            Var::Node(i) => take(&mut self.nodes[i].grad),
+            Var::Param(p) => {
+                let prm = self.params.get_mut(p);
+                if prm.grad.shape() != prm.value.shape() {
+                    prm.grad.reset_zeroed(prm.value.shape());
+                }
+                prm.has_grad = true;
+                take(&mut prm.grad)
+            }
+        })
+    }
+
+    fn put_grad(&mut self, v: Var, g: Tensor) {
+        match v {
+            Var::Node(i) => self.nodes[i].grad = g,
+            Var::Param(p) => self.params.get_mut(p).grad = g,
+        }
+    }
+
+    /// Runs `f(graph, grad_of_v)` if `v` wants a gradient; `f` adds its contribution.
+    fn accumulate(
+        &mut self,
+        v: Var,
+        f: impl FnOnce(&Self, &mut [f32], &mut Scratch) -> Result<()>,
+    ) -> Result<()> {
+        let Some(mut g) = self.take_grad(v) else {
+            return Ok(());
+        };
+        let mut scratch = take(&mut self.scratch);
+        let r = f(self, g.data_mut(), &mut scratch);
+        self.scratch = scratch;
+        self.put_grad(v, g);
+        r
+    }
+
+    /// Back-propagates from the scalar `loss`: fills the gradient of every node on a path from
+    /// a value that wants one, and adds into the gradients of parameters that require them.
+    /// Conv weight gradients of frozen weights, and input gradients no one wants, are skipped.
+    pub fn backward(&mut self, loss: Var) -> Result<()> {
+        let Var::Node(top) = loss else {
+            return shape_err(
+                "backward",
+                "the loss is a parameter, not a computed value".into(),
+            );
+        };
+        if top >= self.len || self.nodes[top].value.numel() != 1 {
+            return shape_err(
+                "backward",
+                format!(
+                    "the loss must be a scalar node of this run, got shape {}",
+                    self.nodes[top].value.shape()
+                ),
+            );
+        }
+        for n in &mut self.nodes[..=top] {
+            if n.needs_grad {
+                n.grad.reset_zeroed(n.value.shape());
+            }
+        }
+        if !self.nodes[top].needs_grad {
+            return Ok(());
+        }
+        self.nodes[top].grad.data_mut()[0] = 1.0;
+        for i in (0..=top).rev() {
+            if self.nodes[i].needs_grad {
+                // The node's own output gradient is read while inputs' gradients are written.
+                let dy = take(&mut self.nodes[i].grad);
+                let r = self.backward_node(i, dy.data());
+                self.nodes[i].grad = dy;
+                r?;
+            }
+        }
+        Ok(())
+    }
+
+    fn backward_node(&mut self, i: usize, dy: &[f32]) -> Result<()> {
+        let op = self.nodes[i].op;
+        match op {
+            Op::Leaf => Ok(()),
+            Op::Conv { x, w, g } => {
+                self.accumulate(w, |gr, dw, s| {
+                    conv2d_backward_weight(&g, gr.value(x).data(), dy, dw, true, s)
+                })?;
+                self.accumulate(x, |gr, dx, s| {
+                    conv2d_backward_input(&g, gr.value(w).data(), dy, dx, s)
+                })
+            }
+            Op::Linear {
+                x,
+                w,
+                b,
+                n,
+                fin,
+                fout,
+            } => {
+                self.accumulate(x, |gr, dx, _| {
+                    linear::linear_backward_input(dy, n, fout, gr.value(w).data(), fin, dx)
+                })?;
+                self.accumulate(w, |gr, dw, _| {
+                    linear::linear_backward_params(
+                        dy,
+                        gr.value(x).data(),
+                        n,
+                        fin,
+                        fout,
+                        Some(dw),
+                        None,
+                    )
+                })?;
+                match b {
+                    Some(b) => self.accumulate(b, |_, db, _| {
+                        linear::linear_backward_params(dy, &[], n, fin, fout, None, Some(db))
+                    }),
+                    None => Ok(()),
+                }
+            }
+            Op::BatchNorm { x, bn, mode } => {
+                // One call for all three gradients: the per-channel sums are shared.
+                let (g, b) = (Var::Param(bn.gamma), Var::Param(bn.beta));
+                let (mut dg, mut db, mut dx) =
+                    (self.take_grad(g), self.take_grad(b), self.take_grad(x));
+                let n = &self.nodes[i];
+                let r = batch_norm_backward(
+                    self.value(x).data(),
+                    dy,
+                    self.shape(x),
+                    self.value(g).data(),
+                    n.aux.data(),
+                    n.aux2.data(),
+                    mode == BnMode::Train,
+                    dx.as_mut().map(|t| t.data_mut()),
+                    dg.as_mut().map(|t| t.data_mut()),
+                    db.as_mut().map(|t| t.data_mut()),
+                );
+                for (v, t) in [(g, dg), (b, db), (x, dx)] {
+                    if let Some(t) = t {
+                        self.put_grad(v, t);
+                    }
+                }
+                r
+            }
+            Op::LeakyRelu { x, slope } => self.accumulate(x, |gr, dx, _| {
+                ew::leaky_relu_backward(gr.value(x).data(), dy, slope, dx)
+            }),
+            Op::AvgPool { x } => {
+                let (n, c, s) = self.shape(x).ncs("avg_pool")?;
+                self.accumulate(x, |_, dx, _| {
+                    reduce::global_avg_pool_backward(dy, n, c, s, dx)
+                })
+            }
+            Op::Concat { a, b } => {
+                let (n, ca, s) = self.shape(a).ncs("concat")?;
+                let cb = self.shape(b).dim(1);
+                self.accumulate(a, |_, da, _| {
+                    layout::concat_channels_backward(dy, ca, cb, n, s, Some(da), None)
+                })?;
+                self.accumulate(b, |_, db, _| {
+                    layout::concat_channels_backward(dy, ca, cb, n, s, None, Some(db))
+                })
+            }
+            Op::Add { a, b } => {
+                self.accumulate(a, |_, da, _| ew::add_scaled(dy, 1.0, da))?;
+                self.accumulate(b, |_, db, _| ew::add_scaled(dy, 1.0, db))
+            }
+            Op::Mul { a, b } => {
+                self.accumulate(a, |gr, da, _| ew::add_product(dy, gr.value(b).data(), da))?;
+                self.accumulate(b, |gr, db, _| ew::add_product(dy, gr.value(a).data(), db))
+            }
+            Op::Scale { x, s } => self.accumulate(x, |_, dx, _| ew::add_scaled(dy, s, dx)),
+            Op::ChannelBias { x, b } => {
+                let (_, c, s) = self.shape(x).ncs("channel_bias")?;
+                self.accumulate(x, |_, dx, _| ew::add_scaled(dy, 1.0, dx))?;
+                self.accumulate(b, |_, db, _| ew::channel_bias_backward(dy, c, s, db))
+            }
+            Op::MeanStd { x } => {
+                let (_, c, s) = self.shape(x).ncs("mean_std")?;
+                self.accumulate(x, |gr, dx, _| {
+                    let nd = &gr.nodes[i];
+                    for (ni, (rows, d)) in dy
+                        .chunks_exact(2 * c)
+                        .zip(dx.chunks_exact_mut(c * s))
+                        .enumerate()
+                    {
+                        let r = ni * c..(ni + 1) * c;
+                        let xs = &gr.value(x).data()[ni * c * s..(ni + 1) * c * s];
+                        reduce::channel_mean_std_backward(
+                            xs,
+                            1,
+                            c,
+                            s,
+                            &nd.aux.data()[r.clone()],
+                            &nd.aux2.data()[r],
+                            &rows[..c],
+                            &rows[c..],
+                            d,
+                        )?;
+                    }
+                    Ok(())
+                })
+            }
+            Op::Dropout { x } => self.accumulate(x, |gr, dx, _| {
+                ew::add_product(dy, gr.nodes[i].aux.data(), dx)
+            }),
+            Op::Reshape { x } => self.accumulate(x, |_, dx, _| ew::add_scaled(dy, 1.0, dx)),
+            Op::Transpose { x } => {
+                let s = self.shape(x);
+                self.accumulate(x, |_, dx, _| {
+                    layout::transpose_last2(dy, s.dim(0), s.dim(2), s.dim(1), dx, true)
+                })
+            }
+            Op::Sum { x } => self.accumulate(x, |_, dx, _| {
+                dx.iter_mut().for_each(|d| *d += dy[0]);
+                Ok(())
+            }),
+            Op::WeightedSqErr { pred, target } => {
+                let n = self.shape(pred).dim(0) as f32;
+                let grad = |gr: &Self, d: &mut [f32], sign: f32| {
+                    let w = gr.nodes[i].aux.data();
+                    let (p, t) = (gr.value(pred).data(), gr.value(target).data());
+                    for (j, o) in d.iter_mut().enumerate() {
+                        *o += sign * dy[0] * 2.0 * w[j % w.len()] * (p[j] - t[j]) / n;
+                    }
+                    Ok(())
+                };
+                self.accumulate(pred, |gr, d, _| grad(gr, d, 1.0))?;
+                self.accumulate(target, |gr, d, _| grad(gr, d, -1.0))
+            }
+        }
+    }
+}

@@ -1,0 +1,134 @@
+//! SGD and Adam with PyTorch's update rules, over the parameters that require a gradient and
+//! have one.
+
+use crate::Params;
+
+/// Plain SGD with optional momentum and weight decay, as `torch.optim.SGD`
+/// (`g += wd * p; buf = momentum * buf + g` (the first step `buf = g`); `p -= lr * buf`).
+#[derive(Clone, Debug)]
+pub struct Sgd {
+    pub lr: f32,
+    pub momentum: f32,
+    pub weight_decay: f32,
+    bufs: Vec<Vec<f32>>,
+}
+
+impl Sgd {
+    /// SGD at learning rate `lr`, no momentum, no decay.
+    pub fn new(lr: f32) -> Self {
+        Sgd {
+            lr,
+            momentum: 0.0,
+            weight_decay: 0.0,
+            bufs: Vec::new(),
+        }
+    }
+
+    /// One step on every parameter that requires and has a gradient.
+    pub fn step(&mut self, params: &mut Params) {
+        if self.bufs.len() < params.len() {
+            self.bufs.resize_with(params.len(), Vec::new);
+        }
+        for (id, p) in params.iter_mut() {
+            if !p.requires_grad || !p.has_grad {
+                continue;
+            }
+            let buf = &mut self.bufs[id.0];
+            let first = buf.is_empty();
+            if self.momentum != 0.0 && first {
+                buf.resize(p.value.numel(), 0.0);
+            }
+            let (wd, mom, lr) = (self.weight_decay, self.momentum, self.lr);
+            let grad = p.grad.data();
+            for (i, (w, &g)) in p.value.data_mut().iter_mut().zip(grad).enumerate() {
+                let mut d = g + wd * *w;
+                if mom != 0.0 {
+                    buf[i] = if first { d } else { mom * buf[i] + d };
+                    d = buf[i];
+                }
+                *w -= lr * d;
+            }
+        }
+    }
+}
+
+/// Adam as `torch.optim.Adam` (L2 weight decay added to the gradient, not AdamW), with its
+/// bias corrections: `p -= lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps)`.
+#[derive(Clone, Debug)]
+pub struct Adam {
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    pub weight_decay: f32,
+    state: Vec<AdamState>,
+}
+
+/// One parameter's moments and step count.
+#[derive(Clone, Debug, Default)]
+pub struct AdamState {
+    pub m: Vec<f32>,
+    pub v: Vec<f32>,
+    pub t: u64,
+}
+
+impl Adam {
+    /// Adam at `lr` with PyTorch's defaults (0.9, 0.999, 1e-8) and `weight_decay`.
+    pub fn new(lr: f32, weight_decay: f32) -> Self {
+        Adam {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay,
+            state: Vec::new(),
+        }
+    }
+
+    /// The moments of every parameter (for checkpoints), indexed by parameter id.
+    pub fn state(&self) -> &[AdamState] {
+        &self.state
+    }
+
+    /// Restores moments saved from [`Adam::state`].
+    pub fn set_state(&mut self, state: Vec<AdamState>) {
+        self.state = state;
+    }
+
+    /// One step on every parameter that requires and has a gradient.
+    pub fn step(&mut self, params: &mut Params) {
+        if self.state.len() < params.len() {
+            self.state.resize_with(params.len(), AdamState::default);
+        }
+        for (id, p) in params.iter_mut() {
+            if !p.requires_grad || !p.has_grad {
+                continue;
+            }
+            let st = &mut self.state[id.0];
+            if st.m.len() != p.value.numel() {
+                st.m = vec![0.0; p.value.numel()];
+                st.v = vec![0.0; p.value.numel()];
+                st.t = 0;
+            }
+            st.t += 1;
+            let bc1 = 1.0 - self.beta1.powi(st.t as i32);
+            let bc2_sqrt = (1.0 - self.beta2.powi(st.t as i32)).sqrt();
+            let step = self.lr / bc1;
+            let (b1, b2, eps, wd) = (self.beta1, self.beta2, self.eps, self.weight_decay);
+            let grad = p.grad.data();
+            for (((w, &g), m), v) in p
+                .value
+                .data_mut()
+                .iter_mut()
+                .zip(grad)
+                .zip(&mut st.m)
+                .zip(&mut st.v)
+            {
+                let g = g + wd * *w;
+                *m += (1.0 - b1) * (g - *m); // PyTorch: exp_avg.lerp_(grad, 1 - beta1)
+                *v = b2 * *v + (1.0 - b2) * g * g;
+                *w -= step * *m / (v.sqrt() / bc2_sqrt + eps);
+            }
+        }
+    }
+}
