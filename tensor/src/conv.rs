@@ -265,6 +265,10 @@ pub fn conv2d_forward(
     check_len(OP, "input", x.len(), g.n * g.cin * g.h * g.w)?;
     check_len(OP, "weight", w.len(), g.cout * k)?;
     check_len(OP, "output", y.len(), g.n * g.cout * ohw)?;
+    if g.cout <= crate::thin::THIN_COUT {
+        crate::thin::thin_forward(g, x, w, y, scratch);
+        return Ok(());
+    }
     let bands = g.bands();
     // Too few bands to keep every thread busy (the small late layers): split output channels.
     let threads = rayon::current_num_threads();

@@ -25,6 +25,7 @@ pub mod scratch;
 mod shape;
 #[allow(clippy::module_inception)]
 mod tensor;
+mod thin;
 mod threads;
 
 pub use error::{Result, TensorError};

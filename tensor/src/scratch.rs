@@ -13,6 +13,8 @@ pub struct WorkerBuf {
     pub col: Vec<f32>,
     /// A per-worker accumulator (weight gradients).
     pub acc: Vec<f32>,
+    /// Offsets (the thin convolution's tap offsets).
+    pub idx: Vec<usize>,
 }
 
 /// Scratch space reused across calls; keep one per graph or model.
