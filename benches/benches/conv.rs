@@ -10,7 +10,7 @@ use std::time::Instant;
 use tensor::batchnorm::batch_norm_eval;
 use tensor::conv::{conv2d_backward_input, conv2d_backward_weight, conv2d_forward, Conv2dGeom};
 use tensor::dropout::SplitMix64;
-use tensor::elementwise::leaky_relu;
+use tensor::elementwise::leaky_relu_inplace;
 use tensor::{Scratch, Shape, Threads};
 
 const LAYERS: [(&str, usize, usize, usize, usize); 8] = [
@@ -102,8 +102,7 @@ fn encoder_forward(ls: &mut [Layer], s: &mut Scratch) {
                 out,
             )
             .unwrap();
-            let tmp = out.to_vec();
-            leaky_relu(&tmp, 0.1, out).unwrap();
+            leaky_relu_inplace(out, 0.1);
         }
     }
 }

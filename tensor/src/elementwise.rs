@@ -17,6 +17,11 @@ pub fn leaky_relu(x: &[f32], slope: f32, y: &mut [f32]) -> Result<()> {
     Ok(())
 }
 
+/// LeakyReLU in place.
+pub fn leaky_relu_inplace(y: &mut [f32], slope: f32) {
+    y.iter_mut().for_each(|v| *v = if *v > 0.0 { *v } else { slope * *v });
+}
+
 /// `dx += dy * (1 if x > 0 else slope)`.
 pub fn leaky_relu_backward(x: &[f32], dy: &[f32], slope: f32, dx: &mut [f32]) -> Result<()> {
     same("leaky_relu_backward", x.len(), dy.len())?;
