@@ -19,7 +19,8 @@ pub fn leaky_relu(x: &[f32], slope: f32, y: &mut [f32]) -> Result<()> {
 
 /// LeakyReLU in place.
 pub fn leaky_relu_inplace(y: &mut [f32], slope: f32) {
-    y.iter_mut().for_each(|v| *v = if *v > 0.0 { *v } else { slope * *v });
+    y.iter_mut()
+        .for_each(|v| *v = if *v > 0.0 { *v } else { slope * *v });
 }
 
 /// `dx += dy * (1 if x > 0 else slope)`.

@@ -1,1 +1,17 @@
-//! The UL-VIO network, its weights and training (filled by the vio-model issue).
+//! The UL-VIO network (spec section 1) on the `tensor` engine and the `autograd-lite` tape.
+//!
+//! - [`UlVio`]: the parameters under PyTorch's names, built fresh ([`UlVio::new`]) or from a
+//!   checkpoint ([`UlVio::from_tensors`], [`weights`]), and the forward on a tape, stage by
+//!   stage, so that the adaptation can read conv1's output and swap BatchNorm rows mid-way.
+//! - [`infer::Session`]: the per-frame inference path, no tape, no allocation once warm.
+//! - [`weights`]: safetensors (f32 or f16) load and save; [`pth`]: PyTorch `.pth` reading.
+
+mod error;
+pub mod net;
+pub mod weights;
+
+pub use error::ModelError;
+pub use net::{
+    Conv1dBn, ConvBn, ForwardOpts, InertialDecoderPolicy, InertialEncoder, LoadReport, Mlp,
+    Outputs, UlVio, VisualEncoder,
+};

@@ -1,0 +1,41 @@
+//! The model crate's errors: each names the file or the tensor it is about.
+
+use std::path::PathBuf;
+
+/// What went wrong loading, saving or running the model.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// A tensor op failed (shapes that do not fit).
+    #[error(transparent)]
+    Tensor(#[from] tensor::TensorError),
+    /// Reading or writing a file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// A weights file that is not what it claims to be.
+    #[error("{}: {msg}", path.display())]
+    Format { path: PathBuf, msg: String },
+    /// A tensor the model needs is not in the checkpoint.
+    #[error("missing tensor `{name}` (shape {shape:?})")]
+    Missing { name: String, shape: Vec<usize> },
+    /// The checkpoint holds a tensor the model does not have.
+    #[error("unexpected tensor `{0}` in the checkpoint")]
+    Unexpected(String),
+    /// A tensor of the wrong shape or type.
+    #[error("tensor `{name}`: {msg}")]
+    BadTensor { name: String, msg: String },
+    /// An argument out of range (input smaller than 64 x 64, ...).
+    #[error("{0}")]
+    Arg(String),
+}
+
+impl ModelError {
+    pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+        ModelError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}

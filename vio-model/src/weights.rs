@@ -1,0 +1,213 @@
+//! Weights on disk as safetensors, f32 or f16, under the PyTorch state_dict names.
+//!
+//! Reading maps the file (memmap2) and converts each tensor straight into its f32 buffer;
+//! writing goes to a temporary file beside the target and renames it into place, so a crash
+//! never leaves a half-written checkpoint.
+
+use crate::ModelError;
+use half::f16;
+use safetensors::tensor::{Dtype, SafeTensors, TensorView, View};
+use std::borrow::Cow;
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::Path;
+use tensor::{Shape, Tensor};
+
+/// A checkpoint entry: float tensors become f32 [`Tensor`]s; integer ones (BatchNorm's
+/// `num_batches_tracked`) keep their values.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    F32(Tensor),
+    I64 { shape: Vec<usize>, data: Vec<i64> },
+}
+
+/// How floats are stored in a saved file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum StoreAs {
+    #[default]
+    F32,
+    /// Half precision: half the bytes, poses within about 1e-3 of f32.
+    F16,
+}
+
+/// Named tensors in file order, plus the file's metadata.
+#[derive(Clone, Debug, Default)]
+pub struct Checkpoint {
+    pub tensors: Vec<(String, Value)>,
+    pub metadata: HashMap<String, String>,
+}
+
+impl Checkpoint {
+    /// The entry called `name`.
+    pub fn get(&self, name: &str) -> Option<&Value> {
+        self.tensors.iter().find(|(n, _)| n == name).map(|(_, v)| v)
+    }
+}
+
+fn format_err(path: &Path, msg: impl Into<String>) -> ModelError {
+    ModelError::Format {
+        path: path.to_path_buf(),
+        msg: msg.into(),
+    }
+}
+
+/// Reads a safetensors file (f32, f16, bf16, f64 floats; i64 and i32 integers).
+pub fn read_safetensors(path: &Path) -> Result<Checkpoint, ModelError> {
+    let file = std::fs::File::open(path).map_err(|e| ModelError::io(path, e))?;
+    // SAFETY: the map is read-only and dropped before returning; a file changed underneath
+    // us can only make the parse fail or read odd values, which the parser tolerates.
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| ModelError::io(path, e))?;
+    parse_safetensors(&map, path)
+}
+
+/// Parses safetensors bytes; `path` names them in errors.
+pub fn parse_safetensors(bytes: &[u8], path: &Path) -> Result<Checkpoint, ModelError> {
+    let st = SafeTensors::deserialize(bytes)
+        .map_err(|e| format_err(path, format!("not a safetensors file: {e}")))?;
+    let (_, meta) =
+        SafeTensors::read_metadata(bytes).map_err(|e| format_err(path, e.to_string()))?;
+    let mut entries: Vec<(String, TensorView<'_>)> = st.tensors();
+    // File order (by data offset), so listings read like the file.
+    entries.sort_by_key(|(_, v)| v.data().as_ptr() as usize);
+    let mut tensors = Vec::with_capacity(entries.len());
+    for (name, v) in entries {
+        let value = convert(&name, &v)
+            .map_err(|msg| format_err(path, format!("tensor `{name}`: {msg}")))?;
+        tensors.push((name, value));
+    }
+    Ok(Checkpoint {
+        tensors,
+        metadata: meta.metadata().clone().unwrap_or_default(),
+    })
+}
+
+fn convert(name: &str, v: &TensorView<'_>) -> Result<Value, String> {
+    let (shape, b) = (v.shape().to_vec(), v.data());
+    let floats = |vals: Vec<f32>| -> Result<Value, String> {
+        let s = Shape::new(&shape).map_err(|e| format!("{e}"))?;
+        Tensor::from_vec(s, vals)
+            .map(Value::F32)
+            .map_err(|e| format!("{e}"))
+    };
+    let _ = name;
+    match v.dtype() {
+        Dtype::F32 => floats(
+            b.chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect(),
+        ),
+        Dtype::F16 => floats(
+            b.chunks_exact(2)
+                .map(|c| f16::from_le_bytes([c[0], c[1]]).to_f32())
+                .collect(),
+        ),
+        Dtype::BF16 => floats(
+            b.chunks_exact(2)
+                .map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32())
+                .collect(),
+        ),
+        Dtype::F64 => floats(
+            b.chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().unwrap()) as f32)
+                .collect(),
+        ),
+        Dtype::I64 => Ok(Value::I64 {
+            shape,
+            data: b
+                .chunks_exact(8)
+                .map(|c| i64::from_le_bytes(c.try_into().unwrap()))
+                .collect(),
+        }),
+        Dtype::I32 => Ok(Value::I64 {
+            shape,
+            data: b
+                .chunks_exact(4)
+                .map(|c| i32::from_le_bytes(c.try_into().unwrap()) as i64)
+                .collect(),
+        }),
+        d => Err(format!("unsupported dtype {d:?}")),
+    }
+}
+
+/// One tensor ready to serialise.
+struct Raw {
+    dtype: Dtype,
+    shape: Vec<usize>,
+    bytes: Vec<u8>,
+}
+
+impl View for &Raw {
+    fn dtype(&self) -> Dtype {
+        self.dtype
+    }
+    fn shape(&self) -> &[usize] {
+        &self.shape
+    }
+    fn data(&self) -> Cow<'_, [u8]> {
+        Cow::Borrowed(&self.bytes)
+    }
+    fn data_len(&self) -> usize {
+        self.bytes.len()
+    }
+}
+
+/// Serialises `ck` to safetensors bytes, floats stored as `store`.
+pub fn to_safetensors_bytes(ck: &Checkpoint, store: StoreAs) -> Result<Vec<u8>, ModelError> {
+    let raws: Vec<(String, Raw)> = ck
+        .tensors
+        .iter()
+        .map(|(name, v)| {
+            let raw = match v {
+                Value::F32(t) => match store {
+                    StoreAs::F32 => Raw {
+                        dtype: Dtype::F32,
+                        shape: t.dims().to_vec(),
+                        bytes: t.data().iter().flat_map(|x| x.to_le_bytes()).collect(),
+                    },
+                    StoreAs::F16 => Raw {
+                        dtype: Dtype::F16,
+                        shape: t.dims().to_vec(),
+                        bytes: t.to_f16().iter().flat_map(|x| x.to_le_bytes()).collect(),
+                    },
+                },
+                Value::I64 { shape, data } => Raw {
+                    dtype: Dtype::I64,
+                    shape: shape.clone(),
+                    bytes: data.iter().flat_map(|x| x.to_le_bytes()).collect(),
+                },
+            };
+            (name.clone(), raw)
+        })
+        .collect();
+    let meta = (!ck.metadata.is_empty()).then(|| ck.metadata.clone());
+    safetensors::serialize(raws.iter().map(|(n, r)| (n.as_str(), r)), meta)
+        .map_err(|e| ModelError::Arg(format!("safetensors serialisation: {e}")))
+}
+
+/// Writes `ck` to `path` atomically (temporary file, fsync, rename).
+pub fn write_safetensors(ck: &Checkpoint, store: StoreAs, path: &Path) -> Result<(), ModelError> {
+    let bytes = to_safetensors_bytes(ck, store)?;
+    write_atomic(path, &bytes)
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .ok_or_else(|| ModelError::Arg(format!("{}: not a file path", path.display())))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let io = |e| ModelError::io(&tmp, e);
+    let mut f = std::fs::File::create(&tmp).map_err(io)?;
+    f.write_all(bytes).map_err(io)?;
+    f.sync_all().map_err(io)?;
+    drop(f);
+    std::fs::rename(&tmp, path).map_err(|e| ModelError::io(path, e))
+}
