@@ -102,6 +102,40 @@ pub fn batch_norm_eval(
     Ok(())
 }
 
+/// Eval-mode BatchNorm then, with `slope`, LeakyReLU, in place in one pass: the inference
+/// path's fused layer tail.
+#[allow(clippy::too_many_arguments)]
+pub fn batch_norm_eval_act_inplace(
+    y: &mut [f32],
+    shape: Shape,
+    gamma: &[f32],
+    beta: &[f32],
+    running_mean: &[f32],
+    running_var: &[f32],
+    eps: f32,
+    slope: Option<f32>,
+) -> Result<()> {
+    let lens = [
+        ("gamma", gamma.len()),
+        ("beta", beta.len()),
+        ("running_mean", running_mean.len()),
+        ("running_var", running_var.len()),
+    ];
+    let (_, c, s) = check("batch_norm_eval_act_inplace", shape, y.len(), &lens)?;
+    per_plane(y, c, s, |ci, p| {
+        let k = gamma[ci] / (running_var[ci] + eps).sqrt();
+        let b = beta[ci] - running_mean[ci] * k;
+        match slope {
+            Some(a) => p.iter_mut().for_each(|v| {
+                let t = *v * k + b;
+                *v = if t > 0.0 { t } else { a * t };
+            }),
+            None => p.iter_mut().for_each(|v| *v = *v * k + b),
+        }
+    });
+    Ok(())
+}
+
 /// Training mode: normalises with the batch statistics, updates the running statistics in
 /// place and writes, for the backward, the batch mean and `1 / sqrt(biased variance + eps)` per
 /// channel into `saved_mean` and `saved_invstd`. Errors when a channel has a single value.

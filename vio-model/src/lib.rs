@@ -7,7 +7,9 @@
 //! - [`weights`]: safetensors (f32 or f16) load and save; [`pth`]: PyTorch `.pth` reading.
 
 mod error;
+pub mod infer;
 pub mod net;
+pub mod pth;
 pub mod weights;
 
 pub use error::ModelError;

@@ -1,0 +1,248 @@
+//! The inference path: the network's forward straight on the kernels, no tape. A [`Session`]
+//! keeps every buffer between calls, so once warm a frame pair costs no allocation.
+//!
+//! BatchNorm runs in eval mode with the model's current gamma/beta (so a swapped adaptation
+//! row takes effect at once), fused with the LeakyReLU that follows it.
+
+use crate::net::{Mlp, UlVio, BN_EPS, IMU_CH, IMU_LEN, INERTIAL_DIM, LEAKY, VISUAL_DIM};
+use crate::ModelError;
+use autograd_lite::{BnParams, ParamId, Params};
+use tensor::batchnorm::batch_norm_eval_act_inplace;
+use tensor::conv::{conv2d_forward, Conv2dGeom};
+use tensor::elementwise::{add_channel_bias, leaky_relu_inplace};
+use tensor::layout::{concat_channels, transpose_last2};
+use tensor::linear::linear_forward;
+use tensor::reduce::global_avg_pool;
+use tensor::{Scratch, Shape};
+
+/// Buffers for running the model frame after frame.
+#[derive(Debug, Default)]
+pub struct Session {
+    /// Activations: one buffer per visual layer, then the inertial ones.
+    acts: Vec<Vec<f32>>,
+    scratch: Scratch,
+    pooled: Vec<f32>,
+    visual: Vec<f32>,
+    imu_t: Vec<f32>,
+    inertial: Vec<f32>,
+    fused_in: Vec<f32>,
+    mlp: [Vec<f32>; 2],
+    pose_fused: Vec<f32>,
+    pose_inertial: Vec<f32>,
+}
+
+/// The poses of one run, `[N, 6]` each, borrowed from the session.
+#[derive(Debug)]
+pub struct Poses<'a> {
+    pub fused: &'a [f32],
+    pub inertial: Option<&'a [f32]>,
+}
+
+fn val(p: &Params, id: ParamId) -> &[f32] {
+    p.get(id).value.data()
+}
+
+fn bn_act(p: &Params, bn: &BnParams, y: &mut [f32], shape: Shape) -> Result<(), ModelError> {
+    Ok(batch_norm_eval_act_inplace(
+        y,
+        shape,
+        val(p, bn.gamma),
+        val(p, bn.beta),
+        val(p, bn.running_mean),
+        val(p, bn.running_var),
+        BN_EPS,
+        Some(LEAKY),
+    )?)
+}
+
+fn ensure_len(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    v.resize(n, 0.0);
+    &mut v[..n]
+}
+
+impl Session {
+    /// An empty session; the first run sizes its buffers.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Bytes held by the session's buffers.
+    pub fn bytes(&self) -> usize {
+        let v = |b: &Vec<f32>| 4 * b.capacity();
+        self.acts.iter().map(v).sum::<usize>()
+            + self.scratch.bytes()
+            + [
+                &self.pooled,
+                &self.visual,
+                &self.imu_t,
+                &self.inertial,
+                &self.fused_in,
+                &self.mlp[0],
+                &self.mlp[1],
+                &self.pose_fused,
+                &self.pose_inertial,
+            ]
+            .into_iter()
+            .map(v)
+            .sum::<usize>()
+    }
+
+    /// Runs `pair [N, 6, H, W]` (pixels `value/255 - 0.5`, frame t first) and `imu [N, 11, 6]`
+    /// through `m` in eval mode.
+    pub fn run<'a>(
+        &'a mut self,
+        m: &UlVio,
+        pair: &[f32],
+        pair_shape: Shape,
+        imu: &[f32],
+    ) -> Result<Poses<'a>, ModelError> {
+        let (n, _, _) = UlVio::check_inputs(
+            pair_shape,
+            Shape::from([
+                pair_shape.dims().first().copied().unwrap_or(0),
+                IMU_LEN,
+                IMU_CH,
+            ]),
+        )?;
+        if pair.len() != pair_shape.numel() || imu.len() != n * IMU_LEN * IMU_CH {
+            return Err(ModelError::Arg(format!(
+                "{} pixel values for {pair_shape} and {} IMU values for {n} windows",
+                pair.len(),
+                imu.len()
+            )));
+        }
+        let p = m.params();
+        let nl = m.visual.layers.len();
+        if self.acts.len() < nl + 3 {
+            self.acts.resize_with(nl + 3, Vec::new);
+        }
+        // Visual encoder.
+        let mut shape = pair_shape;
+        for (i, l) in m.visual.layers.iter().enumerate() {
+            let g = Conv2dGeom::new(
+                shape,
+                p.get(l.w).value.shape(),
+                [l.stride, l.stride],
+                [l.pad, l.pad],
+            )?;
+            let (before, rest) = self.acts.split_at_mut(i);
+            let x: &[f32] = if i == 0 { pair } else { &before[i - 1] };
+            let y = ensure_len(&mut rest[0], g.out_shape().numel());
+            conv2d_forward(&g, x, val(p, l.w), y, &mut self.scratch)?;
+            bn_act(p, &l.bn, y, g.out_shape())?;
+            shape = g.out_shape();
+        }
+        let (c, s) = (shape.dim(1), shape.dim(2) * shape.dim(3));
+        global_avg_pool(
+            &self.acts[nl - 1],
+            n,
+            c,
+            s,
+            ensure_len(&mut self.pooled, n * c),
+        )?;
+        linear_forward(
+            &self.pooled,
+            n,
+            c,
+            val(p, m.visual.head_w),
+            VISUAL_DIM,
+            Some(val(p, m.visual.head_b)),
+            ensure_len(&mut self.visual, n * VISUAL_DIM),
+        )?;
+        // Inertial encoder: [N, 11, 6] -> [N, 6, 11] -> three Conv1d layers -> proj.
+        transpose_last2(
+            imu,
+            n,
+            IMU_LEN,
+            IMU_CH,
+            ensure_len(&mut self.imu_t, n * IMU_LEN * IMU_CH),
+            false,
+        )?;
+        let mut shape = Shape::from([n, IMU_CH, IMU_LEN]);
+        for (j, cv) in m.inertial.convs.iter().enumerate() {
+            let g = Conv2dGeom::conv1d(shape, p.get(cv.w).value.shape(), 1, 1)?;
+            let (before, rest) = self.acts.split_at_mut(nl + j);
+            let x: &[f32] = if j == 0 {
+                &self.imu_t
+            } else {
+                &before[nl + j - 1]
+            };
+            let y = ensure_len(&mut rest[0], n * g.cout * g.ow);
+            conv2d_forward(&g, x, val(p, cv.w), y, &mut self.scratch)?;
+            add_channel_bias(y, g.cout, g.ow, val(p, cv.b))?;
+            shape = Shape::from([n, g.cout, g.ow]);
+            bn_act(p, &cv.bn, y, shape)?;
+        }
+        let flat = shape.dim(1) * shape.dim(2);
+        linear_forward(
+            &self.acts[nl + 2],
+            n,
+            flat,
+            val(p, m.inertial.proj_w),
+            INERTIAL_DIM,
+            Some(val(p, m.inertial.proj_b)),
+            ensure_len(&mut self.inertial, n * INERTIAL_DIM),
+        )?;
+        // Decoders.
+        concat_channels(
+            &self.visual,
+            VISUAL_DIM,
+            &self.inertial,
+            INERTIAL_DIM,
+            n,
+            1,
+            ensure_len(&mut self.fused_in, n * (VISUAL_DIM + INERTIAL_DIM)),
+        )?;
+        decode(
+            p,
+            &m.pose_net,
+            &self.fused_in,
+            n,
+            &mut self.mlp,
+            &mut self.pose_fused,
+        )?;
+        if let Some(d) = &m.inertial_decoder {
+            decode(
+                p,
+                d,
+                &self.inertial,
+                n,
+                &mut self.mlp,
+                &mut self.pose_inertial,
+            )?;
+        }
+        Ok(Poses {
+            fused: &self.pose_fused,
+            inertial: m.inertial_decoder.map(|_| &self.pose_inertial[..]),
+        })
+    }
+}
+
+/// The pose MLP in eval mode (dropout is the identity).
+fn decode(
+    p: &Params,
+    mlp: &Mlp,
+    x: &[f32],
+    n: usize,
+    tmp: &mut [Vec<f32>; 2],
+    out: &mut Vec<f32>,
+) -> Result<(), ModelError> {
+    let [a, b] = tmp;
+    let run = |x: &[f32],
+               (w, bias): (ParamId, ParamId),
+               y: &mut Vec<f32>,
+               act: bool|
+     -> Result<(), ModelError> {
+        let d = p.get(w).value.dims();
+        let y = ensure_len(y, n * d[0]);
+        linear_forward(x, n, d[1], val(p, w), d[0], Some(val(p, bias)), y)?;
+        if act {
+            leaky_relu_inplace(y, LEAKY);
+        }
+        Ok(())
+    };
+    run(x, mlp.layers[0], a, true)?;
+    run(a, mlp.layers[1], b, false)?;
+    run(b, mlp.layers[2], a, true)?;
+    run(a, mlp.layers[3], out, false)
+}

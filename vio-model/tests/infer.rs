@@ -1,0 +1,163 @@
+//! The tape-free inference path: PyTorch's numbers, no allocation once warm, f16 weights,
+//! other input sizes.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use tensor::dropout::SplitMix64;
+use tensor::{Shape, Tensor, Threads};
+use vio_model::infer::Session;
+use vio_model::weights::{
+    parse_safetensors, read_safetensors, to_safetensors_bytes, StoreAs, Value,
+};
+use vio_model::{ForwardOpts, InertialDecoderPolicy, UlVio};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        System.alloc(l)
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        System.dealloc(p, l)
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        System.realloc(p, l, n)
+    }
+}
+#[global_allocator]
+static A: Counting = Counting;
+
+fn shared() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared")
+}
+
+fn f32t<'a>(ck: &'a vio_model::weights::Checkpoint, name: &str) -> &'a Tensor {
+    match ck.get(name) {
+        Some(Value::F32(t)) => t,
+        _ => panic!("no `{name}`"),
+    }
+}
+
+fn release() -> Option<(UlVio, vio_model::weights::Checkpoint)> {
+    let (w, g) = (
+        shared().join("weights/ulvio_v1.safetensors"),
+        shared().join("golden/ulvio_v1_golden.safetensors"),
+    );
+    if !w.exists() || !g.exists() {
+        println!("skipping: shared weights or golden file absent");
+        return None;
+    }
+    let (m, _) = UlVio::from_checkpoint(
+        &read_safetensors(&w).unwrap(),
+        InertialDecoderPolicy::Absent,
+    )
+    .unwrap();
+    Some((m, read_safetensors(&g).unwrap()))
+}
+
+#[test]
+fn session_matches_pytorch_and_does_not_allocate_when_warm() {
+    let Some((m, gold)) = release() else { return };
+    let (pair, imu) = (f32t(&gold, "input.pair"), f32t(&gold, "input.imu"));
+    let want = f32t(&gold, "eval.pose_fused");
+    let pool = Threads::new(2).unwrap();
+    pool.install(|| {
+        let mut s = Session::new();
+        let first = s
+            .run(&m, pair.data(), pair.shape(), imu.data())
+            .unwrap()
+            .fused
+            .to_vec();
+        for (a, b) in first.iter().zip(want.data()) {
+            assert!((a - b).abs() < 1e-4, "{first:?} vs {:?}", want.data());
+        }
+        s.run(&m, pair.data(), pair.shape(), imu.data()).unwrap();
+        let before = ALLOCS.load(Ordering::Relaxed);
+        let again = s
+            .run(&m, pair.data(), pair.shape(), imu.data())
+            .unwrap()
+            .fused[0];
+        let n = ALLOCS.load(Ordering::Relaxed) - before;
+        assert_eq!(n, 0, "a warm inference allocated {n} times");
+        assert_eq!(again, first[0]);
+    });
+}
+
+#[test]
+fn f16_weights_stay_within_1e3_of_f32() {
+    let Some((m, gold)) = release() else { return };
+    let bytes = to_safetensors_bytes(&m.to_checkpoint(), StoreAs::F16).unwrap();
+    let (m16, _) = UlVio::from_checkpoint(
+        &parse_safetensors(&bytes, Path::new("f16")).unwrap(),
+        InertialDecoderPolicy::Absent,
+    )
+    .unwrap();
+    let (pair, imu) = (f32t(&gold, "input.pair"), f32t(&gold, "input.imu"));
+    let mut s = Session::new();
+    let a = s
+        .run(&m, pair.data(), pair.shape(), imu.data())
+        .unwrap()
+        .fused
+        .to_vec();
+    let b = s
+        .run(&m16, pair.data(), pair.shape(), imu.data())
+        .unwrap()
+        .fused
+        .to_vec();
+    let d = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max);
+    assert!(d < 1e-3, "f16 poses differ by {d}");
+    assert!(d > 0.0, "f16 rounding must change something");
+}
+
+#[test]
+fn other_sizes_and_batches_run_and_agree_with_the_tape() {
+    let mut m = UlVio::new(7, true);
+    let mut rng = SplitMix64(1);
+    for (n, h, w) in [(1, 64, 64), (2, 190, 510), (1, 97, 131)] {
+        let pair = Tensor::from_vec(
+            [n, 6, h, w],
+            (0..n * 6 * h * w).map(|_| rng.uniform() - 0.5).collect(),
+        )
+        .unwrap();
+        let imu =
+            Tensor::from_vec([n, 11, 6], (0..n * 66).map(|_| rng.normal()).collect()).unwrap();
+        let mut s = Session::new();
+        let (fused, inertial) = {
+            let p = s.run(&m, pair.data(), pair.shape(), imu.data()).unwrap();
+            (p.fused.to_vec(), p.inertial.unwrap().to_vec())
+        };
+        assert_eq!(fused.len(), n * 6);
+        m.graph.reset();
+        let (pv, iv) = (
+            m.graph.input(&pair, false).unwrap(),
+            m.graph.input(&imu, false).unwrap(),
+        );
+        let out = m.forward(pv, iv, ForwardOpts::eval()).unwrap();
+        let tape_f = m.graph.value(out.pose_fused).data().to_vec();
+        let tape_i = m.graph.value(out.pose_inertial.unwrap()).data().to_vec();
+        for (a, b) in fused
+            .iter()
+            .chain(&inertial)
+            .zip(tape_f.iter().chain(&tape_i))
+        {
+            assert!((a - b).abs() < 1e-5, "{h}x{w}: session {a} vs tape {b}");
+        }
+    }
+    let mut s = Session::new();
+    let err = s
+        .run(
+            &m,
+            &[0.0; 6 * 32 * 32],
+            Shape::from([1, 6, 32, 32]),
+            &[0.0; 66],
+        )
+        .unwrap_err();
+    assert!(err.to_string().contains("H, W >= 64"), "{err}");
+}
