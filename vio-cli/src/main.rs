@@ -1,11 +1,15 @@
 //! `ulvio`: the UL-VIO command-line tool. Each part of the project adds its subcommands here.
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
 use std::process::ExitCode;
+use vio_model::net::MODULES;
+use vio_model::weights::{read_checkpoint, write_safetensors, StoreAs, Value};
+use vio_model::{InertialDecoderPolicy, UlVio};
 
 /// UL-VIO: an ultra-lightweight visual-inertial odometry network that adapts on the device.
 #[derive(Parser)]
-#[command(name = "ulvio", version, about, arg_required_else_help = true)]
+#[command(name = "ulvio", version, about, long_about = None, arg_required_else_help = true)]
 struct Cli {
     /// Worker threads for the tensor ops (0: one per core).
     #[arg(long, global = true, default_value_t = 0)]
@@ -14,22 +18,105 @@ struct Cli {
     cmd: Cmd,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum Dtype {
+    F32,
+    F16,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
+    /// Print each module's parameter count and bytes of a weights file (.safetensors or .pth).
+    Info {
+        /// The weights file.
+        weights: PathBuf,
+    },
+    /// Convert a PyTorch .pth checkpoint (or a safetensors file) to safetensors, no Python needed.
+    Convert {
+        /// The input checkpoint.
+        input: PathBuf,
+        /// The safetensors file to write (atomically).
+        output: PathBuf,
+        /// How to store the floats.
+        #[arg(long, value_enum, default_value = "f32")]
+        dtype: Dtype,
+    },
     /// Print the thread count and the build's SIMD features.
     Env,
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let pool = match tensor::Threads::new(cli.threads) {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("ulvio: {e}");
-            return ExitCode::from(1);
-        }
-    };
+fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
+    let pool = tensor::Threads::new(cli.threads)?;
     match cli.cmd {
+        Cmd::Info { weights } => {
+            let ck = read_checkpoint(&weights)?;
+            let (m, report) = UlVio::from_checkpoint(&ck, InertialDecoderPolicy::Absent)?;
+            println!("{}", weights.display());
+            println!("{:<18} {:>12} {:>14}", "module", "parameters", "bytes");
+            let (mut total, mut total_bytes) = (0, 0);
+            for module in MODULES {
+                let count = m.module_count(module);
+                let pre = format!("{module}.");
+                let bytes: usize = ck
+                    .tensors
+                    .iter()
+                    .filter(|(n, _)| n.starts_with(&pre))
+                    .map(|(n, _)| ck.stored_bytes.get(n).copied().unwrap_or(0))
+                    .sum();
+                if count == 0 {
+                    println!("{module:<18} {:>12} {:>14}", "absent", "-");
+                    continue;
+                }
+                println!(
+                    "{module:<18} {:>12} {:>14}",
+                    thousands(count),
+                    thousands(bytes)
+                );
+                total += count;
+                total_bytes += bytes;
+            }
+            println!(
+                "{:<18} {:>12} {:>14}",
+                "total",
+                thousands(total),
+                thousands(total_bytes)
+            );
+            println!(
+                "(bytes include BatchNorm running statistics and counters; parameters do not)"
+            );
+            if report.inertial_decoder_missing {
+                println!("note: no inertial decoder in this file (the release has none); train one with stage 2");
+            }
+        }
+        Cmd::Convert {
+            input,
+            output,
+            dtype,
+        } => {
+            let mut ck = read_checkpoint(&input)?;
+            let floats = ck
+                .tensors
+                .iter()
+                .filter(|(_, v)| matches!(v, Value::F32(_)))
+                .count();
+            ck.metadata.insert(
+                "source".into(),
+                input
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+            );
+            let store = match dtype {
+                Dtype::F32 => StoreAs::F32,
+                Dtype::F16 => StoreAs::F16,
+            };
+            write_safetensors(&ck, store, &output)?;
+            println!(
+                "wrote {} ({} tensors, {floats} of them floats)",
+                output.display(),
+                ck.tensors.len()
+            );
+        }
         Cmd::Env => {
             println!("threads: {}", pool.count());
             println!(
@@ -39,5 +126,28 @@ fn main() -> ExitCode {
             );
         }
     }
-    ExitCode::SUCCESS
+    Ok(())
+}
+
+/// 893976 -> "893,976".
+fn thousands(n: usize) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, ch) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(ch);
+    }
+    out
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("ulvio: {e}");
+            ExitCode::from(1)
+        }
+    }
 }

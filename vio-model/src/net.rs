@@ -331,7 +331,7 @@ impl UlVio {
         }
         Checkpoint {
             tensors,
-            metadata: Default::default(),
+            ..Default::default()
         }
     }
 

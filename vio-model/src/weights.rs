@@ -35,6 +35,8 @@ pub enum StoreAs {
 pub struct Checkpoint {
     pub tensors: Vec<(String, Value)>,
     pub metadata: HashMap<String, String>,
+    /// Bytes each tensor took in the file it was read from (empty for a built checkpoint).
+    pub stored_bytes: HashMap<String, usize>,
 }
 
 impl Checkpoint {
@@ -70,7 +72,9 @@ pub fn parse_safetensors(bytes: &[u8], path: &Path) -> Result<Checkpoint, ModelE
     // File order (by data offset), so listings read like the file.
     entries.sort_by_key(|(_, v)| v.data().as_ptr() as usize);
     let mut tensors = Vec::with_capacity(entries.len());
+    let mut stored_bytes = HashMap::new();
     for (name, v) in entries {
+        stored_bytes.insert(name.clone(), v.data().len());
         let value = convert(&name, &v)
             .map_err(|msg| format_err(path, format!("tensor `{name}`: {msg}")))?;
         tensors.push((name, value));
@@ -78,6 +82,7 @@ pub fn parse_safetensors(bytes: &[u8], path: &Path) -> Result<Checkpoint, ModelE
     Ok(Checkpoint {
         tensors,
         metadata: meta.metadata().clone().unwrap_or_default(),
+        stored_bytes,
     })
 }
 
@@ -210,4 +215,88 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     f.sync_all().map_err(io)?;
     drop(f);
     std::fs::rename(&tmp, path).map_err(|e| ModelError::io(path, e))
+}
+
+/// Reads a checkpoint in either format: PyTorch `.pth` (by extension) or safetensors.
+pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, ModelError> {
+    if path.extension().is_some_and(|e| e == "pth" || e == "pt") {
+        read_pth_checkpoint(path)
+    } else {
+        read_safetensors(path)
+    }
+}
+
+/// A `.pth` state_dict as a [`Checkpoint`]: floats widened or narrowed to f32, integers kept.
+pub fn read_pth_checkpoint(path: &Path) -> Result<Checkpoint, ModelError> {
+    use crate::pth::{read_pth, PthData};
+    let list = read_pth(path).map_err(|e| format_err(path, e.to_string()))?;
+    let mut ck = Checkpoint::default();
+    for t in list {
+        let bytes;
+        let value = match t.data {
+            PthData::F32(v) => {
+                bytes = 4 * v.len();
+                floats(path, &t.name, &t.shape, v)?
+            }
+            PthData::F64(v) => {
+                bytes = 8 * v.len();
+                floats(
+                    path,
+                    &t.name,
+                    &t.shape,
+                    v.into_iter().map(|x| x as f32).collect(),
+                )?
+            }
+            PthData::F16(v) => {
+                bytes = 2 * v.len();
+                floats(
+                    path,
+                    &t.name,
+                    &t.shape,
+                    v.into_iter().map(|x| f16::from_bits(x).to_f32()).collect(),
+                )?
+            }
+            PthData::BF16(v) => {
+                bytes = 2 * v.len();
+                floats(
+                    path,
+                    &t.name,
+                    &t.shape,
+                    v.into_iter()
+                        .map(|x| half::bf16::from_bits(x).to_f32())
+                        .collect(),
+                )?
+            }
+            PthData::I64(v) => {
+                bytes = 8 * v.len();
+                Value::I64 {
+                    shape: t.shape.clone(),
+                    data: v,
+                }
+            }
+            PthData::I32(v) => {
+                bytes = 4 * v.len();
+                Value::I64 {
+                    shape: t.shape.clone(),
+                    data: v.into_iter().map(i64::from).collect(),
+                }
+            }
+            _ => {
+                return Err(format_err(
+                    path,
+                    format!("tensor `{}`: unsupported dtype for a model weight", t.name),
+                ))
+            }
+        };
+        ck.stored_bytes.insert(t.name.clone(), bytes);
+        ck.tensors.push((t.name, value));
+    }
+    Ok(ck)
+}
+
+fn floats(path: &Path, name: &str, shape: &[usize], v: Vec<f32>) -> Result<Value, ModelError> {
+    let s = Shape::new(shape).map_err(|e| format_err(path, format!("tensor `{name}`: {e}")))?;
+    Tensor::from_vec(s, v)
+        .map(Value::F32)
+        .map_err(|e| format_err(path, format!("tensor `{name}`: {e}")))
 }

@@ -1,0 +1,141 @@
+//! Loading and saving weights: both file formats give the same network, round trips are exact,
+//! and a missing, unexpected or mis-shaped tensor is an error that names it.
+
+use std::path::{Path, PathBuf};
+use tensor::Tensor;
+use vio_model::infer::Session;
+use vio_model::weights::{
+    parse_safetensors, read_checkpoint, to_safetensors_bytes, write_safetensors, StoreAs, Value,
+};
+use vio_model::{InertialDecoderPolicy, ModelError, UlVio};
+
+fn shared() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared")
+}
+
+#[test]
+fn pth_and_safetensors_give_bit_identical_outputs() {
+    let (pth, st) = (
+        shared().join("weights/model_ulvio_v1.pth"),
+        shared().join("weights/ulvio_v1.safetensors"),
+    );
+    if !pth.exists() || !st.exists() {
+        println!("skipping: shared weights absent");
+        return;
+    }
+    let (a, _) = UlVio::from_checkpoint(
+        &read_checkpoint(&pth).unwrap(),
+        InertialDecoderPolicy::Absent,
+    )
+    .unwrap();
+    let (b, _) = UlVio::from_checkpoint(
+        &read_checkpoint(&st).unwrap(),
+        InertialDecoderPolicy::Absent,
+    )
+    .unwrap();
+    let mut rng = tensor::dropout::SplitMix64(4);
+    let pair: Vec<f32> = (0..6 * 128 * 256).map(|_| rng.uniform() - 0.5).collect();
+    let imu: Vec<f32> = (0..66).map(|_| rng.normal()).collect();
+    let shape = tensor::Shape::from([1, 6, 128, 256]);
+    let mut s = Session::new();
+    let ya = s.run(&a, &pair, shape, &imu).unwrap().fused.to_vec();
+    let yb = s.run(&b, &pair, shape, &imu).unwrap().fused.to_vec();
+    assert_eq!(
+        ya.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        yb.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
+    assert_eq!(a.bn_counters, b.bn_counters);
+    assert!(
+        a.bn_counters.iter().all(|(_, c)| *c > 0),
+        "the release's counters were read"
+    );
+}
+
+#[test]
+fn save_load_round_trip_is_exact_and_counts_the_decoder() {
+    let m = UlVio::new(3, true);
+    assert_eq!(m.params().count(), 944_286);
+    assert_eq!(m.module_count("inertial_decoder"), 50_310);
+    let dir = std::env::temp_dir().join(format!("ulvio-weights-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("m.safetensors");
+    write_safetensors(&m.to_checkpoint(), StoreAs::F32, &path).unwrap();
+    let (back, report) = UlVio::from_checkpoint(
+        &read_checkpoint(&path).unwrap(),
+        InertialDecoderPolicy::Absent,
+    )
+    .unwrap();
+    assert!(!report.inertial_decoder_missing);
+    for ((_, p), (_, q)) in m.params().iter().zip(back.params().iter()) {
+        assert_eq!(p.name, q.name);
+        assert_eq!(p.value, q.value, "{}", p.name);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn release_without_decoder_is_reported_and_optionally_initialised() {
+    let m = UlVio::new(1, false);
+    let ck = m.to_checkpoint();
+    let (a, ra) = UlVio::from_checkpoint(&ck, InertialDecoderPolicy::Absent).unwrap();
+    assert!(
+        ra.inertial_decoder_missing
+            && !ra.inertial_decoder_initialised
+            && a.inertial_decoder.is_none()
+    );
+    let (b, rb) = UlVio::from_checkpoint(&ck, InertialDecoderPolicy::Fresh(9)).unwrap();
+    assert!(
+        rb.inertial_decoder_missing
+            && rb.inertial_decoder_initialised
+            && b.inertial_decoder.is_some()
+    );
+    assert_eq!(b.params().count(), 944_286);
+}
+
+#[test]
+fn bad_checkpoints_name_the_tensor() {
+    let good = UlVio::new(1, false).to_checkpoint();
+    let mut missing = good.clone();
+    missing.tensors.retain(|(n, _)| n != "pose_net.mlp.2.bias");
+    match UlVio::from_checkpoint(&missing, InertialDecoderPolicy::Absent) {
+        Err(ModelError::Missing { name, .. }) => assert_eq!(name, "pose_net.mlp.2.bias"),
+        other => panic!("{other:?}"),
+    }
+    let mut extra = good.clone();
+    extra.tensors.push((
+        "visual_encoder.conv7.conv.weight".into(),
+        Value::F32(Tensor::zeros([1])),
+    ));
+    let e = UlVio::from_checkpoint(&extra, InertialDecoderPolicy::Absent).unwrap_err();
+    assert!(
+        e.to_string().contains("visual_encoder.conv7.conv.weight"),
+        "{e}"
+    );
+    let mut shaped = good;
+    for (n, v) in shaped.tensors.iter_mut() {
+        if n == "visual_encoder.conv1.conv.weight" {
+            *v = Value::F32(Tensor::zeros([8, 3, 5, 5]));
+        }
+    }
+    let e = UlVio::from_checkpoint(&shaped, InertialDecoderPolicy::Absent).unwrap_err();
+    assert!(
+        e.to_string().contains("visual_encoder.conv1.conv.weight")
+            && e.to_string().contains("[8, 3, 5, 5]"),
+        "{e}"
+    );
+    // Not a safetensors file at all.
+    let e = parse_safetensors(
+        b"\x10\x00\x00\x00\x00\x00\x00\x00{not json}",
+        Path::new("junk.safetensors"),
+    )
+    .unwrap_err();
+    assert!(e.to_string().starts_with("junk.safetensors"), "{e}");
+    // f16 round trip keeps names and shapes.
+    let m = UlVio::new(2, false);
+    let ck = parse_safetensors(
+        &to_safetensors_bytes(&m.to_checkpoint(), StoreAs::F16).unwrap(),
+        Path::new("x"),
+    )
+    .unwrap();
+    assert!(UlVio::from_checkpoint(&ck, InertialDecoderPolicy::Absent).is_ok());
+}
