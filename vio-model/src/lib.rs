@@ -4,12 +4,14 @@
 //!   checkpoint ([`UlVio::from_tensors`], [`weights`]), and the forward on a tape, stage by
 //!   stage, so that the adaptation can read conv1's output and swap BatchNorm rows mid-way.
 //! - [`infer::Session`]: the per-frame inference path, no tape, no allocation once warm.
+//! - [`train`]: the loss, stage 1 and 2, checkpoints and resumption, over a [`train::DataSource`].
 //! - [`weights`]: safetensors (f32 or f16) load and save; [`pth`]: PyTorch `.pth` reading.
 
 mod error;
 pub mod infer;
 pub mod net;
 pub mod pth;
+pub mod train;
 pub mod weights;
 
 pub use error::ModelError;

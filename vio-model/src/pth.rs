@@ -222,6 +222,7 @@ pub fn read_pth_bytes(bytes: &[u8], label: &str) -> Result<Vec<PthTensor>, PthEr
     let root = vm.run()?;
     let dict = find_state_dict(&vm.objs, root, label)?;
     let mut out = Vec::new();
+    let mut budget = output_budget(bytes.len());
     for &(k, v) in &dict.items {
         let Obj::Tensor(spec) = &vm.objs[v] else {
             continue;
@@ -235,7 +236,15 @@ pub fn read_pth_bytes(bytes: &[u8], label: &str) -> Result<Vec<PthTensor>, PthEr
                 })
             }
         };
-        let t = materialize(&mut archive, &vm.objs, &prefix, big_endian, name, spec)?;
+        let t = materialize(
+            &mut archive,
+            &vm.objs,
+            &prefix,
+            big_endian,
+            &mut budget,
+            name,
+            spec,
+        )?;
         out.push(t);
     }
     Ok(out)
@@ -1273,15 +1282,22 @@ fn find_state_dict<'o>(objs: &'o [Obj], root: Id, file: &str) -> Result<&'o Dict
     }
 }
 
-/// Views larger than their storage (stride-0 expansions) are materialised only up to this
-/// many elements, so a hostile size cannot make the reader allocate without bound.
-const MAX_OVERLAPPING_ELEMENTS: usize = 1 << 26;
+/// How many bytes the tensors of a `file_len`-byte checkpoint may take once materialised.
+///
+/// Views make the output larger than the file (tied weights share one storage, a stride-0
+/// expansion repeats elements), but a real state_dict stays within a small multiple of it;
+/// without a bound, a small hostile file of views could demand any amount of memory.
+fn output_budget(file_len: usize) -> u128 {
+    16 * file_len as u128 + (256 << 20)
+}
 
+/// Checks a tensor's view against its storage and copies it out in row-major order.
 fn materialize(
     archive: &mut Archive,
     objs: &[Obj],
     prefix: &str,
     big_endian: bool,
+    budget: &mut u128,
     name: String,
     spec: &TensorSpec,
 ) -> Result<PthTensor, PthError> {
@@ -1348,12 +1364,17 @@ fn materialize(
                 available: bytes.len(),
             });
         }
-        if numel > bytes.len() / esize && numel > MAX_OVERLAPPING_ELEMENTS {
+        let out_bytes = numel as u128 * esize as u128;
+        if out_bytes > *budget {
             return Err(bad(format!(
-                "{numel} elements overlap in a storage of {}; refusing to expand",
-                bytes.len() / esize
+                "its {numel} elements would take the checkpoint's tensors past {} bytes in \
+                 memory, more than any real checkpoint of {} bytes (views sharing storages); \
+                 refusing to expand",
+                output_budget(archive.bytes.len()),
+                archive.bytes.len()
             )));
         }
+        *budget -= out_bytes;
     }
     let g = Gather {
         bytes,

@@ -1,0 +1,502 @@
+//! Training (spec section 3): the pose loss, Adam with weight decay, training-mode BatchNorm,
+//! dropout, horizontal-flip augmentation, over batches from a [`DataSource`].
+//!
+//! Stage 1 trains the visual encoder, inertial encoder and fused decoder on `y_f`; stage 2
+//! trains the inertial decoder alone on `y_i`, over the frozen inertial encoder (eval mode).
+//! A [`Trainer`] checkpoints model and optimizer to safetensors and resumes from them.
+
+use crate::net::{pose_loss, ALPHA, IMU_CH, IMU_LEN};
+use crate::weights::{read_safetensors, write_safetensors, Checkpoint, StoreAs, Value};
+use crate::{ForwardOpts, ModelError, UlVio};
+use autograd_lite::optim::AdamState;
+use autograd_lite::{Adam, BnMode};
+use std::path::{Path, PathBuf};
+use tensor::dropout::SplitMix64;
+use tensor::{Shape, Tensor};
+
+/// Values of one IMU window and of one pose.
+pub const IMU_VALUES: usize = IMU_LEN * IMU_CH;
+pub const POSE_VALUES: usize = 6;
+
+/// Where training and adaptation read frame pairs, IMU windows and relative-pose targets.
+/// The datasets crate implements it for KITTI, EuRoC, the generic folder and the synthetic
+/// world.
+pub trait DataSource {
+    /// Number of samples.
+    fn len(&self) -> usize;
+    /// Whether there are none.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// `(H, W)` of every sample's frames.
+    fn frame_size(&self) -> (usize, usize);
+    /// Writes sample `i`: `pair` (`6 x H x W`, pixels `value/255 - 0.5`, frame t first), `imu`
+    /// (`11 x 6`) and `target` (`[rx, ry, rz, tx, ty, tz]`).
+    fn fill(
+        &mut self,
+        i: usize,
+        pair: &mut [f32],
+        imu: &mut [f32],
+        target: &mut [f32],
+    ) -> Result<(), ModelError>;
+}
+
+/// A source held in memory, for tests and small experiments.
+#[derive(Clone, Debug)]
+pub struct InMemorySource {
+    pub h: usize,
+    pub w: usize,
+    pub pairs: Vec<Vec<f32>>,
+    pub imus: Vec<[f32; IMU_VALUES]>,
+    pub targets: Vec<[f32; POSE_VALUES]>,
+}
+
+impl DataSource for InMemorySource {
+    fn len(&self) -> usize {
+        self.pairs.len()
+    }
+    fn frame_size(&self) -> (usize, usize) {
+        (self.h, self.w)
+    }
+    fn fill(
+        &mut self,
+        i: usize,
+        pair: &mut [f32],
+        imu: &mut [f32],
+        target: &mut [f32],
+    ) -> Result<(), ModelError> {
+        let p = self
+            .pairs
+            .get(i)
+            .ok_or_else(|| ModelError::Arg(format!("sample {i} of {}", self.pairs.len())))?;
+        if p.len() != pair.len() {
+            return Err(ModelError::Arg(format!(
+                "sample {i} has {} pixel values, want {}",
+                p.len(),
+                pair.len()
+            )));
+        }
+        pair.copy_from_slice(p);
+        imu.copy_from_slice(&self.imus[i]);
+        target.copy_from_slice(&self.targets[i]);
+        Ok(())
+    }
+}
+
+/// Mirrors a sample left to right: both frames' columns, and the IMU and pose components that
+/// change sign under the mirror (IMU ay, wx, wz; pose ry, rz, tx).
+pub fn hflip(pair: &mut [f32], w: usize, imu: &mut [f32], target: &mut [f32]) {
+    for row in pair.chunks_exact_mut(w) {
+        row.reverse();
+    }
+    for s in imu.chunks_exact_mut(IMU_CH) {
+        for c in [1, 3, 5] {
+            s[c] = -s[c];
+        }
+    }
+    for c in [1, 2, 3] {
+        target[c] = -target[c];
+    }
+}
+
+/// Which parameters a run trains.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// Visual encoder, inertial encoder and fused decoder, on `y_f`.
+    One,
+    /// The inertial decoder alone, on `y_i`, over the frozen inertial encoder.
+    Two,
+}
+
+/// Settings of a training run; [`TrainConfig::stage1`] and [`TrainConfig::stage2`] give the
+/// spec's.
+#[derive(Clone, Debug)]
+pub struct TrainConfig {
+    pub stage: Stage,
+    pub epochs: usize,
+    pub batch: usize,
+    /// Learning rate, and `(epoch, rate)` steps that replace it from that epoch on.
+    pub lr: f32,
+    pub lr_steps: Vec<(usize, f32)>,
+    pub weight_decay: f32,
+    pub alpha: f32,
+    pub dropout: bool,
+    pub flip: bool,
+    pub seed: u64,
+    /// Where to write `model.safetensors` and `trainer.safetensors` after each epoch.
+    pub checkpoint_dir: Option<PathBuf>,
+    /// Stop after this many steps in all (tests and smoke runs).
+    pub max_steps: Option<usize>,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+}
+
+impl TrainConfig {
+    /// Stage 1: Adam lr 1e-4, weight decay 5e-6, batch 16, alpha 100, dropout, flips.
+    pub fn stage1(epochs: usize) -> Self {
+        TrainConfig {
+            stage: Stage::One,
+            epochs,
+            batch: 16,
+            lr: 1e-4,
+            lr_steps: vec![],
+            weight_decay: 5e-6,
+            alpha: ALPHA,
+            dropout: true,
+            flip: true,
+            seed: 0,
+            checkpoint_dir: None,
+            max_steps: None,
+            progress: false,
+        }
+    }
+
+    /// Stage 2: the same with batch 64.
+    pub fn stage2(epochs: usize) -> Self {
+        TrainConfig {
+            stage: Stage::Two,
+            batch: 64,
+            ..Self::stage1(epochs)
+        }
+    }
+
+    fn lr_at(&self, epoch: usize) -> f32 {
+        self.lr_steps
+            .iter()
+            .filter(|(e, _)| *e <= epoch)
+            .max_by_key(|(e, _)| *e)
+            .map_or(self.lr, |(_, r)| *r)
+    }
+}
+
+/// What one epoch did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpochLog {
+    pub epoch: usize,
+    pub steps: usize,
+    pub mean_loss: f32,
+    pub lr: f32,
+    /// Validation translation RMSE (m) and rotation RMSE (degrees), when a set was given.
+    pub val: Option<(f32, f32)>,
+}
+
+impl std::fmt::Display for EpochLog {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "epoch {:>3}  steps {:>6}  lr {:.1e}  loss {:.5}",
+            self.epoch, self.steps, self.lr, self.mean_loss
+        )?;
+        if let Some((t, r)) = self.val {
+            write!(f, "  val t_rmse {t:.4} m  r_rmse {r:.4} deg")?;
+        }
+        Ok(())
+    }
+}
+
+/// Runs training: owns the optimizer, the sample order and the batch buffers.
+pub struct Trainer {
+    pub cfg: TrainConfig,
+    pub opt: Adam,
+    /// Epochs finished and steps taken so far (restored on resume).
+    pub epoch: usize,
+    pub step: usize,
+    pair: Vec<f32>,
+    imu: Vec<f32>,
+    target: Vec<f32>,
+}
+
+impl Trainer {
+    /// A trainer for `model`, whose `requires_grad` flags it sets for the stage.
+    pub fn new(cfg: TrainConfig, model: &mut UlVio) -> Result<Self, ModelError> {
+        if cfg.batch == 0 {
+            return Err(ModelError::Arg("batch size must be positive".into()));
+        }
+        if cfg.stage == Stage::Two && model.inertial_decoder.is_none() {
+            return Err(ModelError::Arg(
+                "stage 2 trains the inertial decoder, and this model has none".into(),
+            ));
+        }
+        let stage = cfg.stage;
+        model.params_mut().set_requires_grad_where(true, |n| {
+            (stage == Stage::Two) == n.starts_with("inertial_decoder.")
+        });
+        model.params_mut().set_requires_grad_where(false, |n| {
+            (stage == Stage::Two) != n.starts_with("inertial_decoder.")
+        });
+        let opt = Adam::new(cfg.lr, cfg.weight_decay);
+        Ok(Trainer {
+            cfg,
+            opt,
+            epoch: 0,
+            step: 0,
+            pair: vec![],
+            imu: vec![],
+            target: vec![],
+        })
+    }
+
+    /// One optimisation step on samples `idx` of `data`; returns the batch loss.
+    pub fn step_on(
+        &mut self,
+        model: &mut UlVio,
+        data: &mut dyn DataSource,
+        idx: &[usize],
+    ) -> Result<f32, ModelError> {
+        let (h, w) = data.frame_size();
+        let n = idx.len();
+        let px = 6 * h * w;
+        self.pair.resize(n * px, 0.0);
+        self.imu.resize(n * IMU_VALUES, 0.0);
+        self.target.resize(n * POSE_VALUES, 0.0);
+        let mut rng =
+            SplitMix64(self.cfg.seed ^ (self.step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        for (j, &i) in idx.iter().enumerate() {
+            let (p, u, t) = (
+                &mut self.pair[j * px..][..px],
+                &mut self.imu[j * IMU_VALUES..][..IMU_VALUES],
+                &mut self.target[j * POSE_VALUES..][..POSE_VALUES],
+            );
+            data.fill(i, p, u, t)?;
+            if self.cfg.flip && rng.uniform() < 0.5 {
+                hflip(p, w, u, t);
+            }
+        }
+        let g = &mut model.graph;
+        g.reset();
+        let (pair, imu, target) = (&self.pair, &self.imu, &self.target);
+        let imu_v = g.input_with(Shape::from([n, IMU_LEN, IMU_CH]), false, |d| {
+            d.copy_from_slice(imu)
+        })?;
+        let tgt = g.input_with(Shape::from([n, POSE_VALUES]), false, |d| {
+            d.copy_from_slice(target)
+        })?;
+        let seed = self.cfg.dropout.then(|| rng.next_u64());
+        let pred = match self.cfg.stage {
+            Stage::One => {
+                let pair_v = g.input_with(Shape::from([n, 6, h, w]), false, |d| {
+                    d.copy_from_slice(pair)
+                })?;
+                model
+                    .forward(pair_v, imu_v, ForwardOpts::train(seed))?
+                    .pose_fused
+            }
+            Stage::Two => {
+                let f = model.inertial_feature(imu_v, BnMode::Eval)?;
+                let dec = model.inertial_decoder.expect("checked in new");
+                model.decode(dec, f, seed)?
+            }
+        };
+        let loss = pose_loss(&mut model.graph, pred, tgt, self.cfg.alpha)?;
+        model.graph.params.zero_grad();
+        model.graph.backward(loss)?;
+        self.opt.lr = self.cfg.lr_at(self.epoch);
+        self.opt.step(&mut model.graph.params);
+        self.step += 1;
+        Ok(model.graph.value(loss).data()[0])
+    }
+
+    /// One pass over `train` in a seeded random order, then validation on `val` if given and a
+    /// checkpoint if configured. Stops early at `max_steps`.
+    pub fn epoch(
+        &mut self,
+        model: &mut UlVio,
+        train: &mut dyn DataSource,
+        val: Option<&mut dyn DataSource>,
+    ) -> Result<EpochLog, ModelError> {
+        let mut order: Vec<usize> = (0..train.len()).collect();
+        let mut rng = SplitMix64(self.cfg.seed.wrapping_add(self.epoch as u64 + 1));
+        for k in (1..order.len()).rev() {
+            order.swap(k, (rng.next_u64() % (k as u64 + 1)) as usize);
+        }
+        let batches: Vec<&[usize]> = order
+            .chunks(self.cfg.batch)
+            .filter(|b| b.len() > 1 || order.len() == 1)
+            .collect();
+        let bar = self
+            .cfg
+            .progress
+            .then(|| progress_bar(batches.len() as u64, self.epoch));
+        let (mut sum, mut count) = (0.0f64, 0);
+        for b in batches {
+            if self.cfg.max_steps.is_some_and(|m| self.step >= m) {
+                break;
+            }
+            let l = self.step_on(model, train, b)?;
+            sum += l as f64;
+            count += 1;
+            if let Some(bar) = &bar {
+                bar.set_message(format!("loss {l:.5}"));
+                bar.inc(1);
+            }
+        }
+        if let Some(bar) = bar {
+            bar.finish_and_clear();
+        }
+        let val = match val {
+            Some(v) => Some(evaluate(model, v, self.cfg.stage)?),
+            None => None,
+        };
+        let log = EpochLog {
+            epoch: self.epoch,
+            steps: self.step,
+            mean_loss: (sum / count.max(1) as f64) as f32,
+            lr: self.cfg.lr_at(self.epoch),
+            val,
+        };
+        self.epoch += 1;
+        if let Some(dir) = self.cfg.checkpoint_dir.clone() {
+            self.save(model, &dir)?;
+        }
+        Ok(log)
+    }
+
+    /// Trains for the configured epochs (from where a resumed trainer left off), calling
+    /// `log` after each.
+    pub fn fit(
+        &mut self,
+        model: &mut UlVio,
+        train: &mut dyn DataSource,
+        mut val: Option<&mut dyn DataSource>,
+        mut log: impl FnMut(&EpochLog),
+    ) -> Result<(), ModelError> {
+        while self.epoch < self.cfg.epochs && !self.cfg.max_steps.is_some_and(|m| self.step >= m) {
+            let v: Option<&mut dyn DataSource> = match val {
+                Some(ref mut v) => Some(&mut **v),
+                None => None,
+            };
+            let l = self.epoch(model, train, v)?;
+            log(&l);
+        }
+        Ok(())
+    }
+
+    /// Writes `model.safetensors` and `trainer.safetensors` (Adam moments, epoch, step) in `dir`.
+    pub fn save(&self, model: &UlVio, dir: &Path) -> Result<(), ModelError> {
+        std::fs::create_dir_all(dir).map_err(|e| ModelError::io(dir, e))?;
+        write_safetensors(
+            &model.to_checkpoint(),
+            StoreAs::F32,
+            &dir.join("model.safetensors"),
+        )?;
+        let mut ck = Checkpoint::default();
+        for ((_, p), st) in model.params().iter().zip(self.opt.state()) {
+            if st.t == 0 {
+                continue;
+            }
+            let t = |v: &[f32]| {
+                Value::F32(
+                    Tensor::from_vec(p.value.shape(), v.to_vec())
+                        .expect("moment has the parameter's shape"),
+                )
+            };
+            ck.tensors.push((format!("m.{}", p.name), t(&st.m)));
+            ck.tensors.push((format!("v.{}", p.name), t(&st.v)));
+            ck.tensors.push((
+                format!("t.{}", p.name),
+                Value::I64 {
+                    shape: vec![],
+                    data: vec![st.t as i64],
+                },
+            ));
+        }
+        ck.metadata.insert("epoch".into(), self.epoch.to_string());
+        ck.metadata.insert("step".into(), self.step.to_string());
+        write_safetensors(&ck, StoreAs::F32, &dir.join("trainer.safetensors"))
+    }
+
+    /// Restores the model's values and this trainer's optimizer, epoch and step from `dir`.
+    pub fn resume(&mut self, model: &mut UlVio, dir: &Path) -> Result<(), ModelError> {
+        let (loaded, _) = UlVio::from_checkpoint(
+            &read_safetensors(&dir.join("model.safetensors"))?,
+            crate::InertialDecoderPolicy::Absent,
+        )?;
+        for (id, p) in loaded.params().iter() {
+            let dst = model
+                .params_mut()
+                .id(&p.name)
+                .ok_or_else(|| ModelError::Unexpected(p.name.clone()))?;
+            model.params_mut().get_mut(dst).value.copy_from(&p.value);
+            let _ = id;
+        }
+        model.bn_counters = loaded.bn_counters;
+        let path = dir.join("trainer.safetensors");
+        let ck = read_safetensors(&path)?;
+        let meta = |k: &str| -> Result<usize, ModelError> {
+            ck.metadata
+                .get(k)
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| ModelError::Format {
+                    path: path.clone(),
+                    msg: format!("metadata `{k}` missing"),
+                })
+        };
+        self.epoch = meta("epoch")?;
+        self.step = meta("step")?;
+        let mut state = vec![AdamState::default(); model.params().len()];
+        for (id, p) in model.params().iter() {
+            if let (Some(Value::F32(m)), Some(Value::F32(v)), Some(Value::I64 { data, .. })) = (
+                ck.get(&format!("m.{}", p.name)),
+                ck.get(&format!("v.{}", p.name)),
+                ck.get(&format!("t.{}", p.name)),
+            ) {
+                state[id.0] = AdamState {
+                    m: m.data().to_vec(),
+                    v: v.data().to_vec(),
+                    t: data.first().copied().unwrap_or(0) as u64,
+                };
+            }
+        }
+        self.opt.set_state(state);
+        Ok(())
+    }
+}
+
+fn progress_bar(len: u64, epoch: usize) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    let style = indicatif::ProgressStyle::with_template(
+        "epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({eta})",
+    )
+    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+    bar.set_style(style.progress_chars("=> "));
+    bar.set_prefix(epoch.to_string());
+    bar
+}
+
+/// Translation RMSE (m) and rotation RMSE (degrees) of the model's eval-mode poses over every
+/// sample of `data` (`y_f` for stage 1, `y_i` for stage 2), one sample at a time.
+pub fn evaluate(
+    model: &mut UlVio,
+    data: &mut dyn DataSource,
+    stage: Stage,
+) -> Result<(f32, f32), ModelError> {
+    let (h, w) = data.frame_size();
+    let (mut pair, mut imu, mut target) = (
+        vec![0.0; 6 * h * w],
+        vec![0.0; IMU_VALUES],
+        vec![0.0; POSE_VALUES],
+    );
+    let mut session = crate::infer::Session::new();
+    let (mut st, mut sr) = (0.0f64, 0.0f64);
+    for i in 0..data.len() {
+        data.fill(i, &mut pair, &mut imu, &mut target)?;
+        let poses = session.run(model, &pair, Shape::from([1, 6, h, w]), &imu)?;
+        let y = match stage {
+            Stage::One => poses.fused,
+            Stage::Two => poses
+                .inertial
+                .ok_or_else(|| ModelError::Arg("no inertial decoder".into()))?,
+        };
+        st += (3..6)
+            .map(|c| ((y[c] - target[c]) as f64).powi(2))
+            .sum::<f64>();
+        sr += (0..3)
+            .map(|c| ((y[c] - target[c]) as f64).powi(2))
+            .sum::<f64>();
+    }
+    let n = data.len().max(1) as f64;
+    Ok((
+        (st / n).sqrt() as f32,
+        ((sr / n).sqrt()).to_degrees() as f32,
+    ))
+}
