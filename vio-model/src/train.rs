@@ -360,7 +360,7 @@ impl Trainer {
         mut val: Option<&mut dyn DataSource>,
         mut log: impl FnMut(&EpochLog),
     ) -> Result<(), ModelError> {
-        while self.epoch < self.cfg.epochs && !self.cfg.max_steps.is_some_and(|m| self.step >= m) {
+        while self.epoch < self.cfg.epochs && self.cfg.max_steps.is_none_or(|m| self.step < m) {
             let v: Option<&mut dyn DataSource> = match val {
                 Some(ref mut v) => Some(&mut **v),
                 None => None,
