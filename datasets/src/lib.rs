@@ -2,8 +2,17 @@
 //! the synthetic camera world that renders street scenes along real trajectories, the image
 //! corruptions and their schedules, and the odometry metrics.
 
+pub mod corrupt;
 pub mod error;
+pub mod euroc;
+pub mod folder;
 pub mod geometry;
 pub mod image;
+pub mod kitti;
+pub mod mat;
+pub mod metrics;
+pub mod resize;
+pub mod schedule;
+pub mod synth;
 
 pub use error::{DataError, Result};
