@@ -12,7 +12,10 @@ use crate::scratch::{Scratch, SyncPtr};
 
 /// Output channels up to which [`crate::conv::conv2d_forward`] takes this path.
 pub(crate) const THIN_COUT: usize = 16;
+/// Output channels of a register block.
 const LANES: usize = 8;
+/// Output columns of a register block at most (16 with AVX-512, else 8).
+const COLS: usize = 16;
 /// Floats of slab a band aims at.
 const SLAB_FLOATS: usize = 64 * 1024;
 
@@ -39,40 +42,48 @@ impl Layout {
 /// Copies input rows `iy0 ..` (padded coordinates) of `x [Cin, H, W]` into
 /// `slab[ci][r][phase][j] = x[ci][iy0 + r - ph][j * sw + phase - pw]` (zero outside).
 fn fill_slab(g: &Conv2dGeom, lay: &Layout, x: &[f32], iy0: usize, rows: usize, slab: &mut [f32]) {
-    let wq = lay.wq;
+    let span = g.sw * lay.wq;
     for ci in 0..g.cin {
         for r in 0..rows {
-            let iy = (iy0 + r).checked_sub(g.ph).filter(|&iy| iy < g.h);
-            for q in 0..g.sw {
-                let dst = &mut slab[((ci * rows + r) * g.sw + q) * wq..][..wq];
-                let Some(iy) = iy else {
-                    dst.fill(0.0);
-                    continue;
-                };
-                let src = &x[(ci * g.h + iy) * g.w..][..g.w];
-                // Column j reads ix = j * sw + q - pw: valid for j in [lo, hi).
-                let lo = if q >= g.pw {
-                    0
-                } else {
-                    (g.pw - q).div_ceil(g.sw)
-                }
-                .min(wq);
-                let hi = if g.w + g.pw > q {
-                    (g.w + g.pw - q).div_ceil(g.sw).min(wq)
-                } else {
-                    0
-                }
-                .max(lo);
-                dst[..lo].fill(0.0);
-                dst[hi..].fill(0.0);
-                if lo < hi {
-                    let start = lo * g.sw + q - g.pw;
-                    for (o, &v) in dst[lo..hi]
-                        .iter_mut()
-                        .zip(src[start..].iter().step_by(g.sw))
-                    {
-                        *o = v;
-                    }
+            let dst = &mut slab[(ci * rows + r) * span..][..span];
+            match (iy0 + r).checked_sub(g.ph).filter(|&iy| iy < g.h) {
+                Some(iy) => split_row(&x[(ci * g.h + iy) * g.w..][..g.w], g.sw, g.pw, lay.wq, dst),
+                None => dst.fill(0.0),
+            }
+        }
+    }
+}
+
+/// `dst[q * wq + j] = src[j * sw + q - pw]` (zero outside `src`): one input row, zero-padded
+/// and split into its `sw` column phases.
+fn split_row(src: &[f32], sw: usize, pw: usize, wq: usize, dst: &mut [f32]) {
+    let w = src.len();
+    let at = |ix: usize| {
+        if ix >= pw && ix - pw < w {
+            src[ix - pw]
+        } else {
+            0.0
+        }
+    };
+    // Interior columns j, where every phase reads inside `src`: a plain deinterleave.
+    let lo = pw.div_ceil(sw).min(wq);
+    let hi = ((w + pw) / sw).clamp(lo, wq);
+    for j in (0..lo).chain(hi..wq) {
+        for q in 0..sw {
+            dst[q * wq + j] = at(j * sw + q);
+        }
+    }
+    if lo < hi {
+        let chunks = src[lo * sw - pw..].chunks_exact(sw);
+        if sw == 2 {
+            let (even, odd) = dst.split_at_mut(wq);
+            for ((e, o), c) in even[lo..hi].iter_mut().zip(&mut odd[lo..hi]).zip(chunks) {
+                (*e, *o) = (c[0], c[1]);
+            }
+        } else {
+            for (j, c) in (lo..hi).zip(chunks) {
+                for (q, &v) in c.iter().enumerate() {
+                    dst[q * wq + j] = v;
                 }
             }
         }
@@ -126,6 +137,7 @@ pub(crate) fn thin_forward(
             }
         }
         let offs = &buf.idx;
+        let step = if wide() { COLS } else { LANES };
         for oy in oy0..oy1 {
             for blk in 0..blocks {
                 let wb = &wt[blk * k * LANES..][..k * LANES];
@@ -134,13 +146,15 @@ pub(crate) fn thin_forward(
                 let row0 = (oy - oy0) * g.sh * g.sw * lay.wq;
                 let mut ox0 = 0;
                 while ox0 < g.ow {
-                    let width = (g.ow - ox0).min(LANES);
-                    let mut acc = [[0f32; LANES]; LANES];
-                    if width == LANES {
-                        // SAFETY: every tap reads 8 floats at a column < ow + (kw - 1) / sw = wq.
-                        unsafe { block_8x8(offs, &slab[row0 + ox0..], wb, &mut acc) };
-                    } else {
-                        block_scalar(offs, &slab[row0 + ox0..], wb, width, &mut acc);
+                    let width = (g.ow - ox0).min(step);
+                    let mut acc = [[0f32; COLS]; LANES];
+                    let xs = &slab[row0 + ox0..];
+                    // SAFETY: every tap reads `step` floats at a column below
+                    // ow + (kw - 1) / sw = wq, and the feature was detected.
+                    match width {
+                        COLS => unsafe { block_16(offs, xs, wb, &mut acc) },
+                        LANES if step == LANES => unsafe { block_8(offs, xs, wb, &mut acc) },
+                        _ => block_scalar(offs, xs, wb, width, &mut acc),
                     }
                     for (c, a) in acc.iter().enumerate().take(nco) {
                         // SAFETY: task (ni, b) alone writes output rows oy0..oy1 of image ni.
@@ -151,19 +165,59 @@ pub(crate) fn thin_forward(
                             std::ptr::copy_nonoverlapping(a.as_ptr(), dst, width);
                         }
                     }
-                    ox0 += LANES;
+                    ox0 += step;
                 }
             }
         }
     });
 }
 
-/// One 8-channel x 8-column block, over every tap: `acc[c][l] = sum_t w[t][c] * x[off_t + l]`.
+/// Whether the 16-column AVX-512 block can run here.
+fn wide() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// One 8-channel x 16-column block over every tap, `acc[c][l] = sum_t w[t][c] x[off_t + l]`,
+/// in AVX-512 registers: one load feeds 8 FMAs of 16 lanes.
+///
+/// # Safety
+/// AVX-512F must be available; `x` must hold 16 floats at every offset in `offs`, `w` 8 per tap.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn block_16(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
+    use std::arch::x86_64::*;
+    let (xp, wp) = (x.as_ptr(), w.as_ptr());
+    let mut a = [_mm512_setzero_ps(); LANES];
+    for (t, &off) in offs.iter().enumerate() {
+        let xv = _mm512_loadu_ps(xp.add(off));
+        let wt = wp.add(t * LANES);
+        for (c, ac) in a.iter_mut().enumerate() {
+            *ac = _mm512_fmadd_ps(_mm512_set1_ps(*wt.add(c)), xv, *ac);
+        }
+    }
+    for (c, ac) in a.iter().enumerate() {
+        _mm512_storeu_ps(acc[c].as_mut_ptr(), *ac);
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+unsafe fn block_16(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
+    block_scalar(offs, x, w, COLS, acc)
+}
+
+/// The 8-column block in AVX2 registers (where AVX-512 is missing).
 ///
 /// # Safety
 /// `x` must hold 8 floats at every offset in `offs`, and `w` 8 per tap.
 #[inline(always)]
-unsafe fn block_8x8(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; LANES]; LANES]) {
+unsafe fn block_8(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
     #[cfg(all(
         target_arch = "x86_64",
         target_feature = "avx2",
@@ -192,14 +246,14 @@ unsafe fn block_8x8(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; LANES
     block_scalar(offs, x, w, LANES, acc);
 }
 
-/// The same block for any width up to 8, in plain Rust (the last columns of a row, and
+/// The same block for any width up to 16, in plain Rust (the last columns of a row, and
 /// targets without AVX2).
 fn block_scalar(
     offs: &[usize],
     x: &[f32],
     w: &[f32],
     width: usize,
-    acc: &mut [[f32; LANES]; LANES],
+    acc: &mut [[f32; COLS]; LANES],
 ) {
     for (t, &off) in offs.iter().enumerate() {
         let xr = &x[off..][..width];

@@ -1347,14 +1347,13 @@ fn materialize(
     let bytes = archive.record(&record)?;
     let esize = dtype.size();
     if numel > 0 {
-        // The last element addressed, in u128 so no size/stride combination can overflow.
+        // The last element addressed, in saturating u128: any overflow is far past the end.
         let last = shape
             .iter()
             .zip(&stride)
             .map(|(&n, &s)| (n as u128 - 1) * s as u128)
-            .sum::<u128>()
-            + offset as u128;
-        let needed = (last + 1) * esize as u128;
+            .fold(offset as u128, u128::saturating_add);
+        let needed = last.saturating_add(1).saturating_mul(esize as u128);
         if needed > bytes.len() as u128 {
             return Err(PthError::StorageTooSmall {
                 file: file.to_string(),
