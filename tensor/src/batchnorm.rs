@@ -25,20 +25,36 @@ where
     }
 }
 
-/// Applies `f(c, plane)` to every `[S]` plane of an `[N, C, S]` buffer.
+/// Applies `f(plane index, channel, plane)` to every `[S]` plane of an `[N, C, S]` buffer.
 fn per_plane<F>(y: &mut [f32], c: usize, s: usize, f: F)
 where
-    F: Fn(usize, &mut [f32]) + Sync + Send,
+    F: Fn(usize, usize, &mut [f32]) + Sync + Send,
 {
     if y.len() >= PAR_MIN {
         y.par_chunks_exact_mut(s)
             .enumerate()
-            .for_each(|(i, p)| f(i % c, p));
+            .for_each(|(i, p)| f(i, i % c, p));
     } else {
         y.chunks_exact_mut(s)
             .enumerate()
-            .for_each(|(i, p)| f(i % c, p));
+            .for_each(|(i, p)| f(i, i % c, p));
     }
+}
+
+/// `y = x * k[c] + b[c]` per channel, in one pass.
+fn affine(
+    x: &[f32],
+    y: &mut [f32],
+    c: usize,
+    s: usize,
+    kb: impl Fn(usize) -> (f32, f32) + Sync + Send,
+) {
+    per_plane(y, c, s, |i, ci, p| {
+        let (k, b) = kb(ci);
+        p.iter_mut()
+            .zip(&x[i * s..(i + 1) * s])
+            .for_each(|(o, &v)| *o = v * k + b);
+    });
 }
 
 /// Runs `f` with two zeroed f64 buffers of `len` values: on the stack for the usual channel
@@ -93,11 +109,9 @@ pub fn batch_norm_eval(
     ensure(y.len() == x.len(), "batch_norm_eval", || {
         "output length differs from input".into()
     })?;
-    y.copy_from_slice(x);
-    per_plane(y, c, s, |ci, p| {
+    affine(x, y, c, s, |ci| {
         let k = gamma[ci] / (running_var[ci] + eps).sqrt();
-        let b = beta[ci] - running_mean[ci] * k;
-        p.iter_mut().for_each(|v| *v = *v * k + b);
+        (k, beta[ci] - running_mean[ci] * k)
     });
     Ok(())
 }
@@ -122,7 +136,7 @@ pub fn batch_norm_eval_act_inplace(
         ("running_var", running_var.len()),
     ];
     let (_, c, s) = check("batch_norm_eval_act_inplace", shape, y.len(), &lens)?;
-    per_plane(y, c, s, |ci, p| {
+    per_plane(y, c, s, |_, ci, p| {
         let k = gamma[ci] / (running_var[ci] + eps).sqrt();
         let b = beta[ci] - running_mean[ci] * k;
         match slope {
@@ -198,12 +212,10 @@ pub fn batch_norm_train(
             running_var[ci] = (1.0 - momentum) * running_var[ci] + momentum * unbiased as f32;
         }
     });
-    y.copy_from_slice(x);
     let (mu, is) = (&*saved_mean, &*saved_invstd);
-    per_plane(y, c, s, |ci, p| {
+    affine(x, y, c, s, |ci| {
         let k = gamma[ci] * is[ci];
-        let b = beta[ci] - mu[ci] * k;
-        p.iter_mut().for_each(|v| *v = *v * k + b);
+        (k, beta[ci] - mu[ci] * k)
     });
     Ok(())
 }
