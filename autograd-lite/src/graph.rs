@@ -419,11 +419,12 @@ impl Graph {
                 format!("{sa} and {sb} differ off the channel axis"),
             );
         }
-        let mut d = sa.dims().to_vec();
+        let mut d = [0usize; tensor::MAX_RANK];
+        d[..sa.rank()].copy_from_slice(sa.dims());
         d[1] = ca + cb;
         self.push(
             Op::Concat { a, b },
-            Shape::new(&d)?,
+            Shape::new(&d[..sa.rank()])?,
             &[a, b],
             |gr, nd, _| {
                 layout::concat_channels(

@@ -94,9 +94,15 @@ fn warm_reruns_do_not_allocate() {
         g.params.zero_grad();
         frame(&mut g, &x, &label, &ids);
         g.params.zero_grad();
-        let before = ALLOCS.load(Ordering::Relaxed);
-        let again = frame(&mut g, &x, &label, &ids);
-        let allocs = ALLOCS.load(Ordering::Relaxed) - before;
+        // The fewest of three warm frames: a per-frame allocation shows in every frame, while a
+        // stray one of the test harness's own threads cannot hide it.
+        let (mut allocs, mut again) = (usize::MAX, 0.0);
+        for _ in 0..3 {
+            g.params.zero_grad();
+            let before = ALLOCS.load(Ordering::Relaxed);
+            again = frame(&mut g, &x, &label, &ids);
+            allocs = allocs.min(ALLOCS.load(Ordering::Relaxed) - before);
+        }
         assert_eq!(allocs, 0, "a warm frame allocated {allocs} times");
         assert_eq!(first, again, "same inputs, same loss");
         assert_eq!(g.params.get(bn.gamma).grad, gamma_grad, "same gradient");

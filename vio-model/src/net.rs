@@ -447,7 +447,8 @@ impl UlVio {
     /// The visual encoder from `i2` (conv1's activation) on: conv2 .. conv6, pool, head.
     pub fn visual_rest(&mut self, i2: Var, mode: BnMode) -> Result<Var, ModelError> {
         let mut h = i2;
-        for l in self.visual.layers.clone().iter().skip(1) {
+        for i in 1..self.visual.layers.len() {
+            let l = self.visual.layers[i];
             let w = self.graph.param(l.w);
             h = self.graph.conv2d(h, w, l.stride, l.pad)?;
             h = self.bn_act(h, l.bn, mode)?;
@@ -464,7 +465,8 @@ impl UlVio {
     pub fn inertial_feature(&mut self, imu: Var, mode: BnMode) -> Result<Var, ModelError> {
         let n = self.graph.value(imu).dims()[0];
         let mut h = self.graph.transpose(imu)?;
-        for c in self.inertial.convs.clone() {
+        for j in 0..self.inertial.convs.len() {
+            let c = self.inertial.convs[j];
             let (w, b) = (self.graph.param(c.w), self.graph.param(c.b));
             h = self.graph.conv1d(h, w, 1, 1)?;
             h = self.graph.channel_bias(h, b)?;

@@ -1,34 +1,15 @@
-//! The tape-free inference path: PyTorch's numbers, no allocation once warm, f16 weights,
-//! other input sizes.
+//! The tape-free inference path: f16 weights, other input sizes (the PyTorch parity and the
+//! allocation count are in `infer_alloc.rs`, a binary of its own so no other test allocates
+//! meanwhile).
 
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use tensor::dropout::SplitMix64;
-use tensor::{Shape, Tensor, Threads};
+use tensor::{Shape, Tensor};
 use vio_model::infer::Session;
 use vio_model::weights::{
     parse_safetensors, read_safetensors, to_safetensors_bytes, StoreAs, Value,
 };
 use vio_model::{ForwardOpts, InertialDecoderPolicy, UlVio};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        System.alloc(l)
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        System.dealloc(p, l)
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        System.realloc(p, l, n)
-    }
-}
-#[global_allocator]
-static A: Counting = Counting;
 
 fn shared() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared")
@@ -56,34 +37,6 @@ fn release() -> Option<(UlVio, vio_model::weights::Checkpoint)> {
     )
     .unwrap();
     Some((m, read_safetensors(&g).unwrap()))
-}
-
-#[test]
-fn session_matches_pytorch_and_does_not_allocate_when_warm() {
-    let Some((m, gold)) = release() else { return };
-    let (pair, imu) = (f32t(&gold, "input.pair"), f32t(&gold, "input.imu"));
-    let want = f32t(&gold, "eval.pose_fused");
-    let pool = Threads::new(2).unwrap();
-    pool.install(|| {
-        let mut s = Session::new();
-        let first = s
-            .run(&m, pair.data(), pair.shape(), imu.data())
-            .unwrap()
-            .fused
-            .to_vec();
-        for (a, b) in first.iter().zip(want.data()) {
-            assert!((a - b).abs() < 1e-4, "{first:?} vs {:?}", want.data());
-        }
-        s.run(&m, pair.data(), pair.shape(), imu.data()).unwrap();
-        let before = ALLOCS.load(Ordering::Relaxed);
-        let again = s
-            .run(&m, pair.data(), pair.shape(), imu.data())
-            .unwrap()
-            .fused[0];
-        let n = ALLOCS.load(Ordering::Relaxed) - before;
-        assert_eq!(n, 0, "a warm inference allocated {n} times");
-        assert_eq!(again, first[0]);
-    });
 }
 
 #[test]

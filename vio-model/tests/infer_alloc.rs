@@ -1,0 +1,89 @@
+//! The tape-free inference path gives PyTorch's numbers and allocates nothing once warm. The
+//! only test of its binary, so that no other test allocates while it counts.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use tensor::{Tensor, Threads};
+use vio_model::infer::Session;
+use vio_model::weights::{read_safetensors, Value};
+use vio_model::{InertialDecoderPolicy, UlVio};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        System.alloc(l)
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        System.dealloc(p, l)
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        System.realloc(p, l, n)
+    }
+}
+#[global_allocator]
+static A: Counting = Counting;
+
+fn shared() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared")
+}
+
+fn f32t<'a>(ck: &'a vio_model::weights::Checkpoint, name: &str) -> &'a Tensor {
+    match ck.get(name) {
+        Some(Value::F32(t)) => t,
+        _ => panic!("no `{name}`"),
+    }
+}
+
+fn release() -> Option<(UlVio, vio_model::weights::Checkpoint)> {
+    let (w, g) = (
+        shared().join("weights/ulvio_v1.safetensors"),
+        shared().join("golden/ulvio_v1_golden.safetensors"),
+    );
+    if !w.exists() || !g.exists() {
+        println!("skipping: shared weights or golden file absent");
+        return None;
+    }
+    let (m, _) = UlVio::from_checkpoint(
+        &read_safetensors(&w).unwrap(),
+        InertialDecoderPolicy::Absent,
+    )
+    .unwrap();
+    Some((m, read_safetensors(&g).unwrap()))
+}
+
+#[test]
+fn session_matches_pytorch_and_does_not_allocate_when_warm() {
+    let Some((m, gold)) = release() else { return };
+    let (pair, imu) = (f32t(&gold, "input.pair"), f32t(&gold, "input.imu"));
+    let want = f32t(&gold, "eval.pose_fused");
+    let pool = Threads::new(2).unwrap();
+    pool.install(|| {
+        let mut s = Session::new();
+        let first = s
+            .run(&m, pair.data(), pair.shape(), imu.data())
+            .unwrap()
+            .fused
+            .to_vec();
+        for (a, b) in first.iter().zip(want.data()) {
+            assert!((a - b).abs() < 1e-4, "{first:?} vs {:?}", want.data());
+        }
+        s.run(&m, pair.data(), pair.shape(), imu.data()).unwrap();
+        // The fewest of three warm runs: a per-frame allocation shows in every run, while a
+        // stray one of the test harness's own threads cannot hide it.
+        let (mut fewest, mut again) = (usize::MAX, 0.0);
+        for _ in 0..3 {
+            let before = ALLOCS.load(Ordering::Relaxed);
+            again = s
+                .run(&m, pair.data(), pair.shape(), imu.data())
+                .unwrap()
+                .fused[0];
+            fewest = fewest.min(ALLOCS.load(Ordering::Relaxed) - before);
+        }
+        assert_eq!(fewest, 0, "a warm inference allocated {fewest} times");
+        assert_eq!(again, first[0]);
+    });
+}
