@@ -13,33 +13,11 @@ use tensor::{Shape, Tensor, Threads};
 use vio_model::infer::Session;
 use vio_model::net::{pose_loss, ALPHA};
 use vio_model::{ForwardOpts, UlVio};
+use vio_tta::{Adapter, Optimizer};
 
 fn rand(shape: &[usize], rng: &mut SplitMix64) -> Tensor {
     let s = Shape::new(shape).unwrap();
     Tensor::from_vec(s, (0..s.numel()).map(|_| rng.uniform() - 0.5).collect()).unwrap()
-}
-
-fn tta_step(m: &mut UlVio, pair: &Tensor, imu: &Tensor, opt: &mut Sgd) {
-    m.graph.reset();
-    let p = m
-        .graph
-        .input_with(pair.shape(), false, |d| d.copy_from_slice(pair.data()))
-        .unwrap();
-    let i = m
-        .graph
-        .input_with(imu.shape(), false, |d| d.copy_from_slice(imu.data()))
-        .unwrap();
-    let out = m.forward(p, i, ForwardOpts::eval()).unwrap();
-    // The inertial pose is the pseudo-label: a constant here, so no gradient flows into it.
-    let label = m.graph.value(out.pose_inertial.unwrap()).clone();
-    let l = m
-        .graph
-        .input_with(label.shape(), false, |d| d.copy_from_slice(label.data()))
-        .unwrap();
-    let loss = pose_loss(&mut m.graph, out.pose_fused, l, ALPHA).unwrap();
-    m.graph.params.zero_grad();
-    m.graph.backward(loss).unwrap();
-    opt.step(&mut m.graph.params);
 }
 
 fn train_step(
@@ -93,13 +71,16 @@ fn bench(c: &mut Criterion) {
         });
     }
     let pair = rand(&[1, 6, 256, 512], &mut rng);
-    m.params_mut().set_requires_grad_where(false, |_| true);
-    for id in m.visual_bn_params() {
-        m.params_mut().set_requires_grad(id, true);
-    }
-    let mut sgd = Sgd::new(1e-4);
+    let mut adapter = Adapter::new(&mut m, Optimizer::Sgd(Sgd::new(1e-4))).unwrap();
     c.bench_function(&format!("tta_step_256x512_{threads}t"), |b| {
-        b.iter(|| pool.install(|| tta_step(&mut m, &pair, &imu, &mut sgd)))
+        b.iter(|| {
+            pool.install(|| {
+                adapter
+                    .step(&mut m, pair.data(), pair.shape(), imu.data())
+                    .unwrap()
+                    .loss
+            })
+        })
     });
 
     let mut m = UlVio::new(0, false);
