@@ -1,5 +1,7 @@
 //! `ulvio`: the UL-VIO command-line tool. Each part of the project adds its subcommands here.
 
+mod bench;
+
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -41,8 +43,36 @@ enum Cmd {
         #[arg(long, value_enum, default_value = "f32")]
         dtype: Dtype,
     },
+    /// Time inference, one adaptation step and a training step, and report peak memory.
+    Bench {
+        /// Frame size as HxW.
+        #[arg(long, default_value = "256x512", value_parser = parse_size)]
+        size: (usize, usize),
+        /// Frame pairs streamed through inference before reading peak memory.
+        #[arg(long, default_value_t = 200)]
+        frames: usize,
+        /// Training steps (batch 16) to time; 0 skips training.
+        #[arg(long, default_value_t = 5)]
+        train_steps: usize,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print the thread count and the build's SIMD features.
     Env,
+}
+
+/// "256x512" -> (256, 512).
+fn parse_size(s: &str) -> Result<(usize, usize), String> {
+    let (h, w) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("`{s}`: expected HxW, e.g. 256x512"))?;
+    let p = |v: &str| {
+        v.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("`{v}` is not a size"))
+    };
+    Ok((p(h)?, p(w)?))
 }
 
 fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
@@ -116,6 +146,22 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 output.display(),
                 ck.tensors.len()
             );
+        }
+        Cmd::Bench {
+            size,
+            frames,
+            train_steps,
+            json,
+        } => {
+            let o = bench::BenchOpts {
+                h: size.0,
+                w: size.1,
+                frames,
+                train_steps,
+                json,
+            };
+            pool.install(|| bench::run(&o, pool.count()))
+                .map_err(|e| e as Box<dyn std::error::Error>)?;
         }
         Cmd::Env => {
             println!("threads: {}", pool.count());
