@@ -191,20 +191,51 @@ fn im2col(g: &Conv2dGeom, x: &[f32], oy0: usize, oy1: usize, col: &mut [f32]) {
                     let row = &plane[iy * g.w..(iy + 1) * g.w];
                     seg[..lo].fill(0.0);
                     seg[hi..].fill(0.0);
-                    let start = lo * g.sw + kx - g.pw;
-                    if g.sw == 1 {
-                        seg[lo..hi].copy_from_slice(&row[start..start + hi - lo]);
-                    } else {
-                        for (o, &v) in seg[lo..hi]
-                            .iter_mut()
-                            .zip(row[start..].iter().step_by(g.sw))
-                        {
-                            *o = v;
-                        }
-                    }
+                    gather(&mut seg[lo..hi], &row[lo * g.sw + kx - g.pw..], g.sw);
                 }
             }
         }
+    }
+}
+
+/// `dst[j] = src[j * stride]`. The common strides get loops of their own, with the stride a
+/// constant, so that LLVM turns them into vector shuffles.
+#[inline]
+fn gather(dst: &mut [f32], src: &[f32], stride: usize) {
+    match stride {
+        1 => dst.copy_from_slice(&src[..dst.len()]),
+        2 => {
+            let src = &src[..2 * dst.len() - 1];
+            for (j, o) in dst.iter_mut().enumerate() {
+                *o = src[2 * j];
+            }
+        }
+        _ => dst
+            .iter_mut()
+            .zip(src.iter().step_by(stride))
+            .for_each(|(o, &v)| *o = v),
+    }
+}
+
+/// `dst[j * stride] += src[j]`, the adjoint of [`gather`].
+#[inline]
+fn scatter_add(dst: &mut [f32], src: &[f32], stride: usize) {
+    match stride {
+        1 => dst[..src.len()]
+            .iter_mut()
+            .zip(src)
+            .for_each(|(o, &v)| *o += v),
+        2 => {
+            let dst = &mut dst[..2 * src.len() - 1];
+            for (j, &v) in src.iter().enumerate() {
+                dst[2 * j] += v;
+            }
+        }
+        _ => dst
+            .iter_mut()
+            .step_by(stride)
+            .zip(src)
+            .for_each(|(o, &v)| *o += v),
     }
 }
 
@@ -230,16 +261,90 @@ unsafe fn col2im_add(g: &Conv2dGeom, col: &[f32], oy0: usize, oy1: usize, dx: *m
                         continue;
                     };
                     let row = &mut rows[(iy - r0) * g.w..(iy - r0 + 1) * g.w];
-                    let start = lo * g.sw + kx - g.pw;
-                    if g.sw == 1 {
-                        for (o, &v) in row[start..start + hi - lo].iter_mut().zip(&seg[lo..hi]) {
-                            *o += v;
-                        }
-                    } else {
-                        for (o, &v) in row[start..].iter_mut().step_by(g.sw).zip(&seg[lo..hi]) {
-                            *o += v;
-                        }
-                    }
+                    scatter_add(&mut row[lo * g.sw + kx - g.pw..], &seg[lo..hi], g.sw);
+                }
+            }
+        }
+    }
+}
+
+/// [`col2im_add`] for strides above 1: the taps' contiguous rows are first summed into a
+/// zero-padded slab split by column phase (`ix mod sw`, as the thin forward's slab), where
+/// every add is unit-stride, and each slab row is then merged into `dx` once.
+///
+/// # Safety
+/// As [`col2im_add`]; `slab` must hold `Cin * rows * sw * wq` floats (see [`phased_slab_len`]).
+unsafe fn col2im_add_phased(
+    g: &Conv2dGeom,
+    col: &[f32],
+    oy0: usize,
+    oy1: usize,
+    slab: &mut [f32],
+    dx: *mut f32,
+) {
+    let (ow, p) = (g.ow, (oy1 - oy0) * g.ow);
+    let wq = g.ow + (g.kw - 1) / g.sw;
+    let rows = (oy1 - oy0 - 1) * g.sh + g.kh;
+    let span = g.sw * wq;
+    let slab = &mut slab[..g.cin * rows * span];
+    slab.fill(0.0);
+    for ci in 0..g.cin {
+        for ky in 0..g.kh {
+            for kx in 0..g.kw {
+                let r = (ci * g.kh + ky) * g.kw + kx;
+                let src = &col[r * p..(r + 1) * p];
+                for (j, seg) in src.chunks_exact(ow).enumerate() {
+                    let base = ((ci * rows + j * g.sh + ky) * g.sw + kx % g.sw) * wq + kx / g.sw;
+                    slab[base..base + ow]
+                        .iter_mut()
+                        .zip(seg)
+                        .for_each(|(o, &v)| *o += v);
+                }
+            }
+        }
+    }
+    for ci in 0..g.cin {
+        for r in 0..rows {
+            let Some(iy) = (oy0 * g.sh + r).checked_sub(g.ph).filter(|&iy| iy < g.h) else {
+                continue;
+            };
+            let row = std::slice::from_raw_parts_mut(dx.add((ci * g.h + iy) * g.w), g.w);
+            merge_row_add(&slab[(ci * rows + r) * span..][..span], g.sw, g.pw, wq, row);
+        }
+    }
+}
+
+/// The slab floats [`col2im_add_phased`] needs for the tallest band.
+fn phased_slab_len(g: &Conv2dGeom) -> usize {
+    g.cin * ((g.band_rows() - 1) * g.sh + g.kh) * g.sw * (g.ow + (g.kw - 1) / g.sw)
+}
+
+/// `dst[j * sw + q - pw] += src[q * wq + j]` where inside `dst`: one slab row merged back,
+/// the adjoint of the thin forward's row split.
+fn merge_row_add(src: &[f32], sw: usize, pw: usize, wq: usize, dst: &mut [f32]) {
+    let w = dst.len();
+    let lo = pw.div_ceil(sw).min(wq);
+    let hi = ((w + pw) / sw).clamp(lo, wq);
+    for j in (0..lo).chain(hi..wq) {
+        for q in 0..sw {
+            let ix = j * sw + q;
+            if ix >= pw && ix - pw < w {
+                dst[ix - pw] += src[q * wq + j];
+            }
+        }
+    }
+    if lo < hi {
+        let out = dst[lo * sw - pw..].chunks_exact_mut(sw);
+        if sw == 2 {
+            let (even, odd) = src.split_at(wq);
+            for ((o, &e), &d) in out.zip(&even[lo..hi]).zip(&odd[lo..hi]) {
+                o[0] += e;
+                o[1] += d;
+            }
+        } else {
+            for (j, o) in (lo..hi).zip(out) {
+                for (q, v) in o.iter_mut().enumerate() {
+                    *v += src[q * wq + j];
                 }
             }
         }
@@ -389,7 +494,8 @@ pub fn conv2d_backward_input(
     // Even bands first, then odd: bands two apart touch disjoint input rows.
     for phase in 0..2 {
         let per_image = (bands + 1 - phase) / 2;
-        scratch.run(g.n * per_image, col_len, 0, |t, buf| {
+        let slab_len = if g.sw > 1 { phased_slab_len(g) } else { 0 };
+        scratch.run(g.n * per_image, col_len, slab_len, |t, buf| {
             let (ni, b) = (t / per_image, 2 * (t % per_image) + phase);
             let (oy0, oy1) = g.band(b);
             let p = (oy1 - oy0) * g.ow;
@@ -403,7 +509,14 @@ pub fn conv2d_backward_input(
             };
             gemm(col, p, View::new(w, g.cout, k), true, dyv, false, false);
             // SAFETY: within a phase, tasks reach disjoint input rows of their image.
-            unsafe { col2im_add(g, col, oy0, oy1, dxp.get().add(ni * chw)) };
+            unsafe {
+                let dxi = dxp.get().add(ni * chw);
+                if g.sw > 1 {
+                    col2im_add_phased(g, col, oy0, oy1, &mut buf.acc, dxi);
+                } else {
+                    col2im_add(g, col, oy0, oy1, dxi);
+                }
+            }
         });
     }
     Ok(())
