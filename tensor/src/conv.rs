@@ -205,9 +205,19 @@ fn gather(dst: &mut [f32], src: &[f32], stride: usize) {
     match stride {
         1 => dst.copy_from_slice(&src[..dst.len()]),
         2 => {
-            let src = &src[..2 * dst.len() - 1];
-            for (j, o) in dst.iter_mut().enumerate() {
-                *o = src[2 * j];
+            // Fixed-size chunks: LLVM turns each into loads and a shuffle.
+            let n = dst.len();
+            let full = (n / 8).min(src.len() / 16);
+            for (o, s) in dst[..8 * full]
+                .chunks_exact_mut(8)
+                .zip(src.chunks_exact(16))
+            {
+                for i in 0..8 {
+                    o[i] = s[2 * i];
+                }
+            }
+            for j in 8 * full..n {
+                dst[j] = src[2 * j];
             }
         }
         _ => dst
@@ -217,34 +227,14 @@ fn gather(dst: &mut [f32], src: &[f32], stride: usize) {
     }
 }
 
-/// `dst[j * stride] += src[j]`, the adjoint of [`gather`].
-#[inline]
-fn scatter_add(dst: &mut [f32], src: &[f32], stride: usize) {
-    match stride {
-        1 => dst[..src.len()]
-            .iter_mut()
-            .zip(src)
-            .for_each(|(o, &v)| *o += v),
-        2 => {
-            let dst = &mut dst[..2 * src.len() - 1];
-            for (j, &v) in src.iter().enumerate() {
-                dst[2 * j] += v;
-            }
-        }
-        _ => dst
-            .iter_mut()
-            .step_by(stride)
-            .zip(src)
-            .for_each(|(o, &v)| *o += v),
-    }
-}
-
-/// The adjoint of [`im2col`]: adds `col [K, P]` back into the image at `dx [Cin, H, W]`.
+/// The adjoint of [`im2col`] for stride 1: adds `col [K, P]` back into the image at
+/// `dx [Cin, H, W]` (strided convolutions take [`col2im_add_phased`]).
 ///
 /// # Safety
 /// `dx` must point to a whole image gradient, and no other thread may touch the input rows
 /// that output rows `oy0..oy1` reach, in any channel, meanwhile.
 unsafe fn col2im_add(g: &Conv2dGeom, col: &[f32], oy0: usize, oy1: usize, dx: *mut f32) {
+    debug_assert_eq!(g.sw, 1);
     let (ow, p) = (g.ow, (oy1 - oy0) * g.ow);
     // The input rows this band reaches: only they are borrowed.
     let r0 = (oy0 * g.sh).saturating_sub(g.ph).min(g.h);
@@ -261,7 +251,8 @@ unsafe fn col2im_add(g: &Conv2dGeom, col: &[f32], oy0: usize, oy1: usize, dx: *m
                         continue;
                     };
                     let row = &mut rows[(iy - r0) * g.w..(iy - r0 + 1) * g.w];
-                    scatter_add(&mut row[lo * g.sw + kx - g.pw..], &seg[lo..hi], g.sw);
+                    let dst = &mut row[lo + kx - g.pw..hi + kx - g.pw];
+                    dst.iter_mut().zip(&seg[lo..hi]).for_each(|(o, &v)| *o += v);
                 }
             }
         }
