@@ -1,0 +1,77 @@
+//! The `ulvio` binary as a user meets it: help, exit codes, `info` and `convert`.
+
+use std::path::PathBuf;
+use std::process::Command;
+use vio_model::weights::{write_safetensors, StoreAs};
+use vio_model::UlVio;
+
+fn ulvio(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_ulvio"))
+        .args(args)
+        .output()
+        .expect("runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ulvio-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+#[test]
+fn help_and_usage_errors() {
+    let (code, out, _) = ulvio(&["--help"]);
+    assert_eq!(code, 0);
+    assert!(
+        out.contains("info") && out.contains("convert") && out.contains("bench"),
+        "{out}"
+    );
+    let (code, _, err) = ulvio(&[]);
+    assert_eq!(code, 2, "no subcommand is a usage error");
+    assert!(err.contains("Usage"), "{err}");
+    let (code, _, err) = ulvio(&["info", "/nonexistent/w.safetensors"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("/nonexistent/w.safetensors"), "{err}");
+}
+
+#[test]
+fn info_counts_modules_with_and_without_the_inertial_decoder() {
+    let with = tmp("with.safetensors");
+    write_safetensors(&UlVio::new(1, true).to_checkpoint(), StoreAs::F16, &with).unwrap();
+    let (code, out, err) = ulvio(&["info", with.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("944,286") && out.contains("50,310"), "{out}");
+    let without = tmp("without.safetensors");
+    write_safetensors(
+        &UlVio::new(1, false).to_checkpoint(),
+        StoreAs::F32,
+        &without,
+    )
+    .unwrap();
+    let (_, out, _) = ulvio(&["info", without.to_str().unwrap()]);
+    assert!(out.contains("893,976") && out.contains("absent"), "{out}");
+}
+
+#[test]
+fn convert_the_release_pth_without_python() {
+    let pth =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/weights/model_ulvio_v1.pth");
+    if !pth.exists() {
+        println!("skipping: {} absent", pth.display());
+        return;
+    }
+    let out = tmp("release.safetensors");
+    let (code, _, err) = ulvio(&["convert", pth.to_str().unwrap(), out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let (code, info, _) = ulvio(&["info", out.to_str().unwrap()]);
+    assert_eq!(code, 0);
+    assert!(
+        info.contains("893,976") && info.contains("685,554"),
+        "{info}"
+    );
+}
