@@ -79,6 +79,12 @@ pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Box<dyn std::error::Erro
             .map(|p| p.fused[0])
             .unwrap_or(f32::NAN);
     });
+    // Bytes a warm frame allocates, over 10 frames outside the timing harness.
+    let a0 = crate::alloc::allocated_bytes();
+    for _ in 0..10 {
+        session.run(&m, frames[0].data(), shape, imu.data())?;
+    }
+    let infer_alloc = (crate::alloc::allocated_bytes() - a0) / 10;
     let mut adapter = Adapter::new(&mut m, Optimizer::Sgd(Sgd::new(1e-4)))?;
     let mut err = None;
     let tta = median_ms(20, || {
@@ -89,6 +95,11 @@ pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Box<dyn std::error::Erro
     if let Some(e) = err {
         return Err(e.into());
     }
+    let a0 = crate::alloc::allocated_bytes();
+    for _ in 0..10 {
+        adapter.step(&mut m, frames[0].data(), shape, imu.data())?;
+    }
+    let tta_alloc = (crate::alloc::allocated_bytes() - a0) / 10;
     let train = if o.train_steps > 0 {
         let mut tm = UlVio::new(1, false);
         let n = 16;
@@ -124,13 +135,13 @@ pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Box<dyn std::error::Erro
     if o.json {
         let tr = train.map_or("null".to_string(), |v| format!("{v:.2}"));
         println!(
-            "{{\"infer_ms\": {infer:.3}, \"tta_step_ms\": {tta:.3}, \"train_samples_per_s\": {tr}, \"peak_rss_mb\": {rss:.1}, \"threads\": {threads}, \"height\": {}, \"width\": {}, \"stream_ms_per_pair\": {stream_ms:.3}, \"stream_pairs\": {}}}",
+            "{{\"infer_ms\": {infer:.3}, \"tta_step_ms\": {tta:.3}, \"train_samples_per_s\": {tr}, \"peak_rss_mb\": {rss:.1}, \"threads\": {threads}, \"height\": {}, \"width\": {}, \"stream_ms_per_pair\": {stream_ms:.3}, \"stream_pairs\": {}, \"infer_alloc_bytes_per_frame\": {infer_alloc}, \"tta_alloc_bytes_per_step\": {tta_alloc}}}",
             o.h, o.w, o.frames
         );
     } else {
         println!("UL-VIO on {threads} threads, {} x {}", o.h, o.w);
-        println!("  inference per frame pair      {infer:8.3} ms (median of 30)");
-        println!("  adaptation step (BN-only)     {tta:8.3} ms (median of 20)");
+        println!("  inference per frame pair      {infer:8.3} ms (median of 30), {infer_alloc} bytes allocated a frame");
+        println!("  adaptation step (BN-only)     {tta:8.3} ms (median of 20), {tta_alloc} bytes allocated a step");
         match train {
             Some(v) => println!("  training, batch 16            {v:8.1} samples/s"),
             None => println!("  training                      skipped (--train-steps 0)"),

@@ -1,5 +1,6 @@
 //! `ulvio`: the UL-VIO command-line tool. Each part of the project adds its subcommands here.
 
+mod alloc;
 mod bench;
 
 use clap::{Parser, Subcommand, ValueEnum};
