@@ -3,6 +3,40 @@
 
 use crate::error::ensure;
 use crate::Result;
+use rayon::prelude::*;
+
+/// Below this many values a kernel stays on one thread; above, chunks of [`CHUNK`] go to the
+/// pool (the batch-16 training activations run to millions of values).
+const PAR_MIN: usize = 1 << 16;
+const CHUNK: usize = 1 << 14;
+
+/// `f(&mut y[i], x[i])` for every i, in parallel chunks when large.
+fn map1(y: &mut [f32], x: &[f32], f: impl Fn(&mut f32, f32) + Sync + Send) {
+    if y.len() >= PAR_MIN {
+        y.par_chunks_mut(CHUNK)
+            .zip(x.par_chunks(CHUNK))
+            .for_each(|(ys, xs)| ys.iter_mut().zip(xs).for_each(|(o, &v)| f(o, v)));
+    } else {
+        y.iter_mut().zip(x).for_each(|(o, &v)| f(o, v));
+    }
+}
+
+/// `f(&mut y[i], a[i], b[i])` for every i, in parallel chunks when large.
+fn map2(y: &mut [f32], a: &[f32], b: &[f32], f: impl Fn(&mut f32, f32, f32) + Sync + Send) {
+    if y.len() >= PAR_MIN {
+        y.par_chunks_mut(CHUNK)
+            .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
+            .for_each(|(ys, (as_, bs))| {
+                ys.iter_mut()
+                    .zip(as_.iter().zip(bs))
+                    .for_each(|(o, (&p, &q))| f(o, p, q))
+            });
+    } else {
+        y.iter_mut()
+            .zip(a.iter().zip(b))
+            .for_each(|(o, (&p, &q))| f(o, p, q));
+    }
+}
 
 fn same(op: &'static str, a: usize, b: usize) -> Result<()> {
     ensure(a == b, op, || format!("lengths differ: {a} and {b}"))
@@ -11,25 +45,28 @@ fn same(op: &'static str, a: usize, b: usize) -> Result<()> {
 /// `y = x if x > 0 else slope * x`.
 pub fn leaky_relu(x: &[f32], slope: f32, y: &mut [f32]) -> Result<()> {
     same("leaky_relu", x.len(), y.len())?;
-    y.iter_mut()
-        .zip(x)
-        .for_each(|(o, &v)| *o = if v > 0.0 { v } else { slope * v });
+    map1(y, x, |o, v| *o = if v > 0.0 { v } else { slope * v });
     Ok(())
 }
 
 /// LeakyReLU in place.
 pub fn leaky_relu_inplace(y: &mut [f32], slope: f32) {
-    y.iter_mut()
-        .for_each(|v| *v = if *v > 0.0 { *v } else { slope * *v });
+    let f = |v: &mut f32| *v = if *v > 0.0 { *v } else { slope * *v };
+    if y.len() >= PAR_MIN {
+        y.par_chunks_mut(CHUNK)
+            .for_each(|c| c.iter_mut().for_each(f));
+    } else {
+        y.iter_mut().for_each(f);
+    }
 }
 
 /// `dx += dy * (1 if x > 0 else slope)`.
 pub fn leaky_relu_backward(x: &[f32], dy: &[f32], slope: f32, dx: &mut [f32]) -> Result<()> {
     same("leaky_relu_backward", x.len(), dy.len())?;
     same("leaky_relu_backward", x.len(), dx.len())?;
-    for ((d, &g), &v) in dx.iter_mut().zip(dy).zip(x) {
-        *d += if v > 0.0 { g } else { slope * g };
-    }
+    map2(dx, dy, x, |d, g, v| {
+        *d += if v > 0.0 { g } else { slope * g }
+    });
     Ok(())
 }
 
@@ -37,9 +74,7 @@ pub fn leaky_relu_backward(x: &[f32], dy: &[f32], slope: f32, dx: &mut [f32]) ->
 pub fn add(a: &[f32], b: &[f32], y: &mut [f32]) -> Result<()> {
     same("add", a.len(), b.len())?;
     same("add", a.len(), y.len())?;
-    y.iter_mut()
-        .zip(a.iter().zip(b))
-        .for_each(|(o, (p, q))| *o = p + q);
+    map2(y, a, b, |o, p, q| *o = p + q);
     Ok(())
 }
 
@@ -47,16 +82,14 @@ pub fn add(a: &[f32], b: &[f32], y: &mut [f32]) -> Result<()> {
 pub fn mul(a: &[f32], b: &[f32], y: &mut [f32]) -> Result<()> {
     same("mul", a.len(), b.len())?;
     same("mul", a.len(), y.len())?;
-    y.iter_mut()
-        .zip(a.iter().zip(b))
-        .for_each(|(o, (p, q))| *o = p * q);
+    map2(y, a, b, |o, p, q| *o = p * q);
     Ok(())
 }
 
 /// `y += s * x` (axpy): the backward of add and scale.
 pub fn add_scaled(x: &[f32], s: f32, y: &mut [f32]) -> Result<()> {
     same("add_scaled", x.len(), y.len())?;
-    y.iter_mut().zip(x).for_each(|(o, &v)| *o += s * v);
+    map1(y, x, |o, v| *o += s * v);
     Ok(())
 }
 
@@ -64,9 +97,7 @@ pub fn add_scaled(x: &[f32], s: f32, y: &mut [f32]) -> Result<()> {
 pub fn add_product(a: &[f32], b: &[f32], y: &mut [f32]) -> Result<()> {
     same("add_product", a.len(), b.len())?;
     same("add_product", a.len(), y.len())?;
-    y.iter_mut()
-        .zip(a.iter().zip(b))
-        .for_each(|(o, (p, q))| *o += p * q);
+    map2(y, a, b, |o, p, q| *o += p * q);
     Ok(())
 }
 
