@@ -57,6 +57,7 @@ enum Op {
         x: Var,
         bn: BnParams,
         mode: BnMode,
+        act: Option<f32>,
     },
     LeakyRelu {
         x: Var,
@@ -325,6 +326,18 @@ impl Graph {
     /// BatchNorm over `[N, C, ...]`. In [`BnMode::Train`] it normalises with the batch
     /// statistics and updates the running statistics (PyTorch's semantics).
     pub fn batch_norm(&mut self, x: Var, bn: BnParams, mode: BnMode) -> Result<Var> {
+        self.batch_norm_act(x, bn, mode, None)
+    }
+
+    /// BatchNorm followed, when `slope` is given, by LeakyReLU of that slope: one node, one
+    /// pass forward, and the activation's backward folded into BatchNorm's.
+    pub fn batch_norm_act(
+        &mut self,
+        x: Var,
+        bn: BnParams,
+        mode: BnMode,
+        slope: Option<f32>,
+    ) -> Result<Var> {
         let shape = self.shape(x);
         let (_, c, _) = shape.ncs("batch_norm")?;
         let (g, b) = (Var::Param(bn.gamma), Var::Param(bn.beta));
@@ -332,7 +345,12 @@ impl Graph {
         let mut rm = take(&mut self.params.get_mut(bn.running_mean).value);
         let mut rv = take(&mut self.params.get_mut(bn.running_var).value);
         let r = self.push(
-            Op::BatchNorm { x, bn, mode },
+            Op::BatchNorm {
+                x,
+                bn,
+                mode,
+                act: slope,
+            },
             shape,
             &[x, g, b],
             |gr, n, _| {
@@ -350,6 +368,7 @@ impl Graph {
                         rv.data_mut(),
                         bn.eps,
                         bn.momentum,
+                        slope,
                         n.value.data_mut(),
                         n.aux.data_mut(),
                         n.aux2.data_mut(),
@@ -379,6 +398,7 @@ impl Graph {
                             rm.data(),
                             rv.data(),
                             bn.eps,
+                            slope,
                             n.value.data_mut(),
                         )
                     }
@@ -740,7 +760,7 @@ impl Graph {
                     None => Ok(()),
                 }
             }
-            Op::BatchNorm { x, bn, mode } => {
+            Op::BatchNorm { x, bn, mode, act } => {
                 // One call for all three gradients: the per-channel sums are shared.
                 let (g, b) = (Var::Param(bn.gamma), Var::Param(bn.beta));
                 let (mut dg, mut db, mut dx) =
@@ -754,6 +774,7 @@ impl Graph {
                     n.aux.data(),
                     n.aux2.data(),
                     mode == BnMode::Train,
+                    act.map(|a| (a, n.value.data())),
                     dx.as_mut().map(|t| t.data_mut()),
                     dg.as_mut().map(|t| t.data_mut()),
                     db.as_mut().map(|t| t.data_mut()),

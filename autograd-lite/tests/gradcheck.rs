@@ -272,6 +272,60 @@ fn check_bn(n: usize, c: usize, h: usize, w: usize, mode: BnMode, seed: u64) {
     .run(&move |g, x| g.batch_norm(x[0], bn, mode));
 }
 
+/// BatchNorm with LeakyReLU fused in, each channel's beta chosen so that no pre-activation
+/// lies near LeakyReLU's kink (the middle of the widest gap around zero, worked out in f64).
+fn check_bn_act(n: usize, c: usize, h: usize, w: usize, mode: BnMode, seed: u64) {
+    let mut rng = SplitMix64(seed);
+    let mut p = Params::new();
+    let bn = bn_params(&mut p, c, &mut rng);
+    let x = spread_per_channel([n, c, h, w], &mut rng);
+    let s = h * w;
+    for ci in 0..c {
+        let vals: Vec<f64> = (0..n)
+            .flat_map(|ni| x.data()[(ni * c + ci) * s..][..s].iter().map(|&v| v as f64))
+            .collect();
+        let (mu, var) = match mode {
+            BnMode::Train => {
+                let mu = vals.iter().sum::<f64>() / vals.len() as f64;
+                (
+                    mu,
+                    vals.iter().map(|v| (v - mu).powi(2)).sum::<f64>() / vals.len() as f64,
+                )
+            }
+            BnMode::Eval => (
+                p.get(bn.running_mean).value.data()[ci] as f64,
+                p.get(bn.running_var).value.data()[ci] as f64,
+            ),
+        };
+        let g = p.get(bn.gamma).value.data()[ci] as f64;
+        let mut pre: Vec<f64> = vals
+            .iter()
+            .map(|v| g * (v - mu) / (var + 1e-5).sqrt())
+            .collect();
+        pre.sort_by(f64::total_cmp);
+        let mid = pre
+            .windows(2)
+            .map(|w| ((w[1] - w[0]).abs(), (w[0] + w[1]) / 2.0))
+            .filter(|(_, m)| m.abs() < 0.6)
+            .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a })
+            .1;
+        p.get_mut(bn.beta).value.data_mut()[ci] = -mid as f32;
+    }
+    Check {
+        params: p,
+        inputs: vec![x],
+        eps: 1e-3,
+        tol: 5e-3,
+    }
+    .run(&move |g, x| g.batch_norm_act(x[0], bn, mode, Some(0.1)));
+}
+
+#[test]
+fn batch_norm_with_fused_leaky_relu() {
+    check_bn_act(3, 4, 3, 5, BnMode::Train, 17);
+    check_bn_act(2, 3, 4, 4, BnMode::Eval, 19);
+}
+
 #[test]
 fn batch_norm_both_modes() {
     check_bn(3, 4, 3, 5, BnMode::Train, 7);

@@ -10,7 +10,6 @@ use std::time::Instant;
 use tensor::batchnorm::batch_norm_eval;
 use tensor::conv::{conv2d_backward_input, conv2d_backward_weight, conv2d_forward, Conv2dGeom};
 use tensor::dropout::SplitMix64;
-use tensor::elementwise::leaky_relu_inplace;
 use tensor::{Scratch, Shape, Threads};
 
 const LAYERS: [(&str, usize, usize, usize, usize); 8] = [
@@ -99,10 +98,10 @@ fn encoder_forward(ls: &mut [Layer], s: &mut Scratch) {
                 &zeros[..c],
                 &ones[..c],
                 1e-5,
+                Some(0.1),
                 out,
             )
             .unwrap();
-            leaky_relu_inplace(out, 0.1);
         }
     }
 }

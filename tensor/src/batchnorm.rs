@@ -41,19 +41,26 @@ where
     }
 }
 
-/// `y = x * k[c] + b[c]` per channel, in one pass.
+/// `y = act(x * k[c] + b[c])` per channel, in one pass; `act` is LeakyReLU of slope `slope`
+/// when given, else the identity.
 fn affine(
     x: &[f32],
     y: &mut [f32],
     c: usize,
     s: usize,
+    slope: Option<f32>,
     kb: impl Fn(usize) -> (f32, f32) + Sync + Send,
 ) {
     per_plane(y, c, s, |i, ci, p| {
         let (k, b) = kb(ci);
-        p.iter_mut()
-            .zip(&x[i * s..(i + 1) * s])
-            .for_each(|(o, &v)| *o = v * k + b);
+        let xs = &x[i * s..(i + 1) * s];
+        match slope {
+            Some(a) => p.iter_mut().zip(xs).for_each(|(o, &v)| {
+                let t = v * k + b;
+                *o = if t > 0.0 { t } else { a * t };
+            }),
+            None => p.iter_mut().zip(xs).for_each(|(o, &v)| *o = v * k + b),
+        }
     });
 }
 
@@ -87,7 +94,8 @@ fn check(
     Ok((n, c, s))
 }
 
-/// Eval mode: `y = (x - running_mean) / sqrt(running_var + eps) * gamma + beta`.
+/// Eval mode: `y = (x - running_mean) / sqrt(running_var + eps) * gamma + beta`, followed by
+/// LeakyReLU of slope `act` when given (one pass for the layer's tail).
 #[allow(clippy::too_many_arguments)]
 pub fn batch_norm_eval(
     x: &[f32],
@@ -97,6 +105,7 @@ pub fn batch_norm_eval(
     running_mean: &[f32],
     running_var: &[f32],
     eps: f32,
+    act: Option<f32>,
     y: &mut [f32],
 ) -> Result<()> {
     let lens = [
@@ -109,7 +118,7 @@ pub fn batch_norm_eval(
     ensure(y.len() == x.len(), "batch_norm_eval", || {
         "output length differs from input".into()
     })?;
-    affine(x, y, c, s, |ci| {
+    affine(x, y, c, s, act, |ci| {
         let k = gamma[ci] / (running_var[ci] + eps).sqrt();
         (k, beta[ci] - running_mean[ci] * k)
     });
@@ -150,9 +159,10 @@ pub fn batch_norm_eval_act_inplace(
     Ok(())
 }
 
-/// Training mode: normalises with the batch statistics, updates the running statistics in
-/// place and writes, for the backward, the batch mean and `1 / sqrt(biased variance + eps)` per
-/// channel into `saved_mean` and `saved_invstd`. Errors when a channel has a single value.
+/// Training mode: normalises with the batch statistics (then LeakyReLU of slope `act` when
+/// given), updates the running statistics in place and writes, for the backward, the batch mean
+/// and `1 / sqrt(biased variance + eps)` per channel into `saved_mean` and `saved_invstd`.
+/// Errors when a channel has a single value.
 #[allow(clippy::too_many_arguments)]
 pub fn batch_norm_train(
     x: &[f32],
@@ -163,6 +173,7 @@ pub fn batch_norm_train(
     running_var: &mut [f32],
     eps: f32,
     momentum: f32,
+    act: Option<f32>,
     y: &mut [f32],
     saved_mean: &mut [f32],
     saved_invstd: &mut [f32],
@@ -213,16 +224,32 @@ pub fn batch_norm_train(
         }
     });
     let (mu, is) = (&*saved_mean, &*saved_invstd);
-    affine(x, y, c, s, |ci| {
+    affine(x, y, c, s, act, |ci| {
         let k = gamma[ci] * is[ci];
         (k, beta[ci] - mu[ci] * k)
     });
     Ok(())
 }
 
+/// Calls `f(j, g_j)` with the gradient of the BatchNorm output over one plane: `dy`, or
+/// `dy` through LeakyReLU when `act` gives its slope and output.
+#[inline(always)]
+fn grads(dy: &[f32], act: Option<(f32, &[f32])>, mut f: impl FnMut(usize, f32)) {
+    match act {
+        Some((a, y)) => {
+            for (j, (&g, &yv)) in dy.iter().zip(y).enumerate() {
+                f(j, if yv > 0.0 { g } else { a * g });
+            }
+        }
+        None => dy.iter().enumerate().for_each(|(j, &g)| f(j, g)),
+    }
+}
+
 /// Gradients of either mode. `mean` and `invstd` are the ones the forward normalised with (the
 /// saved batch statistics in training mode; the running ones, `1/sqrt(var+eps)`, in eval mode).
-/// Each of `dx`, `dgamma`, `dbeta` that is given is added to; skipped ones cost nothing.
+/// With `act = Some((slope, y))` the forward ended in LeakyReLU with output `y`, and `dy` is the
+/// gradient of `y` (the sign of `y` is the sign of the BatchNorm output). Each of `dx`,
+/// `dgamma`, `dbeta` that is given is added to; skipped ones cost nothing.
 #[allow(clippy::too_many_arguments)]
 pub fn batch_norm_backward(
     x: &[f32],
@@ -232,47 +259,54 @@ pub fn batch_norm_backward(
     mean: &[f32],
     invstd: &[f32],
     training: bool,
+    act: Option<(f32, &[f32])>,
     dx: Option<&mut [f32]>,
     dgamma: Option<&mut [f32]>,
     dbeta: Option<&mut [f32]>,
 ) -> Result<()> {
     const OP: &str = "batch_norm_backward";
-    let (n, c, s) = check(
-        OP,
-        shape,
-        x.len(),
-        &[
-            ("gamma", gamma.len()),
-            ("mean", mean.len()),
-            ("invstd", invstd.len()),
-        ],
-    )?;
+    let lens = [
+        ("gamma", gamma.len()),
+        ("mean", mean.len()),
+        ("invstd", invstd.len()),
+    ];
+    let (n, c, s) = check(OP, shape, x.len(), &lens)?;
     ensure(dy.len() == x.len(), OP, || {
         "output gradient length differs from input".into()
     })?;
+    if let Some((_, y)) = act {
+        ensure(y.len() == x.len(), OP, || {
+            "activation output length differs from input".into()
+        })?;
+    }
     let m = (n * s) as f64;
-    let pl = |ni: usize, ci: usize| (ni * c + ci) * s..(ni * c + ci + 1) * s;
     let need_sums = dgamma.is_some() || dbeta.is_some() || (training && dx.is_some());
     with_sums(c, |sdy, sdyx| {
-        // sum(dy) and sum(dy * xhat) per channel.
+        // sum(g) and sum(g * xhat) per channel, in one pass over the channel's planes.
         if need_sums {
-            per_channel(c, x.len(), sdy, |ci| {
-                (0..n)
-                    .map(|ni| dy[pl(ni, ci)].iter().map(|&g| g as f64).sum::<f64>())
-                    .sum()
-            });
-            per_channel(c, x.len(), sdyx, |ci| {
+            let sums = |ci: usize| {
                 let (mu, is) = (mean[ci], invstd[ci]);
-                (0..n)
-                    .map(|ni| {
-                        dy[pl(ni, ci)]
-                            .iter()
-                            .zip(&x[pl(ni, ci)])
-                            .map(|(&g, &v)| g as f64 * ((v - mu) * is) as f64)
-                            .sum::<f64>()
-                    })
-                    .sum()
-            });
+                let (mut a, mut b) = (0f64, 0f64);
+                for ni in 0..n {
+                    let r = (ni * c + ci) * s..(ni * c + ci + 1) * s;
+                    let yp = act.map(|(sl, y)| (sl, &y[r.clone()]));
+                    grads(&dy[r.clone()], yp, |j, g| {
+                        a += g as f64;
+                        b += g as f64 * ((x[r.start + j] - mu) * is) as f64;
+                    });
+                }
+                (a, b)
+            };
+            if x.len() >= PAR_MIN {
+                sdy.par_iter_mut()
+                    .zip(sdyx.par_iter_mut())
+                    .enumerate()
+                    .for_each(|(ci, (a, b))| (*a, *b) = sums(ci));
+            } else {
+                for ci in 0..c {
+                    (sdy[ci], sdyx[ci]) = sums(ci);
+                }
+            }
         }
         if let Some(dg) = dgamma {
             ensure(dg.len() == c, OP, || "gamma gradient length".into())?;
@@ -292,15 +326,16 @@ pub fn batch_norm_backward(
         let body = |i: usize, dxp: &mut [f32]| {
             let ci = i % c;
             let k = gamma[ci] * invstd[ci];
-            let (dyp, xp) = (&dy[i * s..(i + 1) * s], &x[i * s..(i + 1) * s]);
+            let r = i * s..(i + 1) * s;
+            let (xp, yp) = (&x[r.clone()], act.map(|(sl, y)| (sl, &y[r.clone()])));
             if training {
                 let (mdy, mdyx) = ((sdy[ci] / m) as f32, (sdyx[ci] / m) as f32);
                 let (mu, is) = (mean[ci], invstd[ci]);
-                for ((d, &g), &v) in dxp.iter_mut().zip(dyp).zip(xp) {
-                    *d += k * (g - mdy - (v - mu) * is * mdyx);
-                }
+                grads(&dy[r], yp, |j, g| {
+                    dxp[j] += k * (g - mdy - (xp[j] - mu) * is * mdyx)
+                });
             } else {
-                dxp.iter_mut().zip(dyp).for_each(|(d, &g)| *d += k * g);
+                grads(&dy[r], yp, |j, g| dxp[j] += k * g);
             }
         };
         if x.len() >= PAR_MIN {

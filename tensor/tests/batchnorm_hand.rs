@@ -27,6 +27,7 @@ fn train_mode_normalises_with_batch_stats_and_moves_running_stats() {
         &mut rv,
         0.0,
         0.1,
+        None,
         &mut y,
         &mut mean,
         &mut invstd,
@@ -69,10 +70,25 @@ fn eval_mode_uses_running_stats() {
         &[1.0, -2.0],
         &[4.0 - 1e-3, 0.25 - 1e-3],
         1e-3,
+        None,
         &mut y,
     )
     .unwrap();
     close(&y, &[1.0, 4.0, 0.0, 14.0]);
+    // With beta [-2, 0] and a LeakyReLU of slope 0.1 fused in: [-2, 1, 0, 14] -> [-0.2, 1, 0, 14].
+    batch_norm_eval(
+        &x,
+        Shape::from([1, 2, 2]),
+        &[3.0, 1.0],
+        &[-2.0, 0.0],
+        &[1.0, -2.0],
+        &[4.0 - 1e-3, 0.25 - 1e-3],
+        1e-3,
+        Some(0.1),
+        &mut y,
+    )
+    .unwrap();
+    close(&y, &[-0.2, 1.0, 0.0, 14.0]);
 }
 
 #[test]
@@ -88,6 +104,7 @@ fn one_value_per_channel_in_training_is_an_error() {
         &mut rv,
         1e-5,
         0.1,
+        None,
         &mut y,
         &mut m,
         &mut s,
@@ -105,6 +122,7 @@ fn one_value_per_channel_in_training_is_an_error() {
         &[0.0; 2],
         &[1.0; 2],
         1e-5,
+        None,
         &mut [0.0; 4],
     );
     assert!(r.unwrap_err().to_string().contains("gamma has 3 values"));

@@ -433,8 +433,7 @@ impl UlVio {
 
     /// BatchNorm (with `bn`'s parameters) and LeakyReLU of a conv output.
     pub fn bn_act(&mut self, x: Var, bn: BnParams, mode: BnMode) -> Result<Var, ModelError> {
-        let h = self.graph.batch_norm(x, bn, mode)?;
-        Ok(self.graph.leaky_relu(h, LEAKY)?)
+        Ok(self.graph.batch_norm_act(x, bn, mode, Some(LEAKY))?)
     }
 
     /// The ddf from `o1` and `i2`: `[mean(o1), std(o1), mean(i2), std(i2)]`, `[N, 32]`.
