@@ -44,6 +44,22 @@ enum Cmd {
         #[arg(long, value_enum, default_value = "f32")]
         dtype: Dtype,
     },
+    /// Corrupt an image as the environment simulator does (severity 1..5, deterministic by seed).
+    Corrupt {
+        /// multiplicative, blur, rain, snow, shadow, brightness, contrast, defocus or motion.
+        #[arg(long)]
+        kind: datasets::corrupt::Kind,
+        /// 1 (mild) to 5 (severe).
+        #[arg(long, value_parser = clap::value_parser!(u8).range(1..=5))]
+        severity: u8,
+        /// Seed of the random kinds (rain drops, snow flakes, shadows, noise).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// The PNG to read.
+        input: PathBuf,
+        /// The PNG to write.
+        output: PathBuf,
+    },
     /// Time inference, one adaptation step and a training step, and report peak memory.
     Bench {
         /// Frame size as HxW.
@@ -147,6 +163,17 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 output.display(),
                 ck.tensors.len()
             );
+        }
+        Cmd::Corrupt {
+            kind,
+            severity,
+            seed,
+            input,
+            output,
+        } => {
+            let c = datasets::corrupt::Corruption::new(kind, severity, seed, false)?;
+            datasets::corrupt::corrupt_png(&input, &output, &c)?;
+            println!("wrote {} ({c})", output.display());
         }
         Cmd::Bench {
             size,

@@ -75,3 +75,58 @@ fn convert_the_release_pth_without_python() {
         "{info}"
     );
 }
+
+#[test]
+fn corrupt_writes_a_changed_png_of_the_same_size() {
+    use datasets::image::{read_png, write_png, Image};
+    let mut img = Image::new(64, 48, 3);
+    img.data
+        .iter_mut()
+        .enumerate()
+        .for_each(|(i, v)| *v = (i * 7 % 251) as u8);
+    let (inp, out) = (tmp("in.png"), tmp("out.png"));
+    write_png(&inp, &img).unwrap();
+    let (code, _, err) = ulvio(&[
+        "corrupt",
+        "--kind",
+        "contrast",
+        "--severity",
+        "5",
+        inp.to_str().unwrap(),
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let back = read_png(&out).unwrap();
+    assert_eq!((back.width, back.height, back.channels), (64, 48, 3));
+    // Contrast 5 (c = 0.05) pulls every value to within 5 % of its channel mean's distance.
+    let spread = |im: &Image| {
+        im.data.iter().map(|&v| v as i32).max().unwrap()
+            - im.data.iter().map(|&v| v as i32).min().unwrap()
+    };
+    assert!(
+        spread(&back) * 10 < spread(&img),
+        "{} vs {}",
+        spread(&back),
+        spread(&img)
+    );
+    let (code, _, err) = ulvio(&[
+        "corrupt",
+        "--kind",
+        "fog",
+        "--severity",
+        "1",
+        inp.to_str().unwrap(),
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "an unknown kind is a usage error: {err}");
+    let (code, _, _) = ulvio(&[
+        "corrupt",
+        "--kind",
+        "blur",
+        "--severity",
+        "6",
+        inp.to_str().unwrap(),
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "severity 6 is a usage error");
+}
