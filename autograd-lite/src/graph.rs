@@ -255,6 +255,22 @@ impl Graph {
         Ok(v)
     }
 
+    /// A leaf of `shape` computed by `fill` from the parameters, with the graph's scratch: e.g.
+    /// a frozen first layer run outside the tape, so that its input never enters it.
+    pub fn input_from_params(
+        &mut self,
+        shape: Shape,
+        fill: impl FnOnce(&Params, &mut [f32], &mut Scratch) -> Result<()>,
+    ) -> Result<Var> {
+        let v = self.push(Op::Leaf, shape, &[], |gr, n, s| {
+            fill(&gr.params, n.value.data_mut(), s)
+        })?;
+        if let Var::Node(i) = v {
+            self.nodes[i].needs_grad = false;
+        }
+        Ok(v)
+    }
+
     /// 2-D convolution, no bias, of `x [N, Cin, H, W]` with `w [Cout, Cin, kh, kw]`.
     pub fn conv2d(&mut self, x: Var, w: Var, stride: usize, pad: usize) -> Result<Var> {
         let g = Conv2dGeom::new(self.shape(x), self.shape(w), [stride, stride], [pad, pad])?;

@@ -231,19 +231,28 @@ pub fn batch_norm_train(
     Ok(())
 }
 
-/// Calls `f(j, g_j)` with the gradient of the BatchNorm output over one plane: `dy`, or
-/// `dy` through LeakyReLU when `act` gives its slope and output.
+/// Calls `f(offset, g)` over one plane in chunks of [`GRAD_CHUNK`], with `g` the gradient of
+/// the BatchNorm output: `dy`, or `dy` through LeakyReLU when `act` gives its slope and output.
+/// Chunks keep the loops that use `g` plain zips that vectorise.
 #[inline(always)]
-fn grads(dy: &[f32], act: Option<(f32, &[f32])>, mut f: impl FnMut(usize, f32)) {
-    match act {
-        Some((a, y)) => {
-            for (j, (&g, &yv)) in dy.iter().zip(y).enumerate() {
-                f(j, if yv > 0.0 { g } else { a * g });
+fn grad_chunks(dy: &[f32], act: Option<(f32, &[f32])>, mut f: impl FnMut(usize, &[f32])) {
+    let mut buf = [0f32; GRAD_CHUNK];
+    for (k, d) in dy.chunks(GRAD_CHUNK).enumerate() {
+        let off = k * GRAD_CHUNK;
+        match act {
+            Some((a, y)) => {
+                let g = &mut buf[..d.len()];
+                for ((o, &dv), &yv) in g.iter_mut().zip(d).zip(&y[off..off + d.len()]) {
+                    *o = if yv > 0.0 { dv } else { a * dv };
+                }
+                f(off, g);
             }
+            None => f(off, d),
         }
-        None => dy.iter().enumerate().for_each(|(j, &g)| f(j, g)),
     }
 }
+
+const GRAD_CHUNK: usize = 256;
 
 /// Gradients of either mode. `mean` and `invstd` are the ones the forward normalised with (the
 /// saved batch statistics in training mode; the running ones, `1/sqrt(var+eps)`, in eval mode).
@@ -289,10 +298,16 @@ pub fn batch_norm_backward(
                 let (mut a, mut b) = (0f64, 0f64);
                 for ni in 0..n {
                     let r = (ni * c + ci) * s..(ni * c + ci + 1) * s;
-                    let yp = act.map(|(sl, y)| (sl, &y[r.clone()]));
-                    grads(&dy[r.clone()], yp, |j, g| {
-                        a += g as f64;
-                        b += g as f64 * ((x[r.start + j] - mu) * is) as f64;
+                    let (xp, yp) = (&x[r.clone()], act.map(|(sl, y)| (sl, &y[r.clone()])));
+                    // f32 within a chunk, f64 across chunks: accurate and vectorised.
+                    grad_chunks(&dy[r], yp, |off, g| {
+                        let xs = &xp[off..off + g.len()];
+                        a += g.iter().sum::<f32>() as f64;
+                        b += g
+                            .iter()
+                            .zip(xs)
+                            .map(|(&gv, &v)| gv * ((v - mu) * is))
+                            .sum::<f32>() as f64;
                     });
                 }
                 (a, b)
@@ -328,15 +343,19 @@ pub fn batch_norm_backward(
             let k = gamma[ci] * invstd[ci];
             let r = i * s..(i + 1) * s;
             let (xp, yp) = (&x[r.clone()], act.map(|(sl, y)| (sl, &y[r.clone()])));
-            if training {
-                let (mdy, mdyx) = ((sdy[ci] / m) as f32, (sdyx[ci] / m) as f32);
-                let (mu, is) = (mean[ci], invstd[ci]);
-                grads(&dy[r], yp, |j, g| {
-                    dxp[j] += k * (g - mdy - (xp[j] - mu) * is * mdyx)
-                });
-            } else {
-                grads(&dy[r], yp, |j, g| dxp[j] += k * g);
-            }
+            let (mdy, mdyx) = ((sdy[ci] / m) as f32, (sdyx[ci] / m) as f32);
+            let (mu, is) = (mean[ci], invstd[ci]);
+            grad_chunks(&dy[r], yp, |off, g| {
+                let d = &mut dxp[off..off + g.len()];
+                if training {
+                    let xs = &xp[off..off + g.len()];
+                    for ((o, &gv), &v) in d.iter_mut().zip(g).zip(xs) {
+                        *o += k * (gv - mdy - (v - mu) * is * mdyx);
+                    }
+                } else {
+                    d.iter_mut().zip(g).for_each(|(o, &gv)| *o += k * gv);
+                }
+            });
         };
         if x.len() >= PAR_MIN {
             dx.par_chunks_exact_mut(s)

@@ -509,10 +509,22 @@ impl UlVio {
             self.graph.value(pair).shape(),
             self.graph.value(imu).shape(),
         )?;
+        let o1 = self.conv1(pair)?;
+        self.forward_from_conv1(o1, imu, opts)
+    }
+
+    /// The forward from conv1's output `o1 [N, 8, H/2, W/2]` on: for callers that compute conv1
+    /// themselves (its weight frozen and its input needing no gradient, as in the adaptation,
+    /// `o1` can enter the tape as a leaf and the frame pair need not be copied in).
+    pub fn forward_from_conv1(
+        &mut self,
+        o1: Var,
+        imu: Var,
+        opts: ForwardOpts,
+    ) -> Result<Outputs, ModelError> {
         if opts.bn == BnMode::Train {
             self.bn_counters.iter_mut().for_each(|(_, c)| *c += 1);
         }
-        let o1 = self.conv1(pair)?;
         let i2 = self.bn_act(o1, self.visual.layers[0].bn, opts.bn)?;
         let ddf = if opts.ddf {
             Some(self.ddf(o1, i2)?)

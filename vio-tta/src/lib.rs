@@ -7,6 +7,7 @@
 //! in `model.params_mut()` before calling [`Adapter::step`].
 
 use autograd_lite::{Adam, Sgd};
+use tensor::conv::{conv2d_forward, Conv2dGeom};
 use tensor::Shape;
 use vio_model::net::{pose_loss, ALPHA, IMU_CH, IMU_LEN};
 use vio_model::{ForwardOpts, ModelError, UlVio};
@@ -73,13 +74,24 @@ impl Adapter {
         {
             return Err(ModelError::Arg(format!("one frame pair [1, 6, H, W] and 66 IMU values, got {} values for {pair_shape} and {}", pair.len(), imu.len())));
         }
+        let imu_shape = Shape::from([1, IMU_LEN, IMU_CH]);
+        UlVio::check_inputs(pair_shape, imu_shape)?;
+        // conv1 is frozen and the pair needs no gradient: run conv1 straight into a leaf, so the
+        // pair is never copied onto the tape.
+        let l1 = model.visual.layers[0];
+        let geom = Conv2dGeom::new(
+            pair_shape,
+            model.params().get(l1.w).value.shape(),
+            [l1.stride; 2],
+            [l1.pad; 2],
+        )?;
         let g = &mut model.graph;
         g.reset();
-        let pv = g.input_with(pair_shape, false, |d| d.copy_from_slice(pair))?;
-        let iv = g.input_with(Shape::from([1, IMU_LEN, IMU_CH]), false, |d| {
-            d.copy_from_slice(imu)
+        let o1 = g.input_from_params(geom.out_shape(), |p, out, s| {
+            conv2d_forward(&geom, pair, p.get(l1.w).value.data(), out, s)
         })?;
-        let out = model.forward(pv, iv, ForwardOpts::eval())?;
+        let iv = g.input_with(imu_shape, false, |d| d.copy_from_slice(imu))?;
+        let out = model.forward_from_conv1(o1, iv, ForwardOpts::eval())?;
         let yi = out.pose_inertial.expect("checked in new");
         // The pseudo-label enters as a constant: no gradient flows into the inertial branch.
         self.label.clear();
