@@ -254,6 +254,28 @@ fn grad_chunks(dy: &[f32], act: Option<(f32, &[f32])>, mut f: impl FnMut(usize, 
 
 const GRAD_CHUNK: usize = 256;
 
+/// `(sum g, sum g * (x - mu) * is)` with 16 independent lanes, so the reduction vectorises
+/// (a single running sum would serialise on the add latency).
+#[inline(always)]
+fn lane_sums(g: &[f32], x: &[f32], mu: f32, is: f32) -> (f32, f32) {
+    const L: usize = 16;
+    let (mut a, mut b) = ([0f32; L], [0f32; L]);
+    let (gc, xc) = (g.chunks_exact(L), x.chunks_exact(L));
+    let (gr, xr) = (gc.remainder(), xc.remainder());
+    for (gs, xs) in gc.zip(xc) {
+        for l in 0..L {
+            a[l] += gs[l];
+            b[l] += gs[l] * ((xs[l] - mu) * is);
+        }
+    }
+    let (mut sa, mut sb) = (a.iter().sum::<f32>(), b.iter().sum::<f32>());
+    for (&gv, &v) in gr.iter().zip(xr) {
+        sa += gv;
+        sb += gv * ((v - mu) * is);
+    }
+    (sa, sb)
+}
+
 /// Gradients of either mode. `mean` and `invstd` are the ones the forward normalised with (the
 /// saved batch statistics in training mode; the running ones, `1/sqrt(var+eps)`, in eval mode).
 /// With `act = Some((slope, y))` the forward ended in LeakyReLU with output `y`, and `dy` is the
@@ -299,15 +321,11 @@ pub fn batch_norm_backward(
                 for ni in 0..n {
                     let r = (ni * c + ci) * s..(ni * c + ci + 1) * s;
                     let (xp, yp) = (&x[r.clone()], act.map(|(sl, y)| (sl, &y[r.clone()])));
-                    // f32 within a chunk, f64 across chunks: accurate and vectorised.
+                    // f32 lanes within a chunk, f64 across chunks: accurate and vectorised.
                     grad_chunks(&dy[r], yp, |off, g| {
-                        let xs = &xp[off..off + g.len()];
-                        a += g.iter().sum::<f32>() as f64;
-                        b += g
-                            .iter()
-                            .zip(xs)
-                            .map(|(&gv, &v)| gv * ((v - mu) * is))
-                            .sum::<f32>() as f64;
+                        let (sa, sb) = lane_sums(g, &xp[off..off + g.len()], mu, is);
+                        a += sa as f64;
+                        b += sb as f64;
                     });
                 }
                 (a, b)
