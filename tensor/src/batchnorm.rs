@@ -199,19 +199,14 @@ pub fn batch_norm_train(
     with_sums(c, |mean, var| {
         per_channel(c, x.len(), mean, |ci| {
             (0..n)
-                .map(|ni| plane(ni, ci).iter().map(|&v| v as f64).sum::<f64>())
+                .map(|ni| chunked_sum(plane(ni, ci), |v| v))
                 .sum::<f64>()
                 / m as f64
         });
         per_channel(c, x.len(), var, |ci| {
-            let mu = mean[ci];
+            let mu = mean[ci] as f32;
             (0..n)
-                .map(|ni| {
-                    plane(ni, ci)
-                        .iter()
-                        .map(|&v| (v as f64 - mu).powi(2))
-                        .sum::<f64>()
-                })
+                .map(|ni| chunked_sum(plane(ni, ci), |v| (v - mu) * (v - mu)))
                 .sum::<f64>()
                 / m as f64
         });
@@ -253,6 +248,25 @@ fn grad_chunks(dy: &[f32], act: Option<(f32, &[f32])>, mut f: impl FnMut(usize, 
 }
 
 const GRAD_CHUNK: usize = 256;
+
+/// `sum f(x)`: f32 in 16 independent lanes within chunks of [`GRAD_CHUNK`] (so it vectorises),
+/// f64 across chunks (so long planes stay accurate).
+fn chunked_sum(x: &[f32], f: impl Fn(f32) -> f32) -> f64 {
+    const L: usize = 16;
+    x.chunks(GRAD_CHUNK)
+        .map(|c| {
+            let mut acc = [0f32; L];
+            let it = c.chunks_exact(L);
+            let rest: f32 = it.remainder().iter().map(|&v| f(v)).sum();
+            for xs in it {
+                for l in 0..L {
+                    acc[l] += f(xs[l]);
+                }
+            }
+            (acc.iter().sum::<f32>() + rest) as f64
+        })
+        .sum()
+}
 
 /// `(sum g, sum g * (x - mu) * is)` with 16 independent lanes, so the reduction vectorises
 /// (a single running sum would serialise on the add latency).
