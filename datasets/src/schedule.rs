@@ -145,6 +145,26 @@ impl FromStr for Schedule {
     }
 }
 
+/// Frames from another provider, corrupted as a [`Schedule`] says for each frame's index and
+/// time: the camera of the adaptation experiments.
+pub struct ScheduledFrames {
+    pub inner: Box<dyn crate::kitti::FrameProvider + Send>,
+    pub schedule: Schedule,
+    /// Frame times in seconds (the schedule's clock); frame `i` at `times[i]`.
+    pub times: Vec<f64>,
+}
+
+impl crate::kitti::FrameProvider for ScheduledFrames {
+    fn frame(&mut self, i: usize) -> Result<crate::image::Image> {
+        let img = self.inner.frame(i)?;
+        let t = self.times.get(i).copied().unwrap_or(i as f64);
+        match self.schedule.at(i, t) {
+            Some(c) => c.apply(&img, i as u64),
+            None => Ok(img),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -44,6 +44,30 @@ enum Cmd {
         #[arg(long, value_enum, default_value = "f32")]
         dtype: Dtype,
     },
+    /// Render a synthetic sequence into a KITTI-layout folder (frames, poses, times, IMU).
+    Synth {
+        /// street (a road world along the drive) or drone (a room, grey camera).
+        #[arg(long, default_value = "street")]
+        world: String,
+        /// kitti:NN (a real KITTI trajectory and IMU), procedural:SEED or loop:SEED.
+        #[arg(long)]
+        drive: String,
+        /// Root of the real KITTI poses, times and IMU, for kitti:NN drives.
+        #[arg(long, default_value = "../shared/data/kitti")]
+        kitti_root: PathBuf,
+        /// Output root (gets sequences/NN/image_2, poses/NN.txt, imus/NN.mat).
+        #[arg(long)]
+        out: PathBuf,
+        /// Frame size as HxW (default: 256x512 streets, 480x752 drone).
+        #[arg(long, value_parser = parse_size)]
+        size: Option<(usize, usize)>,
+        /// Render only the first N frames.
+        #[arg(long)]
+        frames: Option<usize>,
+        /// Scene seed (layout, facades, light).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Corrupt an image as the environment simulator does (severity 1..5, deterministic by seed).
     Corrupt {
         /// multiplicative, blur, rain, snow, shadow, brightness, contrast, defocus or motion.
@@ -163,6 +187,24 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 output.display(),
                 ck.tensors.len()
             );
+        }
+        Cmd::Synth { world, drive, kitti_root, out, size, frames, seed } => {
+            use datasets::synth::{synth_to_folder, DriveSpec, SynthOptions, World};
+            let mut o = SynthOptions::new(World::parse(&world)?, DriveSpec::parse(&drive)?, &out);
+            o.kitti_root = Some(kitti_root);
+            o.frames = frames;
+            o.seed = seed;
+            if let Some((h, w)) = size {
+                (o.height, o.width) = (Some(h), Some(w));
+            }
+            let bar = indicatif::ProgressBar::new(0);
+            bar.set_style(indicatif::ProgressStyle::with_template("rendering [{bar:30}] {pos}/{len} frames ({eta})")?.progress_chars("=> "));
+            synth_to_folder(&o, |done, total| {
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+            })?;
+            bar.finish_and_clear();
+            println!("wrote {}", out.display());
         }
         Cmd::Corrupt {
             kind,

@@ -441,3 +441,30 @@ mod tests {
         assert!(load_drive(&opts).is_err());
     }
 }
+
+/// A sequence whose frames the renderer draws on demand: the drive's poses, times and IMU, and
+/// a [`Renderer`] of the scene built for it, ready for [`crate::kitti::KittiSource::new`]
+/// (training and adaptation without writing frames to disk).
+pub fn rendered_sequence(opts: &SynthOptions) -> Result<crate::kitti::SequenceWithFrames> {
+    let drive = load_drive(opts)?;
+    let (w, h) = match opts.world {
+        World::Street => (opts.width.unwrap_or(512), opts.height.unwrap_or(256)),
+        World::Drone => (opts.width.unwrap_or(752), opts.height.unwrap_or(480)),
+    };
+    let renderer = match opts.world {
+        World::Street => Renderer::street(drive.poses.clone(), scene_seed(opts), w, h)?,
+        World::Drone => Renderer::drone(drive.poses.clone(), scene_seed(opts), w, h)?,
+    };
+    let name = opts.seq.clone().unwrap_or_else(|| match &opts.drive {
+        DriveSpec::Kitti(s) => s.clone(),
+        _ => "00".into(),
+    });
+    let seq = crate::kitti::KittiSequence::from_parts(crate::kitti::SequenceParts {
+        name,
+        poses: drive.poses,
+        times: Some(drive.times),
+        imu: Some(drive.imu),
+        ..Default::default()
+    })?;
+    Ok((seq, Box::new(renderer)))
+}
