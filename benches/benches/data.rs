@@ -19,17 +19,29 @@ fn source(kind: Option<Kind>) -> KittiSource {
         None => Schedule::Clean,
     };
     let times = seq.times().map(|t| t.to_vec()).unwrap_or_default();
-    let frames = Box::new(ScheduledFrames { inner: frames, schedule, times });
+    let frames = Box::new(ScheduledFrames {
+        inner: frames,
+        schedule,
+        times,
+    });
     KittiSource::new(vec![(seq, frames)], 256, 512).unwrap()
 }
 
 fn bench(c: &mut Criterion) {
-    let threads: usize = std::env::var("ULVIO_THREADS").ok().and_then(|v| v.parse().ok()).unwrap_or(2);
+    let threads: usize = std::env::var("ULVIO_THREADS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2);
     let pool = Threads::new(threads).unwrap();
     let (mut pair, mut imu, mut target) = (vec![0.0; 6 * 256 * 512], vec![0.0; 66], vec![0.0; 6]);
     let mut g = c.benchmark_group("data_pipeline_256x512");
     g.throughput(Throughput::Elements(1)).sample_size(20);
-    for kind in [None, Some(Kind::GaussianBlur), Some(Kind::Rain), Some(Kind::Snow)] {
+    for kind in [
+        None,
+        Some(Kind::GaussianBlur),
+        Some(Kind::Rain),
+        Some(Kind::Snow),
+    ] {
         let mut src = source(kind);
         let n = src.len();
         let mut i = 0;

@@ -27,7 +27,7 @@
 //!   of pair i is `inv(T_W_C(i)) T_W_C(i + 1)` as a 6-vector.
 
 use crate::error::{DataError, Result};
-use crate::geometry::{mat_mul, relative_targets, transpose, Mat3, Pose};
+use crate::geometry::{mat_mul, quat_to_rot, relative_targets, transpose, Pose};
 use crate::image::{read_png, Image};
 use crate::kitti::{
     FrameProvider, KittiSequence, KittiSource, PngFrames, SequenceFiles, SequenceParts,
@@ -302,28 +302,6 @@ pub fn read_t_bs_or_default(path: &Path) -> Result<(Pose, bool)> {
         }
         Err(e) => Err(DataError::io(path, e)),
     }
-}
-
-/// The rotation of the unit quaternion `[w, x, y, z]` (Hamilton).
-pub fn quat_to_rot(q: [f64; 4]) -> Mat3 {
-    let [w, x, y, z] = q;
-    [
-        [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - w * z),
-            2.0 * (x * z + w * y),
-        ],
-        [
-            2.0 * (x * y + w * z),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - w * x),
-        ],
-        [
-            2.0 * (x * z - w * y),
-            2.0 * (y * z + w * x),
-            1.0 - 2.0 * (x * x + y * y),
-        ],
-    ]
 }
 
 /// Spherical interpolation from unit quaternion `a` (`s = 0`) to `b` (`s = 1`) along the

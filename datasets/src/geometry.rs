@@ -68,6 +68,28 @@ pub fn euler_from_rot(r: &Mat3) -> [f64; 3] {
     ]
 }
 
+/// The rotation of the unit quaternion `[w, x, y, z]` (Hamilton).
+pub fn quat_to_rot(q: [f64; 4]) -> Mat3 {
+    let [w, x, y, z] = q;
+    [
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
+    ]
+}
+
 /// The rotation of angle `|w|` about `w` (Rodrigues).
 pub fn rot_from_axis_angle(w: [f64; 3]) -> Mat3 {
     let th = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
