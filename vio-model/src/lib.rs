@@ -1,9 +1,10 @@
 //! The UL-VIO network (spec section 1) on the `tensor` engine and the `autograd-lite` tape.
 //!
 //! - [`UlVio`]: the parameters under PyTorch's names, built fresh ([`UlVio::new`]) or from a
-//!   checkpoint ([`UlVio::from_tensors`], [`weights`]), and the forward on a tape, stage by
+//!   checkpoint ([`UlVio::from_checkpoint`], [`weights`]), and the forward on a tape, stage by
 //!   stage, so that the adaptation can read conv1's output and swap BatchNorm rows mid-way.
 //! - [`infer::Session`]: the per-frame inference path, no tape, no allocation once warm.
+//! - [`pth`]: reading PyTorch `.pth` checkpoints (zip + pickle) without Python.
 //! - [`train`]: the loss, stage 1 and 2, checkpoints and resumption, over a [`train::DataSource`].
 //! - [`weights`]: safetensors (f32 or f16) load and save; [`pth`]: PyTorch `.pth` reading.
 
