@@ -2,6 +2,7 @@
 
 mod alloc;
 mod bench;
+mod train;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -43,6 +44,49 @@ enum Cmd {
         /// How to store the floats.
         #[arg(long, value_enum, default_value = "f32")]
         dtype: Dtype,
+    },
+    /// Train on synthetic street sequences rendered along drives (stage 1: the visual and
+    /// inertial encoders and the fused decoder; stage 2: the inertial decoder alone).
+    Train {
+        /// Comma-separated training drives: kitti:NN, procedural:SEED, loop:SEED.
+        #[arg(
+            long,
+            default_value = "kitti:00,kitti:01,kitti:02,kitti:04,kitti:06,kitti:08,kitti:09"
+        )]
+        drives: String,
+        /// Comma-separated validation drives (none: no validation).
+        #[arg(long, default_value = "")]
+        val: String,
+        /// Root of the real KITTI poses, times and IMU, for kitti:NN drives.
+        #[arg(long, default_value = "../shared/data/kitti")]
+        kitti_root: PathBuf,
+        /// 1 or 2.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
+        stage: u8,
+        #[arg(long, default_value_t = 1)]
+        epochs: usize,
+        /// Batch size (default 16 for stage 1, 64 for stage 2).
+        #[arg(long)]
+        batch: Option<usize>,
+        #[arg(long, default_value_t = 1e-4)]
+        lr: f32,
+        /// Stop after this many steps in all.
+        #[arg(long)]
+        max_steps: Option<usize>,
+        /// Start from these weights (.safetensors or .pth); without, a fresh initialisation.
+        #[arg(long)]
+        init: Option<PathBuf>,
+        /// Resume from the checkpoint in --out.
+        #[arg(long)]
+        resume: bool,
+        /// Frame size as HxW.
+        #[arg(long, default_value = "256x512", value_parser = parse_size)]
+        size: (usize, usize),
+        /// Checkpoint folder (model.safetensors, trainer.safetensors), written each epoch.
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
     },
     /// Render a synthetic sequence into a KITTI-layout folder (frames, poses, times, IMU).
     Synth {
@@ -188,7 +232,46 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 ck.tensors.len()
             );
         }
-        Cmd::Synth { world, drive, kitti_root, out, size, frames, seed } => {
+        Cmd::Train {
+            drives,
+            val,
+            kitti_root,
+            stage,
+            epochs,
+            batch,
+            lr,
+            max_steps,
+            init,
+            resume,
+            size,
+            out,
+            seed,
+        } => {
+            train::run(train::TrainArgs {
+                drives,
+                val,
+                kitti_root,
+                stage,
+                epochs,
+                batch,
+                lr,
+                max_steps,
+                init,
+                resume,
+                size,
+                out,
+                seed,
+            })?;
+        }
+        Cmd::Synth {
+            world,
+            drive,
+            kitti_root,
+            out,
+            size,
+            frames,
+            seed,
+        } => {
             use datasets::synth::{synth_to_folder, DriveSpec, SynthOptions, World};
             let mut o = SynthOptions::new(World::parse(&world)?, DriveSpec::parse(&drive)?, &out);
             o.kitti_root = Some(kitti_root);
@@ -198,7 +281,12 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 (o.height, o.width) = (Some(h), Some(w));
             }
             let bar = indicatif::ProgressBar::new(0);
-            bar.set_style(indicatif::ProgressStyle::with_template("rendering [{bar:30}] {pos}/{len} frames ({eta})")?.progress_chars("=> "));
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "rendering [{bar:30}] {pos}/{len} frames ({eta})",
+                )?
+                .progress_chars("=> "),
+            );
             synth_to_folder(&o, |done, total| {
                 bar.set_length(total as u64);
                 bar.set_position(done as u64);

@@ -130,3 +130,56 @@ fn corrupt_writes_a_changed_png_of_the_same_size() {
     ]);
     assert_eq!(code, 2, "severity 6 is a usage error");
 }
+
+#[test]
+fn synth_writes_a_folder_the_kitti_loader_reads_and_train_checkpoints() {
+    let out = tmp("synth");
+    let (code, _, err) = ulvio(&[
+        "synth",
+        "--drive",
+        "procedural:3",
+        "--frames",
+        "6",
+        "--size",
+        "64x128",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let seq = datasets::kitti::KittiSequence::open(&out, "00").unwrap();
+    assert_eq!((seq.len(), seq.imu().map(|i| i.len())), (6, Some(51)));
+    let frame = datasets::image::read_png(&seq.image_paths()[5]).unwrap();
+    assert_eq!((frame.width, frame.height), (128, 64));
+    let ck = tmp("train");
+    let args = [
+        "--threads",
+        "2",
+        "train",
+        "--drives",
+        "procedural:1",
+        "--size",
+        "64x128",
+        "--max-steps",
+        "3",
+        "--batch",
+        "2",
+        "--out",
+        ck.to_str().unwrap(),
+    ];
+    let (code, stdout, err) = ulvio(&args);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        stdout.contains("epoch   0") && stdout.contains("loss"),
+        "{stdout}"
+    );
+    assert!(ck.join("model.safetensors").exists() && ck.join("trainer.safetensors").exists());
+    let (code, _, err) = ulvio(&[
+        "synth",
+        "--drive",
+        "nowhere:1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "a bad drive is reported: {err}");
+    assert!(err.contains("nowhere"), "{err}");
+}

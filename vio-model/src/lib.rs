@@ -6,7 +6,7 @@
 //! - [`infer::Session`]: the per-frame inference path, no tape, no allocation once warm.
 //! - [`pth`]: reading PyTorch `.pth` checkpoints (zip + pickle) without Python.
 //! - [`train`]: the loss, stage 1 and 2, checkpoints and resumption, over a [`train::DataSource`].
-//! - [`weights`]: safetensors (f32 or f16) load and save; [`pth`]: PyTorch `.pth` reading.
+//! - [`weights`]: safetensors (f32 or f16) load and save.
 
 mod error;
 pub mod infer;

@@ -1,0 +1,98 @@
+//! `ulvio train`: stage 1 or 2 on street sequences the renderer draws along the given drives.
+
+use datasets::kitti::KittiSource;
+use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};
+use std::path::PathBuf;
+use vio_model::train::{Stage, TrainConfig, Trainer};
+use vio_model::weights::read_checkpoint;
+use vio_model::{InertialDecoderPolicy, UlVio};
+
+pub struct TrainArgs {
+    pub drives: String,
+    pub val: String,
+    pub kitti_root: PathBuf,
+    pub stage: u8,
+    pub epochs: usize,
+    pub batch: Option<usize>,
+    pub lr: f32,
+    pub max_steps: Option<usize>,
+    pub init: Option<PathBuf>,
+    pub resume: bool,
+    pub size: (usize, usize),
+    pub out: PathBuf,
+    pub seed: u64,
+}
+
+type Error = Box<dyn std::error::Error>;
+
+/// A source over rendered sequences of the comma-separated `drives` (None when empty).
+fn source(drives: &str, a: &TrainArgs) -> Result<Option<KittiSource>, Error> {
+    let specs: Vec<&str> = drives
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .collect();
+    if specs.is_empty() {
+        return Ok(None);
+    }
+    let mut seqs = Vec::new();
+    for s in specs {
+        let mut o = SynthOptions::new(World::Street, DriveSpec::parse(s)?, "unused");
+        o.kitti_root = Some(a.kitti_root.clone());
+        (o.height, o.width) = (Some(a.size.0), Some(a.size.1));
+        o.seed = a.seed;
+        seqs.push(rendered_sequence(&o)?);
+    }
+    Ok(Some(KittiSource::new(seqs, a.size.0, a.size.1)?))
+}
+
+pub fn run(a: TrainArgs) -> Result<(), Error> {
+    let mut train = source(&a.drives, &a)?.ok_or("no training drives")?;
+    let mut val = source(&a.val, &a)?;
+    let decoder = InertialDecoderPolicy::Fresh(a.seed);
+    let mut model = match &a.init {
+        Some(p) => {
+            let (m, report) = UlVio::from_checkpoint(&read_checkpoint(p)?, decoder)?;
+            if report.inertial_decoder_initialised {
+                eprintln!(
+                    "note: {} has no inertial decoder; it starts freshly initialised",
+                    p.display()
+                );
+            }
+            m
+        }
+        None => UlVio::new(a.seed, true),
+    };
+    let mut cfg = if a.stage == 1 {
+        TrainConfig::stage1(a.epochs)
+    } else {
+        TrainConfig::stage2(a.epochs)
+    };
+    if let Some(b) = a.batch {
+        cfg.batch = b;
+    }
+    cfg.lr = a.lr;
+    cfg.max_steps = a.max_steps;
+    cfg.seed = a.seed;
+    cfg.progress = true;
+    cfg.checkpoint_dir = Some(a.out.clone());
+    let stage = cfg.stage;
+    let mut trainer = Trainer::new(cfg, &mut model)?;
+    if a.resume {
+        trainer.resume(&mut model, &a.out)?;
+        eprintln!("resumed at epoch {}, step {}", trainer.epoch, trainer.step);
+    }
+    eprintln!(
+        "training stage {} on {} pairs ({}x{}), checkpoints in {}",
+        if stage == Stage::One { 1 } else { 2 },
+        vio_model::train::DataSource::len(&train),
+        a.size.0,
+        a.size.1,
+        a.out.display()
+    );
+    let val_ref = val
+        .as_mut()
+        .map(|v| v as &mut dyn vio_model::train::DataSource);
+    trainer.fit(&mut model, &mut train, val_ref, |log| println!("{log}"))?;
+    Ok(())
+}
