@@ -2,30 +2,11 @@
 //! numbers as a fresh graph.
 
 use autograd_lite::{BnMode, BnParams, Graph, Params};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use tensor::dropout::SplitMix64;
 use tensor::{Tensor, Threads};
 
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        System.alloc(l)
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        System.dealloc(p, l)
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        System.realloc(p, l, n)
-    }
-}
-
 #[global_allocator]
-static A: Counting = Counting;
+static A: tensor::alloc::CountingAlloc = tensor::alloc::CountingAlloc;
 
 fn rand(shape: &[usize], rng: &mut SplitMix64) -> Tensor {
     let s = tensor::Shape::new(shape).unwrap();
@@ -99,9 +80,9 @@ fn warm_reruns_do_not_allocate() {
         let (mut allocs, mut again) = (usize::MAX, 0.0);
         for _ in 0..3 {
             g.params.zero_grad();
-            let before = ALLOCS.load(Ordering::Relaxed);
+            let before = tensor::alloc::allocations();
             again = frame(&mut g, &x, &label, &ids);
-            allocs = allocs.min(ALLOCS.load(Ordering::Relaxed) - before);
+            allocs = allocs.min(tensor::alloc::allocations() - before);
         }
         assert_eq!(allocs, 0, "a warm frame allocated {allocs} times");
         assert_eq!(first, again, "same inputs, same loss");

@@ -11,17 +11,7 @@ use tensor::batchnorm::batch_norm_eval;
 use tensor::conv::{conv2d_backward_input, conv2d_backward_weight, conv2d_forward, Conv2dGeom};
 use tensor::dropout::SplitMix64;
 use tensor::{Scratch, Shape, Threads};
-
-const LAYERS: [(&str, usize, usize, usize, usize); 8] = [
-    ("conv1", 6, 8, 5, 2),
-    ("conv2", 8, 16, 3, 2),
-    ("conv3", 16, 64, 5, 2),
-    ("conv4", 64, 64, 3, 2),
-    ("conv4_1", 64, 64, 3, 1),
-    ("conv5", 64, 192, 3, 2),
-    ("conv5_1", 192, 64, 3, 1),
-    ("conv6", 64, 378, 3, 2),
-];
+use vio_model::net::VISUAL_LAYERS;
 
 struct Layer {
     name: &'static str,
@@ -36,7 +26,7 @@ struct Layer {
 fn layers(h: usize, w: usize) -> Vec<Layer> {
     let mut rng = SplitMix64(1);
     let (mut h, mut w) = (h, w);
-    LAYERS
+    VISUAL_LAYERS
         .iter()
         .map(|&(name, cin, cout, k, s)| {
             let g = Conv2dGeom::new(

@@ -12,6 +12,7 @@
 //! [`Threads`] pool of the caller's size. Buffers that outlive a call live in a [`Scratch`],
 //! so a warm caller does not allocate.
 
+pub mod alloc;
 pub mod batchnorm;
 pub mod conv;
 pub mod dropout;

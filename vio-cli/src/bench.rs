@@ -80,11 +80,11 @@ pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Box<dyn std::error::Erro
             .unwrap_or(f32::NAN);
     });
     // Bytes a warm frame allocates, over 10 frames outside the timing harness.
-    let a0 = crate::alloc::allocated_bytes();
+    let a0 = tensor::alloc::allocated_bytes();
     for _ in 0..10 {
         session.run(&m, frames[0].data(), shape, imu.data())?;
     }
-    let infer_alloc = (crate::alloc::allocated_bytes() - a0) / 10;
+    let infer_alloc = (tensor::alloc::allocated_bytes() - a0) / 10;
     let mut adapter = Adapter::new(&mut m, Optimizer::Sgd(Sgd::new(1e-4)))?;
     let mut err = None;
     let tta = median_ms(20, || {
@@ -95,11 +95,11 @@ pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Box<dyn std::error::Erro
     if let Some(e) = err {
         return Err(e.into());
     }
-    let a0 = crate::alloc::allocated_bytes();
+    let a0 = tensor::alloc::allocated_bytes();
     for _ in 0..10 {
         adapter.step(&mut m, frames[0].data(), shape, imu.data())?;
     }
-    let tta_alloc = (crate::alloc::allocated_bytes() - a0) / 10;
+    let tta_alloc = (tensor::alloc::allocated_bytes() - a0) / 10;
     let train = if o.train_steps > 0 {
         let mut tm = UlVio::new(1, false);
         let n = 16;

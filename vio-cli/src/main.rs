@@ -1,10 +1,13 @@
 //! `ulvio`: the UL-VIO command-line tool. Each part of the project adds its subcommands here.
 
-mod alloc;
 mod bench;
 mod train;
 
 use clap::{Parser, Subcommand, ValueEnum};
+
+/// Counts allocations, so `ulvio bench` can report what a warm frame allocates.
+#[global_allocator]
+static ALLOC: tensor::alloc::CountingAlloc = tensor::alloc::CountingAlloc;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use vio_model::net::MODULES;
@@ -47,47 +50,7 @@ enum Cmd {
     },
     /// Train on synthetic street sequences rendered along drives (stage 1: the visual and
     /// inertial encoders and the fused decoder; stage 2: the inertial decoder alone).
-    Train {
-        /// Comma-separated training drives: kitti:NN, procedural:SEED, loop:SEED.
-        #[arg(
-            long,
-            default_value = "kitti:00,kitti:01,kitti:02,kitti:04,kitti:06,kitti:08,kitti:09"
-        )]
-        drives: String,
-        /// Comma-separated validation drives (none: no validation).
-        #[arg(long, default_value = "")]
-        val: String,
-        /// Root of the real KITTI poses, times and IMU, for kitti:NN drives.
-        #[arg(long, default_value = "../shared/data/kitti")]
-        kitti_root: PathBuf,
-        /// 1 or 2.
-        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
-        stage: u8,
-        #[arg(long, default_value_t = 1)]
-        epochs: usize,
-        /// Batch size (default 16 for stage 1, 64 for stage 2).
-        #[arg(long)]
-        batch: Option<usize>,
-        #[arg(long, default_value_t = 1e-4)]
-        lr: f32,
-        /// Stop after this many steps in all.
-        #[arg(long)]
-        max_steps: Option<usize>,
-        /// Start from these weights (.safetensors or .pth); without, a fresh initialisation.
-        #[arg(long)]
-        init: Option<PathBuf>,
-        /// Resume from the checkpoint in --out.
-        #[arg(long)]
-        resume: bool,
-        /// Frame size as HxW.
-        #[arg(long, default_value = "256x512", value_parser = parse_size)]
-        size: (usize, usize),
-        /// Checkpoint folder (model.safetensors, trainer.safetensors), written each epoch.
-        #[arg(long)]
-        out: PathBuf,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-    },
+    Train(train::TrainArgs),
     /// Render a synthetic sequence into a KITTI-layout folder (frames, poses, times, IMU).
     Synth {
         /// street (a road world along the drive) or drone (a room, grey camera).
@@ -232,37 +195,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 ck.tensors.len()
             );
         }
-        Cmd::Train {
-            drives,
-            val,
-            kitti_root,
-            stage,
-            epochs,
-            batch,
-            lr,
-            max_steps,
-            init,
-            resume,
-            size,
-            out,
-            seed,
-        } => {
-            train::run(train::TrainArgs {
-                drives,
-                val,
-                kitti_root,
-                stage,
-                epochs,
-                batch,
-                lr,
-                max_steps,
-                init,
-                resume,
-                size,
-                out,
-                seed,
-            })?;
-        }
+        Cmd::Train(args) => train::run(args)?,
         Cmd::Synth {
             world,
             drive,

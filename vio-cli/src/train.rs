@@ -7,19 +7,50 @@ use vio_model::train::{Stage, TrainConfig, Trainer};
 use vio_model::weights::read_checkpoint;
 use vio_model::{InertialDecoderPolicy, UlVio};
 
+/// The options of `ulvio train`.
+#[derive(clap::Args)]
 pub struct TrainArgs {
+    /// Comma-separated training drives: kitti:NN, procedural:SEED, loop:SEED.
+    #[arg(
+        long,
+        default_value = "kitti:00,kitti:01,kitti:02,kitti:04,kitti:06,kitti:08,kitti:09"
+    )]
     pub drives: String,
+    /// Comma-separated validation drives (none: no validation).
+    #[arg(long, default_value = "")]
     pub val: String,
+    /// Root of the real KITTI poses, times and IMU, for kitti:NN drives.
+    #[arg(long, default_value = "../shared/data/kitti")]
     pub kitti_root: PathBuf,
+    /// 1 or 2.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
     pub stage: u8,
+    /// Passes over the training drives.
+    #[arg(long, default_value_t = 1)]
     pub epochs: usize,
+    /// Batch size (default 16 for stage 1, 64 for stage 2).
+    #[arg(long)]
     pub batch: Option<usize>,
+    /// Adam's learning rate.
+    #[arg(long, default_value_t = 1e-4)]
     pub lr: f32,
+    /// Stop after this many steps in all.
+    #[arg(long)]
     pub max_steps: Option<usize>,
+    /// Start from these weights (.safetensors or .pth); without, a fresh initialisation.
+    #[arg(long)]
     pub init: Option<PathBuf>,
+    /// Resume from the checkpoint in --out.
+    #[arg(long)]
     pub resume: bool,
+    /// Frame size as HxW.
+    #[arg(long, default_value = "256x512", value_parser = crate::parse_size)]
     pub size: (usize, usize),
+    /// Checkpoint folder (model.safetensors, trainer.safetensors), written each epoch.
+    #[arg(long)]
     pub out: PathBuf,
+    /// Seed of the scenes, the sample order, flips and dropout.
+    #[arg(long, default_value_t = 0)]
     pub seed: u64,
 }
 

@@ -1,31 +1,14 @@
 //! The tape-free inference path gives PyTorch's numbers and allocates nothing once warm. The
 //! only test of its binary, so that no other test allocates while it counts.
 
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use tensor::{Tensor, Threads};
 use vio_model::infer::Session;
 use vio_model::weights::{read_safetensors, Value};
 use vio_model::{InertialDecoderPolicy, UlVio};
 
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        System.alloc(l)
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        System.dealloc(p, l)
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        System.realloc(p, l, n)
-    }
-}
 #[global_allocator]
-static A: Counting = Counting;
+static A: tensor::alloc::CountingAlloc = tensor::alloc::CountingAlloc;
 
 fn shared() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared")
@@ -76,12 +59,12 @@ fn session_matches_pytorch_and_does_not_allocate_when_warm() {
         // stray one of the test harness's own threads cannot hide it.
         let (mut fewest, mut again) = (usize::MAX, 0.0);
         for _ in 0..3 {
-            let before = ALLOCS.load(Ordering::Relaxed);
+            let before = tensor::alloc::allocations();
             again = s
                 .run(&m, pair.data(), pair.shape(), imu.data())
                 .unwrap()
                 .fused[0];
-            fewest = fewest.min(ALLOCS.load(Ordering::Relaxed) - before);
+            fewest = fewest.min(tensor::alloc::allocations() - before);
         }
         assert_eq!(fewest, 0, "a warm inference allocated {fewest} times");
         assert_eq!(again, first[0]);

@@ -2,31 +2,14 @@
 //! their gradient; the loss is the pseudo-label loss; a warm step allocates nothing.
 
 use autograd_lite::Sgd;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use tensor::dropout::SplitMix64;
 use tensor::{Shape, Threads};
 use vio_model::infer::Session;
 use vio_model::UlVio;
 use vio_tta::{Adapter, Optimizer};
 
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        System.alloc(l)
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        System.dealloc(p, l)
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        System.realloc(p, l, n)
-    }
-}
 #[global_allocator]
-static A: Counting = Counting;
+static A: tensor::alloc::CountingAlloc = tensor::alloc::CountingAlloc;
 
 #[test]
 fn step_updates_only_visual_bn_by_sgd_and_is_allocation_free_when_warm() {
@@ -90,9 +73,9 @@ fn step_updates_only_visual_bn_by_sgd_and_is_allocation_free_when_warm() {
         let mut fewest = usize::MAX;
         let mut r3 = r;
         for _ in 0..3 {
-            let n0 = ALLOCS.load(Ordering::Relaxed);
+            let n0 = tensor::alloc::allocations();
             r3 = a.step(&mut m, &pair, shape, &imu).unwrap();
-            fewest = fewest.min(ALLOCS.load(Ordering::Relaxed) - n0);
+            fewest = fewest.min(tensor::alloc::allocations() - n0);
         }
         assert_eq!(fewest, 0, "a warm adaptation step allocated {fewest} times");
         assert!(
