@@ -10,9 +10,8 @@ use vio_model::net::{pose_loss, ALPHA};
 use vio_model::weights::{read_safetensors, Checkpoint, Value};
 use vio_model::{ForwardOpts, InertialDecoderPolicy, UlVio};
 
-fn shared() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared")
-}
+mod common;
+use common::{f32t, shared};
 
 fn golden() -> Option<(Checkpoint, UlVio)> {
     let g = std::env::var_os("ULVIO_GOLDEN")
@@ -31,13 +30,6 @@ fn golden() -> Option<(Checkpoint, UlVio)> {
     .unwrap();
     assert!(report.inertial_decoder_missing && model.inertial_decoder.is_none());
     Some((gold, model))
-}
-
-fn t<'a>(ck: &'a Checkpoint, name: &str) -> &'a Tensor {
-    match ck.get(name) {
-        Some(Value::F32(t)) => t,
-        _ => panic!("golden file lacks `{name}`"),
-    }
 }
 
 fn close_abs(what: &str, got: &Tensor, want: &Tensor, tol: f32) {
@@ -78,7 +70,7 @@ fn eval_forward_ddf_and_tta_gradients() {
         for id in m.visual_bn_params() {
             m.params_mut().set_requires_grad(id, true);
         }
-        let (pair, imu) = inputs(&mut m, t(&gold, "input.pair"), t(&gold, "input.imu"));
+        let (pair, imu) = inputs(&mut m, f32t(&gold, "input.pair"), f32t(&gold, "input.imu"));
         let out = m
             .forward(
                 pair,
@@ -92,31 +84,34 @@ fn eval_forward_ddf_and_tta_gradients() {
         close_abs(
             "eval.visual_feature",
             m.graph.value(out.visual_feature),
-            t(&gold, "eval.visual_feature"),
+            f32t(&gold, "eval.visual_feature"),
             1e-4,
         );
         close_abs(
             "eval.inertial_feature",
             m.graph.value(out.inertial_feature),
-            t(&gold, "eval.inertial_feature"),
+            f32t(&gold, "eval.inertial_feature"),
             1e-4,
         );
         close_abs(
             "eval.pose_fused",
             m.graph.value(out.pose_fused),
-            t(&gold, "eval.pose_fused"),
+            f32t(&gold, "eval.pose_fused"),
             1e-4,
         );
         close_abs(
             "eval.ddf",
             m.graph.value(out.ddf.unwrap()),
-            t(&gold, "eval.ddf"),
+            f32t(&gold, "eval.ddf"),
             1e-4,
         );
 
-        let label = m.graph.input(t(&gold, "tta.pseudo_label"), false).unwrap();
+        let label = m
+            .graph
+            .input(f32t(&gold, "tta.pseudo_label"), false)
+            .unwrap();
         let loss = pose_loss(&mut m.graph, out.pose_fused, label, ALPHA).unwrap();
-        let want = t(&gold, "tta.loss").data()[0];
+        let want = f32t(&gold, "tta.loss").data()[0];
         let got = m.graph.value(loss).data()[0];
         assert!(
             (got - want).abs() <= 1e-4 * want.abs().max(1.0),
@@ -150,11 +145,11 @@ fn training_loss_gradients_and_running_stats() {
     };
     let pool = Threads::new(2).unwrap();
     pool.install(|| {
-        let (pair, imu) = inputs(&mut m, t(&gold, "train.pair"), t(&gold, "train.imu"));
+        let (pair, imu) = inputs(&mut m, f32t(&gold, "train.pair"), f32t(&gold, "train.imu"));
         let out = m.forward(pair, imu, ForwardOpts::train(None)).unwrap();
-        let target = m.graph.input(t(&gold, "train.target"), false).unwrap();
+        let target = m.graph.input(f32t(&gold, "train.target"), false).unwrap();
         let loss = pose_loss(&mut m.graph, out.pose_fused, target, ALPHA).unwrap();
-        let want = t(&gold, "train.loss").data()[0];
+        let want = f32t(&gold, "train.loss").data()[0];
         let got = m.graph.value(loss).data()[0];
         assert!(
             (got - want).abs() <= 1e-4 * want.abs().max(1.0),
@@ -200,7 +195,7 @@ fn eval_mode_leaves_bn_state_alone_and_train_mode_counts() {
     let before = m.bn_counters.clone();
     let rm = m.visual.layers[0].bn.running_mean;
     let rm0 = m.params().get(rm).value.clone();
-    let (pair, imu) = inputs(&mut m, t(&gold, "train.pair"), t(&gold, "train.imu"));
+    let (pair, imu) = inputs(&mut m, f32t(&gold, "train.pair"), f32t(&gold, "train.imu"));
     m.forward(pair, imu, ForwardOpts::eval()).unwrap();
     assert_eq!(m.params().get(rm).value, rm0);
     assert_eq!(m.bn_counters, before);

@@ -2,42 +2,15 @@
 //! allocation count are in `infer_alloc.rs`, a binary of its own so no other test allocates
 //! meanwhile).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use tensor::dropout::SplitMix64;
 use tensor::{Shape, Tensor};
 use vio_model::infer::Session;
-use vio_model::weights::{
-    parse_safetensors, read_safetensors, to_safetensors_bytes, StoreAs, Value,
-};
+use vio_model::weights::{parse_safetensors, to_safetensors_bytes, StoreAs};
 use vio_model::{ForwardOpts, InertialDecoderPolicy, UlVio};
 
-fn shared() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared")
-}
-
-fn f32t<'a>(ck: &'a vio_model::weights::Checkpoint, name: &str) -> &'a Tensor {
-    match ck.get(name) {
-        Some(Value::F32(t)) => t,
-        _ => panic!("no `{name}`"),
-    }
-}
-
-fn release() -> Option<(UlVio, vio_model::weights::Checkpoint)> {
-    let (w, g) = (
-        shared().join("weights/ulvio_v1.safetensors"),
-        shared().join("golden/ulvio_v1_golden.safetensors"),
-    );
-    if !w.exists() || !g.exists() {
-        println!("skipping: shared weights or golden file absent");
-        return None;
-    }
-    let (m, _) = UlVio::from_checkpoint(
-        &read_safetensors(&w).unwrap(),
-        InertialDecoderPolicy::Absent,
-    )
-    .unwrap();
-    Some((m, read_safetensors(&g).unwrap()))
-}
+mod common;
+use common::{f32t, release};
 
 #[test]
 fn f16_weights_stay_within_1e3_of_f32() {

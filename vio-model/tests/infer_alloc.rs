@@ -1,42 +1,14 @@
 //! The tape-free inference path gives PyTorch's numbers and allocates nothing once warm. The
 //! only test of its binary, so that no other test allocates while it counts.
 
-use std::path::PathBuf;
-use tensor::{Tensor, Threads};
+use tensor::Threads;
 use vio_model::infer::Session;
-use vio_model::weights::{read_safetensors, Value};
-use vio_model::{InertialDecoderPolicy, UlVio};
+
+mod common;
+use common::{f32t, release};
 
 #[global_allocator]
 static A: tensor::alloc::CountingAlloc = tensor::alloc::CountingAlloc;
-
-fn shared() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared")
-}
-
-fn f32t<'a>(ck: &'a vio_model::weights::Checkpoint, name: &str) -> &'a Tensor {
-    match ck.get(name) {
-        Some(Value::F32(t)) => t,
-        _ => panic!("no `{name}`"),
-    }
-}
-
-fn release() -> Option<(UlVio, vio_model::weights::Checkpoint)> {
-    let (w, g) = (
-        shared().join("weights/ulvio_v1.safetensors"),
-        shared().join("golden/ulvio_v1_golden.safetensors"),
-    );
-    if !w.exists() || !g.exists() {
-        println!("skipping: shared weights or golden file absent");
-        return None;
-    }
-    let (m, _) = UlVio::from_checkpoint(
-        &read_safetensors(&w).unwrap(),
-        InertialDecoderPolicy::Absent,
-    )
-    .unwrap();
-    Some((m, read_safetensors(&g).unwrap()))
-}
 
 #[test]
 fn session_matches_pytorch_and_does_not_allocate_when_warm() {
