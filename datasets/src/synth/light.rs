@@ -115,12 +115,20 @@ impl Lighting {
     /// Diffuse light on a surface of `albedo` with world normal `n`.
     #[inline]
     pub fn lit(&self, albedo: [f32; 3], n: &[f32; 3]) -> [f32; 3] {
+        let e = self.irradiance(n);
+        std::array::from_fn(|i| albedo[i] * e[i])
+    }
+
+    /// The light (sun and ambient) falling on a surface with world normal `n`, per channel:
+    /// [`Lighting::lit`] is the albedo times this.
+    #[inline]
+    pub fn irradiance(&self, n: &[f32; 3]) -> [f32; 3] {
         let s = &self.sun_dir;
         let ns = (n[0] * s[0] + n[1] * s[1] + n[2] * s[2]).max(0.0);
         let up = 0.5 - 0.5 * n[1];
         std::array::from_fn(|i| {
             let amb = self.ground_ambient[i] + (self.sky_ambient[i] - self.ground_ambient[i]) * up;
-            albedo[i] * (self.sun[i] * ns + amb)
+            self.sun[i] * ns + amb
         })
     }
 
@@ -180,7 +188,7 @@ impl Lighting {
         std::array::from_fn(|i| {
             let x = (c[i] * self.gain[i]).clamp(0.0, LUT_MAX);
             // Fine enough that dark values step by under one grey level.
-            self.lut[((x * (LUT_N as f32 / LUT_MAX)) as usize).min(LUT_N - 1)]
+            self.lut[((x * (LUT_N as f32 / LUT_MAX)) as i32 as usize).min(LUT_N - 1)]
         })
     }
 }

@@ -87,15 +87,24 @@ pub fn fbm(x: f32, y: f32, seed: u32, octaves: u32, fp: f32) -> f32 {
 /// Side of the tiling noise texture, texels.
 const TEX: usize = 256;
 
+/// Row length of a stored mip level: the 256 texels of level 0, the wrapped copy of column 0
+/// and padding.
+const ROW: usize = TEX + 4;
+
+/// One mip level: rows of texels, each level `l` using the top-left `(256 >> l) + 1` square
+/// (the last row and column repeat the first, so a bilinear lookup needs no wrapping of its
+/// second texel and every index is provably in bounds).
+type Level = [[f32; ROW]; TEX + 1];
+
 /// A tiling fractal value-noise texture (256 x 256 texels, 5 octaves with lattice cells of
 /// 32 down to 2 texels) with its mip pyramid. One trilinear lookup replaces evaluating the
 /// octaves per pixel and band-limits the noise to the pixel footprint, so distant surfaces
 /// neither shimmer nor cost more.
 pub struct NoiseTex {
-    /// All mip levels back to back, level `l` (side `256 >> l`) from `offsets[l]`, as
-    /// bytes (value = (b - 128) / 128) so the whole pyramid stays in the L2 cache.
-    data: Vec<u8>,
-    offsets: [usize; 9],
+    /// The 9 mip levels, level `l` of side `256 >> l`, quantised to 8 bits (value =
+    /// (b - 128) / 128) but stored as floats so a lookup needs no conversions; the part of
+    /// the pyramid a frame touches stays in the L2 cache.
+    levels: Box<[Level; 9]>,
 }
 
 impl NoiseTex {
@@ -143,28 +152,37 @@ impl NoiseTex {
             }
             n = m;
         }
-        let data = data
-            .iter()
-            .map(|v| (v * 128.0 + 128.0).round().clamp(0.0, 255.0) as u8)
-            .collect();
-        NoiseTex { data, offsets }
+        let mut levels: Box<[Level; 9]> = vec![[[0.0f32; ROW]; TEX + 1]; 9]
+            .into_boxed_slice()
+            .try_into()
+            .unwrap_or_else(|_| unreachable!());
+        for (l, level) in levels.iter_mut().enumerate() {
+            let n = TEX >> l;
+            for y in 0..=n {
+                for x in 0..=n {
+                    let v = data[offsets[l] + (y % n) * n + x % n];
+                    level[y][x] =
+                        ((v * 128.0 + 128.0).round().clamp(0.0, 255.0) - 128.0) * (1.0 / 128.0);
+                }
+            }
+        }
+        NoiseTex { levels }
     }
 
     #[inline(always)]
     fn bilinear(&self, l: usize, x: f32, y: f32) -> f32 {
-        let n = TEX >> l;
-        let m = (n - 1) as i32;
-        let t = &self.data[self.offsets[l]..self.offsets[l] + n * n];
+        let m = (TEX - 1) >> l;
+        let t = &self.levels[l.min(8)];
         let (x, y) = (x - 0.5, y - 0.5);
         let (xf, yf) = (x.floor(), y.floor());
         let (ix, iy) = (xf as i32, yf as i32);
         let (tx, ty) = (x - xf, y - yf);
-        let (x0, x1) = ((ix & m) as usize, ((ix + 1) & m) as usize);
-        let (y0, y1) = ((iy & m) as usize * n, ((iy + 1) & m) as usize * n);
-        let g = |i: usize| t[i] as f32;
-        let a = g(y0 + x0) + (g(y0 + x1) - g(y0 + x0)) * tx;
-        let b = g(y1 + x0) + (g(y1 + x1) - g(y1 + x0)) * tx;
-        (a + (b - a) * ty - 128.0) * (1.0 / 128.0)
+        let (x0, y0) = (ix as usize & m, iy as usize & m);
+        let (r0, r1) = (&t[y0], &t[y0 + 1]);
+        let g = |r: &[f32; ROW], i: usize| r[i];
+        let a = g(r0, x0) + (g(r0, x0 + 1) - g(r0, x0)) * tx;
+        let b = g(r1, x0) + (g(r1, x0 + 1) - g(r1, x0)) * tx;
+        a + (b - a) * ty
     }
 
     /// The noise at texel coordinates `(x, y)` filtered for a footprint of `fp` texels:
@@ -173,14 +191,15 @@ impl NoiseTex {
     pub fn sample(&self, x: f32, y: f32, fp: f32) -> f32 {
         // log2 from the float's bits (error under 0.09 of a level, continuous).
         let lv = ((fp.max(1.0).to_bits() as f32) * (1.0 / 8_388_608.0) - 127.0).min(8.0);
-        let l0 = lv as usize;
+        let l0 = lv as u32;
         let f = lv - l0 as f32;
-        let s0 = 1.0 / (1u32 << l0) as f32;
-        let a = self.bilinear(l0, x * s0, y * s0);
+        // 2^-l0, exactly.
+        let s0 = f32::from_bits((127 - l0) << 23);
+        let a = self.bilinear(l0 as usize, x * s0, y * s0);
         if f <= 0.0 || l0 >= 8 {
             return a;
         }
-        let b = self.bilinear(l0 + 1, x * s0 * 0.5, y * s0 * 0.5);
+        let b = self.bilinear(l0 as usize + 1, x * s0 * 0.5, y * s0 * 0.5);
         a + (b - a) * f
     }
 }

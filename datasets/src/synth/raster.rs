@@ -163,13 +163,17 @@ pub fn raster_band(setup: &Setup, row0: usize, width: usize, inv_z: &mut [f32], 
             }
             let base = (y - b0) as usize * width;
             let row_iz = t.iz[1] * yf + t.iz[2];
-            for x in xl as usize..=xr as usize {
-                let z = (t.iz[0] * x as f64 + row_iz) as f32;
-                let i = base + x;
-                if z > inv_z[i] {
-                    inv_z[i] = z;
-                    id[i] = ti as u32;
-                }
+            let (xl, xr) = (xl as usize, xr as usize);
+            let span = base + xl..base + xr + 1;
+            // Branch-free depth test over the span (the slices make the bounds checks one per
+            // span), so the loop vectorises.
+            let (zs, ids) = (&mut inv_z[span.clone()], &mut id[span]);
+            let ti = ti as u32;
+            for (k, (zr, ir)) in zs.iter_mut().zip(ids.iter_mut()).enumerate() {
+                let z = (t.iz[0] * (xl + k) as f64 + row_iz) as f32;
+                let nearer = z > *zr;
+                *zr = if nearer { z } else { *zr };
+                *ir = if nearer { ti } else { *ir };
             }
         }
     }

@@ -21,14 +21,35 @@ pub trait Shader: Sync {
     fn light(&self) -> &Lighting;
 }
 
+/// A triangle as the shading sees it.
+struct TriShade {
+    normal: [f32; 3],
+    /// Sun and ambient light on it, per channel ([`Lighting::irradiance`]).
+    light: [f32; 3],
+    face: u32,
+}
+
 /// Rows per rayon task.
-const BAND: usize = 8;
+const BAND: usize = 4;
 
 /// Renders `world` from `cam`: the image (3 channels, or 1 when `grey`) and the depth of
 /// every pixel in metres along the camera z axis (`f32::INFINITY` where the sky shows).
 pub fn render(world: &dyn Shader, cam: &Pose, k: &Intrinsics, grey: bool) -> (Image, Vec<f32>) {
+    // One copy of the pixel loop per output format, so it has no per-pixel branch on it.
+    if grey {
+        render_as::<true>(world, cam, k)
+    } else {
+        render_as::<false>(world, cam, k)
+    }
+}
+
+fn render_as<const GREY: bool>(
+    world: &dyn Shader,
+    cam: &Pose,
+    k: &Intrinsics,
+) -> (Image, Vec<f32>) {
     let (w, h) = (k.width, k.height);
-    let ch = if grey { 1 } else { 3 };
+    let ch = if GREY { 1 } else { 3 };
     let mut setup = Setup::default();
     world.setup(cam, k, &mut setup);
     let mut img = Image::new(w, h, ch);
@@ -37,6 +58,17 @@ pub fn render(world: &dyn Shader, cam: &Pose, k: &Intrinsics, grey: bool) -> (Im
     let r: [[f32; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| cam.r[i][j] as f32));
     let inv_f = 1.0 / (k.fx * k.fy).sqrt() as f32;
     let xs: Vec<f32> = (0..w).map(|x| ((x as f64 - k.cx) / k.fx) as f32).collect();
+    // What the shading needs of each triangle, packed (and its light, which depends only on
+    // the normal), so the pixel loop reads 32 bytes per triangle instead of the whole set-up.
+    let shade: Vec<TriShade> = setup
+        .tris
+        .iter()
+        .map(|t| TriShade {
+            normal: t.normal,
+            light: light.irradiance(&t.normal),
+            face: t.face,
+        })
+        .collect();
     img.data
         .par_chunks_mut(BAND * w * ch)
         .zip(depth.par_chunks_mut(BAND * w))
@@ -59,7 +91,7 @@ pub fn render(world: &dyn Shader, cam: &Pose, k: &Intrinsics, grey: bool) -> (Im
                         let il = 1.0 / len;
                         light.sky(&[dw[0] * il, dw[1] * il, dw[2] * il], inv_f)
                     } else {
-                        let t = &setup.tris[id[i] as usize];
+                        let t = &shade[id[i] as usize];
                         let z = 1.0 / iz[i];
                         dep[i] = z;
                         let p = [z * dw[0], z * dw[1], z * dw[2]];
@@ -68,10 +100,10 @@ pub fn render(world: &dyn Shader, cam: &Pose, k: &Intrinsics, grey: bool) -> (Im
                         let cos = (n[0] * dw[0] + n[1] * dw[1] + n[2] * dw[2]).abs() / len;
                         let fp = dist * inv_f;
                         let a = world.albedo(t.face, &p, &cam.t, fp, fp / cos.max(0.02));
-                        light.fog(light.lit(a, n), dist)
+                        light.fog(std::array::from_fn(|c| a[c] * t.light[c]), dist)
                     };
                     let c = light.to_u8(rgb);
-                    if grey {
+                    if GREY {
                         pix[i] = ((c[0] as u32 * 77 + c[1] as u32 * 150 + c[2] as u32 * 29 + 128)
                             >> 8) as u8;
                     } else {

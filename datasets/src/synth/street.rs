@@ -207,7 +207,9 @@ impl RoadMap {
         if fi < 0.0 || fj < 0.0 {
             return NONE;
         }
-        let (i, j) = (fi as usize, fj as usize);
+        // Via i64: a float to u64 conversion is slow without AVX-512; saturation to i64::MAX
+        // still lands outside the map.
+        let (i, j) = (fi as i64 as usize, fj as i64 as usize);
         let (ti, tj) = (i / MAP_TILE, j / MAP_TILE);
         if ti >= self.tx || tj >= self.tz {
             return NONE;
@@ -623,6 +625,92 @@ impl StreetScene {
         self.height.at(x, z)
     }
 
+    /// Adds the ground's triangles near the camera to `out`.
+    fn setup_ground(&self, cam: &Pose, k: &Intrinsics, out: &mut Setup) {
+        let rt = crate::geometry::transpose(&cam.r);
+        let hg = &self.height;
+        let gi =
+            |x: f64, o: f64, n: usize| (((x - o) / HSTEP).floor().max(0.0) as usize).min(n - 1);
+        let (i0, i1) = (
+            gi(cam.t[0] - VIEW, hg.x0, hg.nx),
+            gi(cam.t[0] + VIEW, hg.x0, hg.nx) + 1,
+        );
+        let (j0, j1) = (
+            gi(cam.t[2] - VIEW, hg.z0, hg.nz),
+            gi(cam.t[2] + VIEW, hg.z0, hg.nz) + 1,
+        );
+        let (i1, j1) = (i1.min(hg.nx - 1), j1.min(hg.nz - 1));
+        let w = i1 - i0 + 1;
+        let mut vc = Vec::with_capacity(w * (j1 - j0 + 1));
+        let mut vw = Vec::with_capacity(vc.capacity());
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                let p = hg.node(i, j);
+                vc.push(cam_point(&rt, &cam.t, &p));
+                vw.push(p);
+            }
+        }
+        let (wf, hf) = (k.width as f64, k.height as f64);
+        let outside = |q: &[&[f64; 3]; 4]| {
+            if q.iter().all(|p| p[2] < super::raster::NEAR) {
+                return true;
+            }
+            if q.iter().any(|p| p[2] < super::raster::NEAR) {
+                return false;
+            }
+            let u = q.map(|p| [k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy]);
+            u.iter().all(|p| p[0] < -1.0)
+                || u.iter().all(|p| p[0] > wf)
+                || u.iter().all(|p| p[1] < -1.0)
+                || u.iter().all(|p| p[1] > hf)
+        };
+        for j in 0..(j1 - j0) {
+            for i in 0..(i1 - i0) {
+                let idx = [
+                    j * w + i,
+                    j * w + i + 1,
+                    (j + 1) * w + i + 1,
+                    (j + 1) * w + i,
+                ];
+                let cq = idx.map(|n| &vc[n]);
+                let mid = &vw[idx[0]];
+                if (mid[0] + HSTEP * 0.5 - cam.t[0]).hypot(mid[2] + HSTEP * 0.5 - cam.t[2])
+                    > VIEW + HSTEP
+                    || outside(&cq)
+                {
+                    continue;
+                }
+                for tri in [[idx[0], idx[1], idx[2]], [idx[0], idx[2], idx[3]]] {
+                    let [a, b, c] = tri.map(|n| vw[n]);
+                    let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+                    let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+                    // Normal cross(c - a, b - a), turned to face up (-y).
+                    let mut n = [
+                        e2[1] * e1[2] - e2[2] * e1[1],
+                        e2[2] * e1[0] - e2[0] * e1[2],
+                        e2[0] * e1[1] - e2[1] * e1[0],
+                    ];
+                    if n[1] > 0.0 {
+                        n = [-n[0], -n[1], -n[2]];
+                    }
+                    let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                    let n = [n[0] / l, n[1] / l, n[2] / l];
+                    let nc: [f64; 3] = std::array::from_fn(|r| {
+                        rt[r][0] * n[0] + rt[r][1] * n[1] + rt[r][2] * n[2]
+                    });
+                    let p = tri.map(|n| vc[n]);
+                    out.add(
+                        &p,
+                        &nc,
+                        [n[0] as f32, n[1] as f32, n[2] as f32],
+                        GROUND_FACE,
+                        k,
+                    );
+                }
+            }
+        }
+    }
+
     fn ground(&self, x: f32, z: f32, fp: f32, fpl: f32) -> [f32; 3] {
         let (fp, fpl) = (Fp::new(fp), Fp::new(fpl));
         let sd = self.seed;
@@ -699,50 +787,6 @@ impl StreetScene {
         fp: Fp,
     ) -> [f32; 3] {
         let sd = tag.wrapping_mul(0x9e37_79b9);
-        let mut c = match st.kind {
-            1 => {
-                // Bricks 0.24 x 0.075 m with staggered rows and 1 cm mortar.
-                let row = (v / 0.075).floor();
-                let off = if (row as i32) & 1 == 1 { 0.12 } else { 0.0 };
-                let col = ((u + off) / 0.24).floor();
-                let tone = 0.85 + 0.3 * unit(hash2(col as i32, row as i32, sd));
-                // Per-brick tone fades to the mean once bricks are under a few pixels.
-                let tone = tone + (1.0 - tone) * lod_mix(fp, 0.24);
-                let brick = scale(st.wall, tone);
-                let mortar = periodic_band(v, 0.075, 0.0, 0.012, fp).max(periodic_band(
-                    u + off,
-                    0.24,
-                    0.0,
-                    0.012,
-                    fp,
-                ));
-                mix(brick, [0.6, 0.58, 0.55], mortar * 0.8)
-            }
-            2 => {
-                let pw = 1.5;
-                let tone = 0.9
-                    + 0.2
-                        * unit(hash2(
-                            (u / pw).floor() as i32,
-                            (v / st.floor_h).floor() as i32,
-                            sd,
-                        ));
-                let seam = periodic_band(u, pw, 0.0, 0.03, fp)
-                    .max(periodic_band(v, st.floor_h, 0.0, 0.03, fp));
-                let n = 1.0 + 0.12 * tnoise(u, v, 2.0, fp, sd);
-                scale(st.wall, tone * n * (1.0 - 0.4 * seam))
-            }
-            4 => {
-                let board = 1.0 - 0.35 * periodic_band(v, 0.2, 0.0, 0.025, fp);
-                scale(
-                    st.wall,
-                    board * (1.0 + 0.08 * tnoise(u * 0.1, v, 5.0, fp, sd)),
-                )
-            }
-            _ => scale(st.wall, 1.0 + 0.12 * tnoise(u, v, 1.5, fp, sd)),
-        };
-        // Grime near the ground.
-        c = scale(c, 1.0 - 0.2 * (-v / 1.2).exp());
         let top = h - 0.5;
         if v > top {
             return scale(st.trim, 1.0 - 0.4 * band(v, top, top + 0.08, fp));
@@ -750,23 +794,25 @@ impl StreetScene {
         if v < 0.35 {
             return scale(st.trim, 0.6);
         }
+        // The wall's own pattern, computed only where it shows.
+        let wall = || facade_wall(st, u, v, sd, fp);
         // Windows on a grid of bays and floors, centred on the wall.
         let bay = if st.kind == 3 { 1.5 } else { st.bay };
         let nb = ((w - 0.8) / bay).floor();
         if nb < 1.0 {
-            return c;
+            return wall();
         }
         let margin = (w - nb * bay) * 0.5;
         let ub = u - margin;
         if ub < 0.0 || ub > nb * bay {
-            return c;
+            return wall();
         }
         let bi = (ub / bay).floor();
         let uf = ub - bi * bay;
         let fl = (v / st.floor_h).floor();
         let vf = v - fl * st.floor_h;
         if (fl + 1.0) * st.floor_h > top + 0.3 {
-            return c;
+            return wall();
         }
         let (ww, wh, sill) = if st.kind == 3 {
             (1.42, st.floor_h - 0.5, 0.25)
@@ -783,7 +829,7 @@ impl StreetScene {
         let (v0, v1) = (sill, sill + wh);
         let cover = band(uf, u0, u1, fp) * band(vf, v0, v1, fp);
         if cover <= 0.0 {
-            return c;
+            return wall();
         }
         let wid = hash2(bi as i32 + (u0 * 10.0) as i32, fl as i32, sd ^ 0x51);
         let r = unit(wid);
@@ -803,8 +849,62 @@ impl StreetScene {
             0.0
         };
         let win = mix(st.frame, g, (inner - mullion).max(0.0));
-        mix(c, win, cover)
+        // Inside a window the wall does not show (mix(c, win, 1) is win to the last bit or so).
+        if cover >= 1.0 {
+            win
+        } else {
+            mix(wall(), win, cover)
+        }
     }
+}
+
+/// The wall of a facade at `(u, v)` (without windows or trim), grimier near the ground.
+#[inline]
+fn facade_wall(st: &FacadeStyle, u: f32, v: f32, sd: u32, fp: Fp) -> [f32; 3] {
+    let c = match st.kind {
+        1 => {
+            // Bricks 0.24 x 0.075 m with staggered rows and 1 cm mortar.
+            let row = (v / 0.075).floor();
+            let off = if (row as i32) & 1 == 1 { 0.12 } else { 0.0 };
+            let col = ((u + off) / 0.24).floor();
+            let tone = 0.85 + 0.3 * unit(hash2(col as i32, row as i32, sd));
+            // Per-brick tone fades to the mean once bricks are under a few pixels.
+            let tone = tone + (1.0 - tone) * lod_mix(fp, 0.24);
+            let brick = scale(st.wall, tone);
+            let mortar = periodic_band(v, 0.075, 0.0, 0.012, fp).max(periodic_band(
+                u + off,
+                0.24,
+                0.0,
+                0.012,
+                fp,
+            ));
+            mix(brick, [0.6, 0.58, 0.55], mortar * 0.8)
+        }
+        2 => {
+            let pw = 1.5;
+            let tone = 0.9
+                + 0.2
+                    * unit(hash2(
+                        (u / pw).floor() as i32,
+                        (v / st.floor_h).floor() as i32,
+                        sd,
+                    ));
+            let seam = periodic_band(u, pw, 0.0, 0.03, fp)
+                .max(periodic_band(v, st.floor_h, 0.0, 0.03, fp));
+            let n = 1.0 + 0.12 * tnoise(u, v, 2.0, fp, sd);
+            scale(st.wall, tone * n * (1.0 - 0.4 * seam))
+        }
+        4 => {
+            let board = 1.0 - 0.35 * periodic_band(v, 0.2, 0.0, 0.025, fp);
+            scale(
+                st.wall,
+                board * (1.0 + 0.08 * tnoise(u * 0.1, v, 5.0, fp, sd)),
+            )
+        }
+        _ => scale(st.wall, 1.0 + 0.12 * tnoise(u, v, 1.5, fp, sd)),
+    };
+    // Grime near the ground.
+    scale(c, 1.0 - 0.2 * (-v / 1.2).exp())
 }
 
 /// Blends a fine pattern's mean back in when its feature size `cell` is below a pixel.
@@ -1045,89 +1145,14 @@ pub(crate) fn setup_objects(
 
 impl Shader for StreetScene {
     fn setup(&self, cam: &Pose, k: &Intrinsics, out: &mut Setup) {
-        let rt = crate::geometry::transpose(&cam.r);
-        let hg = &self.height;
-        let gi =
-            |x: f64, o: f64, n: usize| (((x - o) / HSTEP).floor().max(0.0) as usize).min(n - 1);
-        let (i0, i1) = (
-            gi(cam.t[0] - VIEW, hg.x0, hg.nx),
-            gi(cam.t[0] + VIEW, hg.x0, hg.nx) + 1,
+        // The ground and the objects are set up side by side, then concatenated in that
+        // order, so the triangle order (and so the frame) does not depend on the threads.
+        let mut objects = Setup::default();
+        rayon::join(
+            || self.setup_ground(cam, k, out),
+            || setup_objects(&self.geo, cam, k, VIEW, &mut objects),
         );
-        let (j0, j1) = (
-            gi(cam.t[2] - VIEW, hg.z0, hg.nz),
-            gi(cam.t[2] + VIEW, hg.z0, hg.nz) + 1,
-        );
-        let (i1, j1) = (i1.min(hg.nx - 1), j1.min(hg.nz - 1));
-        let w = i1 - i0 + 1;
-        let mut vc = Vec::with_capacity(w * (j1 - j0 + 1));
-        let mut vw = Vec::with_capacity(vc.capacity());
-        for j in j0..=j1 {
-            for i in i0..=i1 {
-                let p = hg.node(i, j);
-                vc.push(cam_point(&rt, &cam.t, &p));
-                vw.push(p);
-            }
-        }
-        let (wf, hf) = (k.width as f64, k.height as f64);
-        let outside = |q: &[&[f64; 3]; 4]| {
-            if q.iter().all(|p| p[2] < super::raster::NEAR) {
-                return true;
-            }
-            if q.iter().any(|p| p[2] < super::raster::NEAR) {
-                return false;
-            }
-            let u = q.map(|p| [k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy]);
-            u.iter().all(|p| p[0] < -1.0)
-                || u.iter().all(|p| p[0] > wf)
-                || u.iter().all(|p| p[1] < -1.0)
-                || u.iter().all(|p| p[1] > hf)
-        };
-        for j in 0..(j1 - j0) {
-            for i in 0..(i1 - i0) {
-                let idx = [
-                    j * w + i,
-                    j * w + i + 1,
-                    (j + 1) * w + i + 1,
-                    (j + 1) * w + i,
-                ];
-                let cq = idx.map(|n| &vc[n]);
-                let mid = &vw[idx[0]];
-                if (mid[0] + HSTEP * 0.5 - cam.t[0]).hypot(mid[2] + HSTEP * 0.5 - cam.t[2])
-                    > VIEW + HSTEP
-                    || outside(&cq)
-                {
-                    continue;
-                }
-                for tri in [[idx[0], idx[1], idx[2]], [idx[0], idx[2], idx[3]]] {
-                    let [a, b, c] = tri.map(|n| vw[n]);
-                    let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-                    let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-                    // Normal cross(c - a, b - a), turned to face up (-y).
-                    let mut n = [
-                        e2[1] * e1[2] - e2[2] * e1[1],
-                        e2[2] * e1[0] - e2[0] * e1[2],
-                        e2[0] * e1[1] - e2[1] * e1[0],
-                    ];
-                    if n[1] > 0.0 {
-                        n = [-n[0], -n[1], -n[2]];
-                    }
-                    let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-                    let n = [n[0] / l, n[1] / l, n[2] / l];
-                    let nc: [f64; 3] = std::array::from_fn(|r| {
-                        rt[r][0] * n[0] + rt[r][1] * n[1] + rt[r][2] * n[2]
-                    });
-                    let p = tri.map(|n| vc[n]);
-                    out.add(
-                        &p,
-                        &nc,
-                        [n[0] as f32, n[1] as f32, n[2] as f32],
-                        GROUND_FACE,
-                        k,
-                    );
-                }
-            }
-        }
-        setup_objects(&self.geo, cam, k, VIEW, out);
+        out.tris.append(&mut objects.tris);
     }
 
     fn albedo(&self, face: u32, p: &[f32; 3], cam: &[f64; 3], fp: f32, fp_long: f32) -> [f32; 3] {
