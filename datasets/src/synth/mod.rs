@@ -392,6 +392,33 @@ pub fn synth_to_folder(opts: &SynthOptions, progress: impl FnMut(usize, usize)) 
     write_kitti_layout(&opts.out, &seq, &r, &drive, progress)
 }
 
+/// A sequence whose frames the renderer draws on demand: the drive's poses, times and IMU, and
+/// a [`Renderer`] of the scene built for it, ready for [`crate::kitti::KittiSource::new`]
+/// (training and adaptation without writing frames to disk).
+pub fn rendered_sequence(opts: &SynthOptions) -> Result<crate::kitti::SequenceWithFrames> {
+    let drive = load_drive(opts)?;
+    let (w, h) = match opts.world {
+        World::Street => (opts.width.unwrap_or(512), opts.height.unwrap_or(256)),
+        World::Drone => (opts.width.unwrap_or(752), opts.height.unwrap_or(480)),
+    };
+    let renderer = match opts.world {
+        World::Street => Renderer::street(drive.poses.clone(), scene_seed(opts), w, h)?,
+        World::Drone => Renderer::drone(drive.poses.clone(), scene_seed(opts), w, h)?,
+    };
+    let name = opts.seq.clone().unwrap_or_else(|| match &opts.drive {
+        DriveSpec::Kitti(s) => s.clone(),
+        _ => "00".into(),
+    });
+    let seq = crate::kitti::KittiSequence::from_parts(crate::kitti::SequenceParts {
+        name,
+        poses: drive.poses,
+        times: Some(drive.times),
+        imu: Some(drive.imu),
+        ..Default::default()
+    })?;
+    Ok((seq, Box::new(renderer)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -440,31 +467,4 @@ mod tests {
         let opts = SynthOptions::new(World::Street, DriveSpec::Kitti("07".into()), "/nonexistent");
         assert!(load_drive(&opts).is_err());
     }
-}
-
-/// A sequence whose frames the renderer draws on demand: the drive's poses, times and IMU, and
-/// a [`Renderer`] of the scene built for it, ready for [`crate::kitti::KittiSource::new`]
-/// (training and adaptation without writing frames to disk).
-pub fn rendered_sequence(opts: &SynthOptions) -> Result<crate::kitti::SequenceWithFrames> {
-    let drive = load_drive(opts)?;
-    let (w, h) = match opts.world {
-        World::Street => (opts.width.unwrap_or(512), opts.height.unwrap_or(256)),
-        World::Drone => (opts.width.unwrap_or(752), opts.height.unwrap_or(480)),
-    };
-    let renderer = match opts.world {
-        World::Street => Renderer::street(drive.poses.clone(), scene_seed(opts), w, h)?,
-        World::Drone => Renderer::drone(drive.poses.clone(), scene_seed(opts), w, h)?,
-    };
-    let name = opts.seq.clone().unwrap_or_else(|| match &opts.drive {
-        DriveSpec::Kitti(s) => s.clone(),
-        _ => "00".into(),
-    });
-    let seq = crate::kitti::KittiSequence::from_parts(crate::kitti::SequenceParts {
-        name,
-        poses: drive.poses,
-        times: Some(drive.times),
-        imu: Some(drive.imu),
-        ..Default::default()
-    })?;
-    Ok((seq, Box::new(renderer)))
 }
