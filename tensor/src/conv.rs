@@ -132,8 +132,7 @@ impl Conv2dGeom {
     /// apart never touch the same input rows (the backward scatters even bands, then odd ones).
     fn band_rows(&self) -> usize {
         let min = (self.kh.saturating_sub(self.sh)).div_ceil(self.sh).max(1);
-        let want = (BAND_FLOATS / self.k()) / self.ow;
-        want.max(min).min(self.oh)
+        balanced_rows(self.oh, (BAND_FLOATS / self.k()) / self.ow, min)
     }
 
     fn bands(&self) -> usize {
@@ -169,6 +168,30 @@ impl Conv2dGeom {
             .checked_sub(self.ph)
             .filter(|&iy| iy < self.h)
     }
+}
+
+/// Rows per band for `total` rows: at most about `want` (at least `min`), picked so that the
+/// static split over the workers (contiguous runs of bands) gives the busiest worker as few
+/// rows as possible; among equals, the tallest bands (16 rows in bands of 3 leave one worker 9
+/// rows and the other 7; bands of 2 give 8 and 8).
+pub(crate) fn balanced_rows(total: usize, want: usize, min: usize) -> usize {
+    let workers = rayon::current_num_threads().max(1);
+    let total = total.max(1);
+    let hi = want.max(min).min(total).max(1);
+    let busiest = |rows: usize| {
+        let bands = total.div_ceil(rows);
+        (0..workers.min(bands))
+            .map(|w| {
+                (w * bands / workers..(w + 1) * bands / workers)
+                    .map(|b| rows.min(total - b * rows))
+                    .sum::<usize>()
+            })
+            .max()
+            .unwrap_or(total)
+    };
+    // Bands shorter than half the wanted height cost more in GEMM calls than they save.
+    let lo = min.max(hi / 2).max(1);
+    (lo..=hi).rev().min_by_key(|&r| busiest(r)).unwrap_or(hi)
 }
 
 /// Unfolds output rows `oy0..oy1` of one image `x [Cin, H, W]` into `col [K, P]`: row

@@ -30,7 +30,8 @@ impl Layout {
         let wq = g.ow + (g.kw - 1) / g.sw;
         let per_out_row = g.cin * g.sh * g.sw * wq;
         let fixed = g.cin * g.kh * g.sw * wq;
-        let band_rows = (SLAB_FLOATS.saturating_sub(fixed) / per_out_row).clamp(1, g.oh);
+        let want = SLAB_FLOATS.saturating_sub(fixed) / per_out_row;
+        let band_rows = crate::conv::balanced_rows(g.oh, want, 1);
         Layout { wq, band_rows }
     }
 
