@@ -41,8 +41,17 @@ where
     }
 }
 
-/// `y = act(x * k[c] + b[c])` per channel, in one pass; `act` is LeakyReLU of slope `slope`
-/// when given, else the identity.
+/// `act(v * k + b)`, `act` LeakyReLU of slope `slope` when given, else the identity.
+#[inline(always)]
+fn scale_act(v: f32, k: f32, b: f32, slope: Option<f32>) -> f32 {
+    let t = v * k + b;
+    match slope {
+        Some(a) if t <= 0.0 => a * t,
+        _ => t,
+    }
+}
+
+/// `y = act(x * k[c] + b[c])` per channel, in one pass.
 fn affine(
     x: &[f32],
     y: &mut [f32],
@@ -54,14 +63,40 @@ fn affine(
     per_plane(y, c, s, |i, ci, p| {
         let (k, b) = kb(ci);
         let xs = &x[i * s..(i + 1) * s];
-        match slope {
-            Some(a) => p.iter_mut().zip(xs).for_each(|(o, &v)| {
-                let t = v * k + b;
-                *o = if t > 0.0 { t } else { a * t };
-            }),
-            None => p.iter_mut().zip(xs).for_each(|(o, &v)| *o = v * k + b),
-        }
+        p.iter_mut()
+            .zip(xs)
+            .for_each(|(o, &v)| *o = scale_act(v, k, b, slope));
     });
+}
+
+/// Eval mode's per-channel scale and shift, `(gamma / sqrt(var + eps), beta - mean * scale)`,
+/// after checking the parameters against `len` values of `shape`; returns `(C, S)` too.
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
+fn eval_scale<'a>(
+    op: &'static str,
+    shape: Shape,
+    len: usize,
+    gamma: &'a [f32],
+    beta: &'a [f32],
+    running_mean: &'a [f32],
+    running_var: &'a [f32],
+    eps: f32,
+) -> Result<(
+    usize,
+    usize,
+    impl Fn(usize) -> (f32, f32) + Sync + Send + 'a,
+)> {
+    let lens = [
+        ("gamma", gamma.len()),
+        ("beta", beta.len()),
+        ("running_mean", running_mean.len()),
+        ("running_var", running_var.len()),
+    ];
+    let (_, c, s) = check(op, shape, len, &lens)?;
+    Ok((c, s, move |ci: usize| {
+        let k = gamma[ci] / (running_var[ci] + eps).sqrt();
+        (k, beta[ci] - running_mean[ci] * k)
+    }))
 }
 
 /// Runs `f` with two zeroed f64 buffers of `len` values: on the stack for the usual channel
@@ -108,20 +143,20 @@ pub fn batch_norm_eval(
     act: Option<f32>,
     y: &mut [f32],
 ) -> Result<()> {
-    let lens = [
-        ("gamma", gamma.len()),
-        ("beta", beta.len()),
-        ("running_mean", running_mean.len()),
-        ("running_var", running_var.len()),
-    ];
-    let (_, c, s) = check("batch_norm_eval", shape, x.len(), &lens)?;
+    let (c, s, kb) = eval_scale(
+        "batch_norm_eval",
+        shape,
+        x.len(),
+        gamma,
+        beta,
+        running_mean,
+        running_var,
+        eps,
+    )?;
     ensure(y.len() == x.len(), "batch_norm_eval", || {
         "output length differs from input".into()
     })?;
-    affine(x, y, c, s, act, |ci| {
-        let k = gamma[ci] / (running_var[ci] + eps).sqrt();
-        (k, beta[ci] - running_mean[ci] * k)
-    });
+    affine(x, y, c, s, act, kb);
     Ok(())
 }
 
@@ -138,23 +173,19 @@ pub fn batch_norm_eval_act_inplace(
     eps: f32,
     slope: Option<f32>,
 ) -> Result<()> {
-    let lens = [
-        ("gamma", gamma.len()),
-        ("beta", beta.len()),
-        ("running_mean", running_mean.len()),
-        ("running_var", running_var.len()),
-    ];
-    let (_, c, s) = check("batch_norm_eval_act_inplace", shape, y.len(), &lens)?;
+    let (c, s, kb) = eval_scale(
+        "batch_norm_eval_act_inplace",
+        shape,
+        y.len(),
+        gamma,
+        beta,
+        running_mean,
+        running_var,
+        eps,
+    )?;
     per_plane(y, c, s, |_, ci, p| {
-        let k = gamma[ci] / (running_var[ci] + eps).sqrt();
-        let b = beta[ci] - running_mean[ci] * k;
-        match slope {
-            Some(a) => p.iter_mut().for_each(|v| {
-                let t = *v * k + b;
-                *v = if t > 0.0 { t } else { a * t };
-            }),
-            None => p.iter_mut().for_each(|v| *v = *v * k + b),
-        }
+        let (k, b) = kb(ci);
+        p.iter_mut().for_each(|v| *v = scale_act(*v, k, b, slope));
     });
     Ok(())
 }
