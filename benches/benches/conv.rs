@@ -97,10 +97,7 @@ fn encoder_forward(ls: &mut [Layer], s: &mut Scratch) {
 }
 
 fn bench(c: &mut Criterion) {
-    let threads: usize = std::env::var("ULVIO_THREADS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(2);
+    let threads = benches::bench_threads();
     let pool = Threads::new(threads).unwrap();
     let mut ls = layers(256, 512);
     let mut s = Scratch::new();

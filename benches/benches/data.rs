@@ -28,10 +28,7 @@ fn source(kind: Option<Kind>) -> KittiSource {
 }
 
 fn bench(c: &mut Criterion) {
-    let threads: usize = std::env::var("ULVIO_THREADS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(2);
+    let threads = benches::bench_threads();
     let pool = Threads::new(threads).unwrap();
     let (mut pair, mut imu, mut target) = (vec![0.0; 6 * 256 * 512], vec![0.0; 66], vec![0.0; 6]);
     let mut g = c.benchmark_group("data_pipeline_256x512");

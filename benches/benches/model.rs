@@ -6,59 +6,24 @@
 //! `cargo bench -p benches --bench model`. Compare with `../shared/peers/bench_torch.py` and
 //! `bench_torch_train.py` run in the same minute.
 
-use autograd_lite::{Adam, Sgd};
+use autograd_lite::Sgd;
+use benches::{bench_threads, rand_tensor};
 use criterion::{criterion_group, criterion_main, Criterion};
 use tensor::dropout::SplitMix64;
-use tensor::{Shape, Tensor, Threads};
+use tensor::Threads;
 use vio_model::infer::Session;
-use vio_model::net::{pose_loss, ALPHA};
-use vio_model::{ForwardOpts, UlVio};
+use vio_model::train::{InMemorySource, TrainConfig, Trainer};
+use vio_model::UlVio;
 use vio_tta::{Adapter, Optimizer};
 
-fn rand(shape: &[usize], rng: &mut SplitMix64) -> Tensor {
-    let s = Shape::new(shape).unwrap();
-    Tensor::from_vec(s, (0..s.numel()).map(|_| rng.uniform() - 0.5).collect()).unwrap()
-}
-
-fn train_step(
-    m: &mut UlVio,
-    pair: &Tensor,
-    imu: &Tensor,
-    target: &Tensor,
-    opt: &mut Adam,
-    seed: u64,
-) {
-    m.graph.reset();
-    let p = m
-        .graph
-        .input_with(pair.shape(), false, |d| d.copy_from_slice(pair.data()))
-        .unwrap();
-    let i = m
-        .graph
-        .input_with(imu.shape(), false, |d| d.copy_from_slice(imu.data()))
-        .unwrap();
-    let out = m.forward(p, i, ForwardOpts::train(Some(seed))).unwrap();
-    let t = m
-        .graph
-        .input_with(target.shape(), false, |d| d.copy_from_slice(target.data()))
-        .unwrap();
-    let loss = pose_loss(&mut m.graph, out.pose_fused, t, ALPHA).unwrap();
-    m.graph.params.zero_grad();
-    m.graph.backward(loss).unwrap();
-    opt.step(&mut m.graph.params);
-}
-
 fn bench(c: &mut Criterion) {
-    let threads: usize = std::env::var("ULVIO_THREADS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(2);
+    let threads = bench_threads();
     let pool = Threads::new(threads).unwrap();
     let mut rng = SplitMix64(0);
     let mut m = UlVio::new(0, true);
-    let imu = rand(&[1, 11, 6], &mut rng);
+    let imu = rand_tensor(&[1, 11, 6], &mut rng);
     for (h, w) in [(256, 512), (128, 256), (376, 1241)] {
-        let pair = rand(&[1, 6, h, w], &mut rng);
+        let pair = rand_tensor(&[1, 6, h, w], &mut rng);
         let mut s = Session::new();
         c.bench_function(&format!("infer_{h}x{w}_{threads}t"), |b| {
             b.iter(|| {
@@ -70,7 +35,7 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
-    let pair = rand(&[1, 6, 256, 512], &mut rng);
+    let pair = rand_tensor(&[1, 6, 256, 512], &mut rng);
     let mut adapter = Adapter::new(&mut m, Optimizer::Sgd(Sgd::new(1e-4))).unwrap();
     c.bench_function(&format!("tta_step_256x512_{threads}t"), |b| {
         b.iter(|| {
@@ -83,22 +48,28 @@ fn bench(c: &mut Criterion) {
         })
     });
 
+    // The training step is Trainer::step_on, over 16 samples held in memory.
     let mut m = UlVio::new(0, false);
-    let (pair, imu, target) = (
-        rand(&[16, 6, 256, 512], &mut rng),
-        rand(&[16, 11, 6], &mut rng),
-        rand(&[16, 6], &mut rng),
-    );
-    let mut adam = Adam::new(1e-4, 5e-6);
-    let mut seed = 0;
+    let mut data = InMemorySource {
+        h: 256,
+        w: 512,
+        pairs: (0..16)
+            .map(|_| rand_tensor(&[6, 256, 512], &mut rng).into_vec())
+            .collect(),
+        imus: (0..16)
+            .map(|_| std::array::from_fn(|_| rng.normal()))
+            .collect(),
+        targets: (0..16)
+            .map(|_| std::array::from_fn(|_| rng.normal() * 0.1))
+            .collect(),
+    };
+    let mut trainer = Trainer::new(TrainConfig::stage1(1), &mut m).unwrap();
+    let idx: Vec<usize> = (0..16).collect();
     let mut g = c.benchmark_group("train");
     g.sample_size(10)
         .throughput(criterion::Throughput::Elements(16));
     g.bench_function(format!("train_step_b16_256x512_{threads}t"), |b| {
-        b.iter(|| {
-            seed += 1;
-            pool.install(|| train_step(&mut m, &pair, &imu, &target, &mut adam, seed))
-        })
+        b.iter(|| pool.install(|| trainer.step_on(&mut m, &mut data, &idx).unwrap()))
     });
     g.finish();
 }
