@@ -44,6 +44,10 @@ fn f16_weights_stay_within_1e3_of_f32() {
 
 #[test]
 fn other_sizes_and_batches_run_and_agree_with_the_tape() {
+    // The numbers themselves are checked against PyTorch at 256 x 512 (golden.rs) and the
+    // kernels against a direct convolution at arbitrary shapes (tensor's conv_vs_direct); here:
+    // both forward paths handle other sizes alike, and a batch is its items run one by one
+    // (the spec: every pair is independent).
     let mut m = UlVio::new(7, true);
     let mut rng = SplitMix64(1);
     for (n, h, w) in [(1, 64, 64), (2, 190, 510), (1, 97, 131)] {
@@ -74,6 +78,23 @@ fn other_sizes_and_batches_run_and_agree_with_the_tape() {
             .zip(tape_f.iter().chain(&tape_i))
         {
             assert!((a - b).abs() < 1e-5, "{h}x{w}: session {a} vs tape {b}");
+        }
+        let plane = 6 * h * w;
+        for j in 0..n {
+            let one = s
+                .run(
+                    &m,
+                    &pair.data()[j * plane..(j + 1) * plane],
+                    Shape::from([1, 6, h, w]),
+                    &imu.data()[j * 66..(j + 1) * 66],
+                )
+                .unwrap();
+            for (a, b) in one.fused.iter().zip(&fused[j * 6..(j + 1) * 6]) {
+                assert!(
+                    (a - b).abs() < 1e-5,
+                    "{h}x{w}: item {j} alone {a} vs in the batch {b}"
+                );
+            }
         }
     }
     let mut s = Session::new();

@@ -3,7 +3,7 @@
 
 use tensor::dropout::SplitMix64;
 use tensor::Threads;
-use vio_model::train::{hflip, DataSource, InMemorySource, Stage, TrainConfig, Trainer};
+use vio_model::train::{hflip, InMemorySource, Stage, TrainConfig, Trainer};
 use vio_model::UlVio;
 
 fn source(n: usize, h: usize, w: usize, seed: u64) -> InMemorySource {
@@ -122,6 +122,4 @@ fn flip_mirrors_frames_and_negates_the_mirrored_components() {
     assert_eq!(&pair[..6], &[2.0, 1.0, 0.0, 5.0, 4.0, 3.0]);
     assert_eq!(&imu[..6], &[0.0, -1.0, 2.0, -3.0, 4.0, -5.0]);
     assert_eq!(target, [1.0, -2.0, -3.0, -4.0, 5.0, 6.0]);
-    let d = source(1, 64, 64, 0);
-    assert_eq!(d.frame_size(), (64, 64));
 }
