@@ -19,10 +19,15 @@ mod weather;
 
 use crate::error::{DataError, Result};
 use crate::image::{read_png, write_png, Image};
+use rayon::prelude::*;
 use std::fmt;
 use std::path::Path;
 use std::str::FromStr;
 use tensor::dropout::SplitMix64;
+
+/// Values per parallel task of the per-value passes: big enough that a 512 x 256 frame makes
+/// a few tasks per thread, not thousands.
+const PAR_CHUNK: usize = 32 * 1024;
 
 /// A corruption kind; its [`Display`](fmt::Display) / [`FromStr`] names are the CLI's `--kind`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -124,9 +129,13 @@ impl FloatImage {
     /// `img` with each value divided by 255.
     pub fn from_u8(img: &Image) -> FloatImage {
         let mut data = filter::take(img.data.len());
-        data.iter_mut()
-            .zip(&img.data)
-            .for_each(|(d, &v)| *d = v as f32 / 255.0);
+        data.par_chunks_mut(PAR_CHUNK)
+            .zip(img.data.par_chunks(PAR_CHUNK))
+            .for_each(|(d, s)| {
+                d.iter_mut()
+                    .zip(s)
+                    .for_each(|(d, &v)| *d = v as f32 / 255.0)
+            });
         FloatImage {
             width: img.width,
             height: img.height,
@@ -143,11 +152,15 @@ impl FloatImage {
         // (`clamp` would keep it).
         #[allow(clippy::manual_clamp)]
         let round = |v: f32| (v.max(0.0).min(1.0) * 255.0 + 8_388_608.0).to_bits() as u8;
+        let mut data = vec![0u8; self.data.len()];
+        data.par_chunks_mut(PAR_CHUNK)
+            .zip(self.data.par_chunks(PAR_CHUNK))
+            .for_each(|(d, s)| d.iter_mut().zip(s).for_each(|(d, &v)| *d = round(v)));
         Image {
             width: self.width,
             height: self.height,
             channels: self.channels,
-            data: self.data.iter().map(|&v| round(v)).collect(),
+            data,
         }
     }
 

@@ -10,6 +10,7 @@
 
 use crate::error::{DataError, Result};
 use crate::image::Image;
+use rayon::prelude::*;
 
 const PRECISION_BITS: u32 = 32 - 8 - 2;
 
@@ -162,12 +163,19 @@ pub fn to_network_input(img: &Image, out: &mut [f32]) -> Result<()> {
         )));
     }
     let lut: [f32; 256] = std::array::from_fn(|v| v as f32 / 255.0 - 0.5);
-    for (c, plane) in out.chunks_exact_mut(n).enumerate() {
-        let b = if img.channels == 3 { c } else { 0 };
-        for (o, px) in plane.iter_mut().zip(img.data.chunks_exact(img.channels)) {
+    // Each task writes one row of one plane; rows keep the parallel split coarse.
+    let (w, ch) = (img.width, img.channels);
+    if n == 0 {
+        return Ok(());
+    }
+    out.par_chunks_mut(w).enumerate().for_each(|(r, o)| {
+        let (c, y) = (r / img.height, r % img.height);
+        let b = if ch == 3 { c } else { 0 };
+        let src = &img.data[y * w * ch..(y + 1) * w * ch];
+        for (o, px) in o.iter_mut().zip(src.chunks_exact(ch)) {
             *o = lut[px[b] as usize];
         }
-    }
+    });
     Ok(())
 }
 

@@ -388,6 +388,23 @@ fn seeds_decide_the_random_layers() {
 }
 
 #[test]
+fn the_thread_count_does_not_change_the_result() {
+    // Big enough that every parallel pass splits into several tasks.
+    for (kind, ch) in Kind::ALL.into_iter().flat_map(|k| [(k, 1), (k, 3)]) {
+        let img = textured(160, 120, ch);
+        let c = Corruption::new(kind, 3, 4, false).unwrap();
+        let on = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| c.apply(&img, 2).unwrap())
+        };
+        assert_eq!(on(1), on(3), "{kind} {ch}");
+    }
+}
+
+#[test]
 fn fixed_holds_the_random_layer_across_frames() {
     let img = textured(64, 48, 3);
     for kind in Kind::ALL.into_iter().filter(|k| k.is_random()) {

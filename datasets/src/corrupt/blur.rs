@@ -5,6 +5,7 @@ use super::filter::{
     convolve, disk, fixed_gaussian_kernel, gaussian_kernel, motion_taps, separable,
 };
 use super::FloatImage;
+use rayon::prelude::*;
 use tensor::dropout::SplitMix64;
 
 /// Gaussian sigma per severity.
@@ -55,5 +56,6 @@ pub(crate) fn motion(img: &mut FloatImage, severity: usize, rng: &mut SplitMix64
 
 /// Clips to [0, 1] as ImageNet-C does (a normalised kernel only overshoots by rounding).
 fn clip(v: &mut [f32]) {
-    v.iter_mut().for_each(|x| *x = x.clamp(0.0, 1.0));
+    v.par_chunks_mut(super::PAR_CHUNK)
+        .for_each(|c| c.iter_mut().for_each(|x| *x = x.clamp(0.0, 1.0)));
 }

@@ -85,6 +85,9 @@ fn pad_rows(src: &[f32], width: usize, ch: usize, pad: usize) -> Vec<f32> {
     out
 }
 
+/// Output rows per parallel task of a filter.
+const ROWS: usize = 8;
+
 /// `dst = taps * src` where `src` rows carry `pad` edge pixels each side (`pad >= |dx|`).
 fn convolve_padded(
     src: &[f32],
@@ -94,17 +97,23 @@ fn convolve_padded(
     taps: &[Tap],
 ) {
     let (row, prow) = (width * ch, (width + 2 * pad) * ch);
-    dst.par_chunks_mut(row).enumerate().for_each(|(y, o)| {
-        let srcs: Vec<(&[f32], f32)> = taps
-            .iter()
-            .map(|t| {
-                let sy = (y as isize + t.dy).clamp(0, height as isize - 1) as usize;
-                let x0 = sy * prow + (pad as isize + t.dx) as usize * ch;
-                (&src[x0..x0 + row], t.w)
-            })
-            .collect();
-        weighted_sum(o, &srcs);
-    });
+    // Bands of rows per task: neighbouring output rows share most of their source rows,
+    // which then stay in cache.
+    dst.par_chunks_mut(row * ROWS)
+        .enumerate()
+        .for_each(|(b, band)| {
+            let mut srcs: Vec<(&[f32], f32)> = Vec::with_capacity(taps.len());
+            for (r, o) in band.chunks_exact_mut(row).enumerate() {
+                let y = b * ROWS + r;
+                srcs.clear();
+                srcs.extend(taps.iter().map(|t| {
+                    let sy = (y as isize + t.dy).clamp(0, height as isize - 1) as usize;
+                    let x0 = sy * prow + (pad as isize + t.dx) as usize * ch;
+                    (&src[x0..x0 + row], t.w)
+                }));
+                weighted_sum(o, &srcs);
+            }
+        });
 }
 
 /// Correlates the image in `data` with `taps`, in place.

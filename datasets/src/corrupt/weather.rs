@@ -4,6 +4,7 @@
 use super::filter::{box_kernel, convolve, give, motion_taps, separable, take};
 use super::photometric::scale_lightness;
 use super::{normals4, FloatImage};
+use rayon::prelude::*;
 use tensor::dropout::SplitMix64;
 
 /// ImageNet-C `snow` parameters per severity: noise mean and spread, zoom (flake size in
@@ -27,21 +28,40 @@ pub(crate) fn snow(img: &mut FloatImage, severity: usize, rng: &mut SplitMix64) 
     let mut layer = snow_layer(w, h, loc, scale, zoom, thr, rng);
     let angle = -135.0 + 90.0 * rng.uniform();
     convolve(&mut layer, w, h, 1, &motion_taps(radius, sigma, angle));
-    let n = w * h;
-    for (i, px) in img.data.chunks_exact_mut(ch).enumerate() {
-        let grey = if ch == 3 {
+    let fl = &layer;
+    img.data
+        .par_chunks_mut(w * ch)
+        .enumerate()
+        .for_each(|(y, row)| {
+            // The layer as is plus rotated by 180 degrees: row h-1-y read backwards.
+            let (a, b) = (&fl[y * w..][..w], &fl[(h - 1 - y) * w..][..w]);
+            match ch {
+                3 => whiten::<3>(row, a, b, keep),
+                _ => whiten::<1>(row, a, b, keep),
+            }
+        });
+    give(layer);
+}
+
+/// One row of snow's blend: `max(x, 1.5 grey + 0.5)` weighted `1 - keep`, plus the flakes
+/// `a[x] + b[w - 1 - x]`.
+fn whiten<const CH: usize>(row: &mut [f32], a: &[f32], b: &[f32], keep: f32) {
+    for ((px, &fa), &fb) in row.chunks_exact_mut(CH).zip(a).zip(b.iter().rev()) {
+        let grey = if CH == 3 {
             0.299 * px[0] + 0.587 * px[1] + 0.114 * px[2]
         } else {
             px[0]
         };
         let white = 1.5 * grey + 0.5;
-        let flakes = layer[i] + layer[n - 1 - i];
+        let flakes = fa + fb;
         for x in px.iter_mut() {
             *x = (keep * *x + (1.0 - keep) * x.max(white) + flakes).clamp(0.0, 1.0);
         }
     }
-    give(layer);
 }
+
+/// Rows of the flake layer per parallel task.
+const SNOW_ROWS: usize = 16;
 
 /// The unblurred flake layer: `N(loc, scale)` on a grid spaced `zoom` pixels, bilinear in
 /// between (scipy's order-1 zoom), values below `thr` dropped, clipped to [0, 1].
@@ -69,20 +89,26 @@ fn snow_layer(
             (g as usize, g.fract())
         })
         .collect();
-    let mut line = vec![0.0f32; gw];
     let mut layer = take(w * h);
-    for (y, row) in layer.chunks_exact_mut(w).enumerate() {
-        let gy = y as f32 / zoom;
-        let (y0, fy) = (gy as usize, gy.fract());
-        let (g0, g1) = (&grid[y0 * gw..][..gw], &grid[(y0 + 1) * gw..][..gw]);
-        for ((l, a), b) in line.iter_mut().zip(g0).zip(g1) {
-            *l = a + fy * (b - a);
-        }
-        for (v, &(x0, fx)) in row.iter_mut().zip(&cols) {
-            let s = line[x0] + fx * (line[x0 + 1] - line[x0]);
-            *v = if s < thr { 0.0 } else { s.min(1.0) };
-        }
-    }
+    // Rows in parallel, in bands so each task reuses its interpolated grid line buffer.
+    layer
+        .par_chunks_mut(w * SNOW_ROWS)
+        .enumerate()
+        .for_each(|(b, band)| {
+            let mut line = vec![0.0f32; gw];
+            for (r, row) in band.chunks_exact_mut(w).enumerate() {
+                let gy = (b * SNOW_ROWS + r) as f32 / zoom;
+                let (y0, fy) = (gy as usize, gy.fract());
+                let (g0, g1) = (&grid[y0 * gw..][..gw], &grid[(y0 + 1) * gw..][..gw]);
+                for ((l, a), b) in line.iter_mut().zip(g0).zip(g1) {
+                    *l = a + fy * (b - a);
+                }
+                for (v, &(x0, fx)) in row.iter_mut().zip(&cols) {
+                    let s = line[x0] + fx * (line[x0 + 1] - line[x0]);
+                    *v = if s < thr { 0.0 } else { s.min(1.0) };
+                }
+            }
+        });
     layer
 }
 
@@ -122,9 +148,10 @@ pub(crate) fn rain(img: &mut FloatImage, severity: usize, rng: &mut SplitMix64) 
         }
     }
     separable(&mut img.data, w, h, ch, &box_kernel(3));
-    img.data
-        .iter_mut()
-        .for_each(|v| *v = (*v * darken).clamp(0.0, 1.0));
+    img.data.par_chunks_mut(w * ch).for_each(|r| {
+        r.iter_mut()
+            .for_each(|v| *v = (*v * darken).clamp(0.0, 1.0))
+    });
 }
 
 /// Shadows per severity: the number of polygons and their size (x radius as a fraction of
