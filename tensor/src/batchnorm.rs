@@ -43,7 +43,7 @@ where
 
 /// `act(v * k + b)`, `act` LeakyReLU of slope `slope` when given, else the identity.
 #[inline(always)]
-fn scale_act(v: f32, k: f32, b: f32, slope: Option<f32>) -> f32 {
+pub(crate) fn scale_act(v: f32, k: f32, b: f32, slope: Option<f32>) -> f32 {
     let t = v * k + b;
     match slope {
         Some(a) if t <= 0.0 => a * t,
@@ -94,9 +94,46 @@ fn eval_scale<'a>(
     ];
     let (_, c, s) = check(op, shape, len, &lens)?;
     Ok((c, s, move |ci: usize| {
-        let k = gamma[ci] / (running_var[ci] + eps).sqrt();
-        (k, beta[ci] - running_mean[ci] * k)
+        eval_kb(gamma[ci], beta[ci], running_mean[ci], running_var[ci], eps)
     }))
+}
+
+/// One channel's eval-mode scale and shift.
+#[inline(always)]
+fn eval_kb(gamma: f32, beta: f32, mean: f32, var: f32, eps: f32) -> (f32, f32) {
+    let k = gamma / (var + eps).sqrt();
+    (k, beta - mean * k)
+}
+
+/// Eval mode as a per-channel affine map: `scale = gamma / sqrt(running_var + eps)` and
+/// `shift = beta - running_mean * scale`, exactly as [`batch_norm_eval`] applies them, for a
+/// convolution to apply as it stores its output ([`crate::conv::Epilogue`]).
+pub fn eval_affine(
+    gamma: &[f32],
+    beta: &[f32],
+    running_mean: &[f32],
+    running_var: &[f32],
+    eps: f32,
+    scale: &mut [f32],
+    shift: &mut [f32],
+) -> Result<()> {
+    let c = gamma.len();
+    for (name, l) in [
+        ("beta", beta.len()),
+        ("running_mean", running_mean.len()),
+        ("running_var", running_var.len()),
+        ("scale", scale.len()),
+        ("shift", shift.len()),
+    ] {
+        ensure(l == c, "eval_affine", || {
+            format!("{name} has {l} values, gamma has {c}")
+        })?;
+    }
+    for ci in 0..c {
+        (scale[ci], shift[ci]) =
+            eval_kb(gamma[ci], beta[ci], running_mean[ci], running_var[ci], eps);
+    }
+    Ok(())
 }
 
 /// Runs `f` with two zeroed f64 buffers of `len` values: on the stack for the usual channel

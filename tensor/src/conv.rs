@@ -371,6 +371,32 @@ fn check_len(op: &'static str, what: &str, got: usize, want: usize) -> Result<()
     })
 }
 
+/// What a forward convolution does to each output value of channel `c` as it stores it:
+/// `act(v * scale[c] + shift[c])`, `act` LeakyReLU of slope `slope` when given. With
+/// [`crate::batchnorm::eval_affine`]'s scale and shift this is eval-mode BatchNorm and the
+/// activation after it, applied while the band is still in cache instead of in passes of
+/// their own.
+#[derive(Clone, Copy, Debug)]
+pub struct Epilogue<'a> {
+    pub scale: &'a [f32],
+    pub shift: &'a [f32],
+    pub slope: Option<f32>,
+}
+
+impl Epilogue<'_> {
+    /// Applies channel `c`'s map to `v` in place.
+    #[inline]
+    pub(crate) fn apply(&self, c: usize, v: &mut [f32]) {
+        let (k, b) = (self.scale[c], self.shift[c]);
+        match self.slope {
+            Some(a) => v
+                .iter_mut()
+                .for_each(|x| *x = crate::batchnorm::scale_act(*x, k, b, Some(a))),
+            None => v.iter_mut().for_each(|x| *x = *x * k + b),
+        }
+    }
+}
+
 /// `y [N, Cout, OH, OW] = conv(x [N, Cin, H, W], w [Cout, Cin, kh, kw])`; `y` is overwritten.
 pub fn conv2d_forward(
     g: &Conv2dGeom,
@@ -379,13 +405,49 @@ pub fn conv2d_forward(
     y: &mut [f32],
     scratch: &mut Scratch,
 ) -> Result<()> {
+    forward(g, x, w, y, scratch, None)
+}
+
+/// [`conv2d_forward`] with `ep` applied to every output value as it is stored (eval-mode
+/// BatchNorm and LeakyReLU fused into the convolution); `ep` needs `Cout` values of each.
+pub fn conv2d_forward_fused(
+    g: &Conv2dGeom,
+    x: &[f32],
+    w: &[f32],
+    y: &mut [f32],
+    scratch: &mut Scratch,
+    ep: &Epilogue,
+) -> Result<()> {
+    check_len(
+        "conv2d_forward_fused",
+        "epilogue scale",
+        ep.scale.len(),
+        g.cout,
+    )?;
+    check_len(
+        "conv2d_forward_fused",
+        "epilogue shift",
+        ep.shift.len(),
+        g.cout,
+    )?;
+    forward(g, x, w, y, scratch, Some(ep))
+}
+
+fn forward(
+    g: &Conv2dGeom,
+    x: &[f32],
+    w: &[f32],
+    y: &mut [f32],
+    scratch: &mut Scratch,
+    ep: Option<&Epilogue>,
+) -> Result<()> {
     const OP: &str = "conv2d_forward";
     let (k, ohw) = (g.k(), g.oh * g.ow);
     check_len(OP, "input", x.len(), g.n * g.cin * g.h * g.w)?;
     check_len(OP, "weight", w.len(), g.cout * k)?;
     check_len(OP, "output", y.len(), g.n * g.cout * ohw)?;
     if g.cout <= crate::thin::THIN_COUT {
-        crate::thin::thin_forward(g, x, w, y, scratch);
+        crate::thin::thin_forward(g, x, w, y, scratch, ep);
         return Ok(());
     }
     let bands = g.bands();
@@ -427,6 +489,12 @@ pub fn conv2d_forward(
         unsafe {
             let dst = yp.get().add(ni * g.cout * ohw + co0 * ohw + oy0 * g.ow);
             gemm_raw(dst, ohw, wv, false, View::new(col, k, p), false, false);
+            if let Some(ep) = ep {
+                for co in co0..co1 {
+                    let row = std::slice::from_raw_parts_mut(dst.add((co - co0) * ohw), p);
+                    ep.apply(co, row);
+                }
+            }
         }
     });
     Ok(())

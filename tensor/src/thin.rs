@@ -7,7 +7,7 @@
 //! needs for 8 consecutive output columns are 8 consecutive floats. A block of 8 output
 //! channels x 8 columns then lives in registers across all taps: one load feeds 8 FMAs.
 
-use crate::conv::Conv2dGeom;
+use crate::conv::{Conv2dGeom, Epilogue};
 use crate::scratch::{Scratch, SyncPtr};
 
 /// Output channels up to which [`crate::conv::conv2d_forward`] takes this path.
@@ -98,6 +98,7 @@ pub(crate) fn thin_forward(
     w: &[f32],
     y: &mut [f32],
     scratch: &mut Scratch,
+    ep: Option<&Epilogue>,
 ) {
     let lay = Layout::new(g);
     let (k, ohw) = (g.k(), g.oh * g.ow);
@@ -157,7 +158,10 @@ pub(crate) fn thin_forward(
                         LANES if step == LANES => unsafe { block_8(offs, xs, wb, &mut acc) },
                         _ => block_scalar(offs, xs, wb, width, &mut acc),
                     }
-                    for (c, a) in acc.iter().enumerate().take(nco) {
+                    for (c, a) in acc.iter_mut().enumerate().take(nco) {
+                        if let Some(ep) = ep {
+                            ep.apply(co0 + c, &mut a[..width]);
+                        }
                         // SAFETY: task (ni, b) alone writes output rows oy0..oy1 of image ni.
                         unsafe {
                             let dst = yp

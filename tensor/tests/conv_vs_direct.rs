@@ -2,7 +2,10 @@
 //! computed in f64 (an independent formula: one loop nest per output, no columns).
 
 use proptest::prelude::*;
-use tensor::conv::{conv2d_backward_input, conv2d_backward_weight, conv2d_forward, Conv2dGeom};
+use tensor::conv::{
+    conv2d_backward_input, conv2d_backward_weight, conv2d_forward, conv2d_forward_fused,
+    Conv2dGeom, Epilogue,
+};
 use tensor::dropout::SplitMix64;
 use tensor::{Scratch, Shape, Threads};
 
@@ -72,7 +75,30 @@ fn check(g: Conv2dGeom, seed: u64, threads: usize) {
     let mut y = vec![f32::NAN; ry.len()];
     let mut dx = vec![0.0; x.len()];
     let mut dw = vec![f32::NAN; w.len()];
+    // The fused epilogue: a per-channel affine map then LeakyReLU 0.1, by hand in f64.
+    let (scale, shift) = (rand_vec(g.cout, seed + 3), rand_vec(g.cout, seed + 4));
+    let ohw = g.oh * g.ow;
+    let rfused: Vec<f64> = ry
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            let c = i / ohw % g.cout;
+            let t = v * scale[c] as f64 + shift[c] as f64;
+            if t > 0.0 {
+                t
+            } else {
+                0.1 * t
+            }
+        })
+        .collect();
+    let mut fused = vec![f32::NAN; ry.len()];
     pool.install(|| {
+        let ep = Epilogue {
+            scale: &scale,
+            shift: &shift,
+            slope: Some(0.1),
+        };
+        conv2d_forward_fused(&g, &x, &w, &mut fused, &mut s, &ep).unwrap();
         conv2d_forward(&g, &x, &w, &mut y, &mut s).unwrap();
         conv2d_backward_input(&g, &w, &dy, &mut dx, &mut s).unwrap();
         conv2d_backward_weight(&g, &x, &dy, &mut dw, false, &mut s).unwrap();
@@ -84,6 +110,11 @@ fn check(g: Conv2dGeom, seed: u64, threads: usize) {
         max_err(&y, &ry) < tol(g.k()),
         "forward {g:?}: {}",
         max_err(&y, &ry)
+    );
+    assert!(
+        max_err(&fused, &rfused) < tol(g.k()) + 1e-6,
+        "fused forward {g:?}: {}",
+        max_err(&fused, &rfused)
     );
     assert!(
         max_err(&dx, &rdx) < tol(g.cout * g.kh * g.kw),

@@ -2,13 +2,14 @@
 //! keeps every buffer between calls, so once warm a frame pair costs no allocation.
 //!
 //! BatchNorm runs in eval mode with the model's current gamma/beta (so a swapped adaptation
-//! row takes effect at once), fused with the LeakyReLU that follows it.
+//! row takes effect at once): in the visual encoder as a per-channel scale and shift, with the
+//! LeakyReLU after it, that each convolution applies as it stores its output.
 
 use crate::net::{Mlp, UlVio, BN_EPS, IMU_CH, IMU_LEN, INERTIAL_DIM, LEAKY, VISUAL_DIM};
 use crate::ModelError;
 use autograd_lite::{BnParams, ParamId, Params};
-use tensor::batchnorm::batch_norm_eval_act_inplace;
-use tensor::conv::{conv2d_forward, Conv2dGeom};
+use tensor::batchnorm::{batch_norm_eval_act_inplace, eval_affine};
+use tensor::conv::{conv2d_forward, conv2d_forward_fused, Conv2dGeom, Epilogue};
 use tensor::elementwise::{add_channel_bias, leaky_relu_inplace};
 use tensor::layout::{concat_channels, transpose_last2};
 use tensor::linear::linear_forward;
@@ -29,6 +30,9 @@ pub struct Session {
     mlp: [Vec<f32>; 2],
     pose_fused: Vec<f32>,
     pose_inertial: Vec<f32>,
+    /// The current layer's eval BatchNorm as scale and shift per channel.
+    bn_scale: Vec<f32>,
+    bn_shift: Vec<f32>,
 }
 
 /// The poses of one run, `[N, 6]` each, borrowed from the session.
@@ -81,6 +85,8 @@ impl Session {
                 &self.mlp[1],
                 &self.pose_fused,
                 &self.pose_inertial,
+                &self.bn_scale,
+                &self.bn_shift,
             ]
             .into_iter()
             .map(v)
@@ -128,8 +134,25 @@ impl Session {
             let (before, rest) = self.acts.split_at_mut(i);
             let x: &[f32] = if i == 0 { pair } else { &before[i - 1] };
             let y = ensure_len(&mut rest[0], g.out_shape().numel());
-            conv2d_forward(&g, x, val(p, l.w), y, &mut self.scratch)?;
-            bn_act(p, &l.bn, y, g.out_shape())?;
+            let (scale, shift) = (
+                ensure_len(&mut self.bn_scale, g.cout),
+                ensure_len(&mut self.bn_shift, g.cout),
+            );
+            eval_affine(
+                val(p, l.bn.gamma),
+                val(p, l.bn.beta),
+                val(p, l.bn.running_mean),
+                val(p, l.bn.running_var),
+                BN_EPS,
+                scale,
+                shift,
+            )?;
+            let ep = Epilogue {
+                scale,
+                shift,
+                slope: Some(LEAKY),
+            };
+            conv2d_forward_fused(&g, x, val(p, l.w), y, &mut self.scratch, &ep)?;
             shape = g.out_shape();
         }
         let (c, s) = (shape.dim(1), shape.dim(2) * shape.dim(3));

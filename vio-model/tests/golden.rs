@@ -139,6 +139,27 @@ fn eval_forward_ddf_and_tta_gradients() {
 }
 
 #[test]
+fn the_inference_session_reproduces_the_eval_pose() {
+    // The tape-free path (BatchNorm fused into the convolutions' stores) on the real weights.
+    let Some((gold, m)) = golden() else {
+        return;
+    };
+    let (pair, imu) = (f32t(&gold, "input.pair"), f32t(&gold, "input.imu"));
+    for threads in [1, 2] {
+        let mut s = vio_model::infer::Session::new();
+        let got = Threads::new(threads).unwrap().install(|| {
+            s.run(&m, pair.data(), pair.shape(), imu.data())
+                .unwrap()
+                .fused
+                .to_vec()
+        });
+        let want = f32t(&gold, "eval.pose_fused");
+        let got = Tensor::from_vec(want.shape(), got).unwrap();
+        close_abs("session pose_fused", &got, want, 1e-4);
+    }
+}
+
+#[test]
 fn training_loss_gradients_and_running_stats() {
     let Some((gold, mut m)) = golden() else {
         return;
