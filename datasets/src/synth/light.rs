@@ -39,6 +39,28 @@ fn tone_lut() -> Box<[u8; LUT_N]> {
     lut
 }
 
+/// The fraction of haze over `x` haze distances: 1 - exp(-x^2) to second order near 0,
+/// monotonic, without a transcendental.
+#[inline]
+fn haze(x: f32) -> f32 {
+    let y = x * x;
+    1.0 - 1.0 / (1.0 + y + 0.5 * y * y)
+}
+
+/// The tone-curve entry for exposed linear radiance `x`; fine enough that dark values step
+/// by under one grey level.
+#[inline]
+#[allow(clippy::manual_clamp)]
+fn tone_index(x: f32) -> u16 {
+    // `max` first maps NaN to 0, as the saturating `as` cast of a NaN would (`clamp` keeps
+    // the NaN).
+    let v = x.max(0.0).min(LUT_MAX) * (LUT_N as f32 / LUT_MAX);
+    // The integer part from the bits of 2^23 + floor(v) (exact, v <= 4096): unlike a
+    // saturating `as` cast this vectorises.
+    let i = (v.floor() + 8_388_608.0).to_bits() - 0x4b00_0000;
+    i.min(LUT_N as u32 - 1) as u16
+}
+
 impl Lighting {
     /// A seeded outdoor light: sun elevation 12-65 degrees at any azimuth, colour
     /// temperature 4000-7500 K, one sequence in four overcast, haze 140-300 m, exposure
@@ -138,10 +160,7 @@ impl Lighting {
         if !self.fog_dist.is_finite() {
             return c;
         }
-        let x = dist / self.fog_dist;
-        let y = x * x;
-        // 1 - exp(-y) to second order near 0, monotonic, without a transcendental.
-        mix(c, self.horizon, 1.0 - 1.0 / (1.0 + y + 0.5 * y * y))
+        mix(c, self.horizon, haze(dist / self.fog_dist))
     }
 
     /// The sky in world direction `d` (unit, y down); `fp` is the angular size of a pixel
@@ -185,11 +204,52 @@ impl Lighting {
     /// The 8-bit pixel for linear radiance `c`.
     #[inline]
     pub fn to_u8(&self, c: [f32; 3]) -> [u8; 3] {
-        std::array::from_fn(|i| {
-            let x = (c[i] * self.gain[i]).clamp(0.0, LUT_MAX);
-            // Fine enough that dark values step by under one grey level.
-            self.lut[((x * (LUT_N as f32 / LUT_MAX)) as i32 as usize).min(LUT_N - 1)]
-        })
+        std::array::from_fn(|i| self.lut[tone_index(c[i] * self.gain[i]) as usize])
+    }
+
+    /// Finishes one row: hazes the linear radiance `rgb` (one plane per channel) by the
+    /// distances `dist` as [`Lighting::fog`] does (`dist` is left holding the haze
+    /// fractions), then tone-maps it as [`Lighting::to_u8`] into `out` (`rgb` interleaved,
+    /// or grey when `GREY`). `tone` is scratch of the row's length per channel. In passes
+    /// over whole planes, so the arithmetic vectorises and only the table lookups are scalar.
+    pub fn finish_row<const GREY: bool>(
+        &self,
+        rgb: &mut [Vec<f32>; 3],
+        dist: &mut [f32],
+        tone: &mut [Vec<u16>; 3],
+        out: &mut [u8],
+    ) {
+        let n = dist.len();
+        if self.fog_dist.is_finite() {
+            let inv = 1.0 / self.fog_dist;
+            for d in dist.iter_mut() {
+                *d = haze(*d * inv);
+            }
+            for (plane, &h) in rgb.iter_mut().zip(&self.horizon) {
+                for (c, &t) in plane[..n].iter_mut().zip(&*dist) {
+                    *c += (h - *c) * t;
+                }
+            }
+        }
+        for ((plane, idx), &g) in rgb.iter().zip(tone.iter_mut()).zip(&self.gain) {
+            for (i, &c) in idx[..n].iter_mut().zip(&plane[..n]) {
+                *i = tone_index(c * g);
+            }
+        }
+        let lut = &*self.lut;
+        // The mask is a no-op (indices are at most LUT_N - 1) that drops the bounds checks.
+        let at = |i: u16| lut[i as usize & (LUT_N - 1)];
+        let (tr, tg, tb) = (&tone[0][..n], &tone[1][..n], &tone[2][..n]);
+        if GREY {
+            for (x, o) in out[..n].iter_mut().enumerate() {
+                let (r, g, b) = (at(tr[x]) as u32, at(tg[x]) as u32, at(tb[x]) as u32);
+                *o = ((r * 77 + g * 150 + b * 29 + 128) >> 8) as u8;
+            }
+        } else {
+            for (x, o) in out[..3 * n].chunks_exact_mut(3).enumerate() {
+                o.copy_from_slice(&[at(tr[x]), at(tg[x]), at(tb[x])]);
+            }
+        }
     }
 }
 

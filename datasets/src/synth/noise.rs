@@ -87,24 +87,42 @@ pub fn fbm(x: f32, y: f32, seed: u32, octaves: u32, fp: f32) -> f32 {
 /// Side of the tiling noise texture, texels.
 const TEX: usize = 256;
 
-/// Row length of a stored mip level: the 256 texels of level 0, the wrapped copy of column 0
-/// and padding.
-const ROW: usize = TEX + 4;
+/// Where each mip level starts in [`NoiseTex::quads`]: level `l` (side `256 >> l`) follows
+/// the smaller-numbered, larger levels.
+const LEVEL_OFF: [u32; 16] = {
+    let mut off = [0u32; 16];
+    let mut l = 1;
+    while l < 16 {
+        let n = if l <= 9 { (TEX >> (l - 1)) as u32 } else { 0 };
+        off[l] = off[l - 1] + n * n;
+        l += 1;
+    }
+    off
+};
 
-/// One mip level: rows of texels, each level `l` using the top-left `(256 >> l) + 1` square
-/// (the last row and column repeat the first, so a bilinear lookup needs no wrapping of its
-/// second texel and every index is provably in bounds).
-type Level = [[f32; ROW]; TEX + 1];
+/// Entries of [`NoiseTex::quads`]: the 87381 of the pyramid rounded up to a power of two, so
+/// masking an index proves it in bounds.
+const QUADS: usize = 1 << 17;
+
+/// The low bits of the integer `xf` (in two's complement), for |xf| < 2^22: the mantissa of
+/// 1.5 * 2^23 + xf. Cheaper than a saturating `as` cast; beyond 2^22 texels (coordinates far
+/// outside any scene) it still gives a deterministic in-range texel, just another one.
+#[inline(always)]
+fn wrap_bits(xf: f32) -> u32 {
+    (xf + 12_582_912.0).to_bits()
+}
 
 /// A tiling fractal value-noise texture (256 x 256 texels, 5 octaves with lattice cells of
 /// 32 down to 2 texels) with its mip pyramid. One trilinear lookup replaces evaluating the
 /// octaves per pixel and band-limits the noise to the pixel footprint, so distant surfaces
 /// neither shimmer nor cost more.
 pub struct NoiseTex {
-    /// The 9 mip levels, level `l` of side `256 >> l`, quantised to 8 bits (value =
-    /// (b - 128) / 128) but stored as floats so a lookup needs no conversions; the part of
-    /// the pyramid a frame touches stays in the L2 cache.
-    levels: Box<[Level; 9]>,
+    /// The 9 mip levels, level `l` of side `256 >> l` stored row by row from
+    /// `LEVEL_OFF[l]`, quantised to 8 bits (value = (b - 128) / 128). Entry `(x, y)` packs
+    /// the four texels a bilinear lookup there reads, `(x, y)`, `(x + 1, y)`, `(x, y + 1)`
+    /// and `(x + 1, y + 1)` (wrapping), one byte each, so a lookup is a single 4-byte load;
+    /// the part of the pyramid a frame touches stays in the L2 cache.
+    quads: Box<[u32; QUADS]>,
 }
 
 impl NoiseTex {
@@ -134,12 +152,10 @@ impl NoiseTex {
         let dev =
             (base.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / base.len() as f32).sqrt();
         base.iter_mut().for_each(|v| *v = (*v - mean) / dev * 0.25);
-        let mut offsets = [0usize; 9];
         let mut data = base;
         let mut n = TEX;
         for l in 1..9 {
-            let prev = offsets[l - 1];
-            offsets[l] = data.len();
+            let prev = LEVEL_OFF[l - 1] as usize;
             let m = n / 2;
             for i in 0..m * m {
                 let (x, y) = (2 * (i % m), 2 * (i / m));
@@ -152,37 +168,47 @@ impl NoiseTex {
             }
             n = m;
         }
-        let mut levels: Box<[Level; 9]> = vec![[[0.0f32; ROW]; TEX + 1]; 9]
+        let mut quads: Box<[u32; QUADS]> = vec![0u32; QUADS]
             .into_boxed_slice()
             .try_into()
             .unwrap_or_else(|_| unreachable!());
-        for (l, level) in levels.iter_mut().enumerate() {
-            let n = TEX >> l;
-            for y in 0..=n {
-                for x in 0..=n {
-                    let v = data[offsets[l] + (y % n) * n + x % n];
-                    level[y][x] =
-                        ((v * 128.0 + 128.0).round().clamp(0.0, 255.0) - 128.0) * (1.0 / 128.0);
+        for (l, &off) in LEVEL_OFF[..9].iter().enumerate() {
+            let (n, off) = (TEX >> l, off as usize);
+            let byte = |x: usize, y: usize| {
+                let v = data[off + (y % n) * n + x % n];
+                (v * 128.0 + 128.0).round().clamp(0.0, 255.0) as u8
+            };
+            for y in 0..n {
+                for x in 0..n {
+                    quads[off + y * n + x] = u32::from_le_bytes([
+                        byte(x, y),
+                        byte(x + 1, y),
+                        byte(x, y + 1),
+                        byte(x + 1, y + 1),
+                    ]);
                 }
             }
         }
-        NoiseTex { levels }
+        NoiseTex { quads }
     }
 
+    /// Bilinear lookup in level `l` (at most 8) at its texel coordinates `(x, y)`, in the
+    /// stored byte units (0 to 255).
     #[inline(always)]
-    fn bilinear(&self, l: usize, x: f32, y: f32) -> f32 {
-        let m = (TEX - 1) >> l;
-        let t = &self.levels[l.min(8)];
+    fn bilinear(&self, l: u32, x: f32, y: f32) -> f32 {
+        let sh = 8 - l;
+        let m = (1u32 << sh) - 1;
         let (x, y) = (x - 0.5, y - 0.5);
         let (xf, yf) = (x.floor(), y.floor());
-        let (ix, iy) = (xf as i32, yf as i32);
+        let (x0, y0) = (wrap_bits(xf) & m, wrap_bits(yf) & m);
+        let i = LEVEL_OFF[l as usize & 15] + (y0 << sh) + x0;
+        let [a, b, c, d] = self.quads[i as usize & (QUADS - 1)]
+            .to_le_bytes()
+            .map(f32::from);
         let (tx, ty) = (x - xf, y - yf);
-        let (x0, y0) = (ix as usize & m, iy as usize & m);
-        let (r0, r1) = (&t[y0], &t[y0 + 1]);
-        let g = |r: &[f32; ROW], i: usize| r[i];
-        let a = g(r0, x0) + (g(r0, x0 + 1) - g(r0, x0)) * tx;
-        let b = g(r1, x0) + (g(r1, x0 + 1) - g(r1, x0)) * tx;
-        a + (b - a) * ty
+        let ab = a + (b - a) * tx;
+        let cd = c + (d - c) * tx;
+        ab + (cd - ab) * ty
     }
 
     /// The noise at texel coordinates `(x, y)` filtered for a footprint of `fp` texels:
@@ -190,17 +216,17 @@ impl NoiseTex {
     #[inline]
     pub fn sample(&self, x: f32, y: f32, fp: f32) -> f32 {
         // log2 from the float's bits (error under 0.09 of a level, continuous).
-        let lv = ((fp.max(1.0).to_bits() as f32) * (1.0 / 8_388_608.0) - 127.0).min(8.0);
+        // (The bits of a positive float fit an i32, whose conversion is cheaper than a u32's.)
+        let lv = ((fp.max(1.0).to_bits() as i32 as f32) * (1.0 / 8_388_608.0) - 127.0).min(8.0);
         let l0 = lv as u32;
         let f = lv - l0 as f32;
         // 2^-l0, exactly.
         let s0 = f32::from_bits((127 - l0) << 23);
-        let a = self.bilinear(l0 as usize, x * s0, y * s0);
-        if f <= 0.0 || l0 >= 8 {
-            return a;
-        }
-        let b = self.bilinear(l0 as usize + 1, x * s0 * 0.5, y * s0 * 0.5);
-        a + (b - a) * f
+        let a = self.bilinear(l0, x * s0, y * s0);
+        // Both levels unconditionally (f is 0 at level 8 and for sharp footprints, so the
+        // mix is then `a` exactly): cheaper than a branch that mispredicts along surfaces.
+        let b = self.bilinear((l0 + 1).min(8), x * s0 * 0.5, y * s0 * 0.5);
+        (a + (b - a) * f - 128.0) * (1.0 / 128.0)
     }
 }
 

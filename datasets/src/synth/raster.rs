@@ -14,6 +14,8 @@ pub const NEAR: f64 = 0.05;
 #[derive(Clone, Copy, Debug)]
 pub struct ScreenTri {
     pub edges: [[f64; 3]; 3],
+    /// 1 / `a` of each edge (0 where `a` is), so a row's span needs no division.
+    pub inv_a: [f64; 3],
     pub iz: [f64; 3],
     pub rows: [i32; 2],
     pub cols: [i32; 2],
@@ -123,8 +125,10 @@ impl Setup {
                 (b[1] - a[1]) * a[0] - (b[0] - a[0]) * a[1],
             ]
         });
+        let inv_a = edges.map(|e: [f64; 3]| if e[0] != 0.0 { 1.0 / e[0] } else { 0.0 });
         self.tris.push(ScreenTri {
             edges,
+            inv_a,
             iz,
             rows: [y0 as i32, y1 as i32],
             cols: [x0 as i32, x1 as i32],
@@ -134,12 +138,73 @@ impl Setup {
     }
 }
 
+/// The triangles of a [`Setup`] sorted into bands of rows: each band's triangle indices, in
+/// set-up order (so depth ties resolve as when drawing them all), without the triangles
+/// that miss it; a band then reads only its own triangles.
+pub struct Bins {
+    /// Band `b`'s triangles are `tris[start[b]..start[b + 1]]`.
+    start: Vec<u32>,
+    tris: Vec<u32>,
+}
+
+impl Bins {
+    /// Bins `setup` for bands of `band` rows covering `height` rows.
+    pub fn new(setup: &Setup, band: usize, height: usize) -> Bins {
+        let n = height.div_ceil(band);
+        let span = |t: &ScreenTri| {
+            let last = n as i32 - 1;
+            let b0 = (t.rows[0] / band as i32).clamp(0, last) as usize;
+            let b1 = (t.rows[1] / band as i32).clamp(0, last) as usize;
+            b0..b1 + 1
+        };
+        // Counting sort by band: count, prefix sums, fill.
+        let mut start = vec![0u32; n + 1];
+        for t in &setup.tris {
+            for b in span(t) {
+                start[b + 1] += 1;
+            }
+        }
+        for b in 0..n {
+            start[b + 1] += start[b];
+        }
+        let mut fill = start.clone();
+        let mut tris = vec![0u32; start[n] as usize];
+        for (ti, t) in setup.tris.iter().enumerate() {
+            for b in span(t) {
+                tris[fill[b] as usize] = ti as u32;
+                fill[b] += 1;
+            }
+        }
+        Bins { start, tris }
+    }
+
+    /// The triangles that may cover band `b` (rows `b * band ..`).
+    pub fn band(&self, b: usize) -> &[u32] {
+        &self.tris[self.start[b] as usize..self.start[b + 1] as usize]
+    }
+}
+
 /// Rasterises every triangle into rows `row0 ..` of the band buffers (`width` wide):
 /// `inv_z` keeps the nearest `1/z` (0 where nothing is drawn) and `id` the triangle index.
 pub fn raster_band(setup: &Setup, row0: usize, width: usize, inv_z: &mut [f32], id: &mut [u32]) {
+    let all: Vec<u32> = (0..setup.tris.len() as u32).collect();
+    raster_tris(setup, &all, row0, width, inv_z, id);
+}
+
+/// [`raster_band`] for the triangles `tris` (indices into `setup`, in increasing order)
+/// only, e.g. a band's from [`Bins::band`].
+pub fn raster_tris(
+    setup: &Setup,
+    tris: &[u32],
+    row0: usize,
+    width: usize,
+    inv_z: &mut [f32],
+    id: &mut [u32],
+) {
     let rows = inv_z.len() / width;
     let (b0, b1) = (row0 as i32, (row0 + rows) as i32 - 1);
-    for (ti, t) in setup.tris.iter().enumerate() {
+    for &ti in tris {
+        let t = &setup.tris[ti as usize];
         let (r0, r1) = (t.rows[0].max(b0), t.rows[1].min(b1));
         if r0 > r1 {
             continue;
@@ -148,12 +213,12 @@ pub fn raster_band(setup: &Setup, row0: usize, width: usize, inv_z: &mut [f32], 
             let yf = y as f64;
             // The span of x where all three edge functions are >= 0.
             let (mut xl, mut xr) = (t.cols[0] as f64, t.cols[1] as f64);
-            for e in &t.edges {
+            for (e, &inv) in t.edges.iter().zip(&t.inv_a) {
                 let c = e[1] * yf + e[2];
                 if e[0] > 0.0 {
-                    xl = xl.max((-c / e[0]).ceil());
+                    xl = xl.max((-c * inv).ceil());
                 } else if e[0] < 0.0 {
-                    xr = xr.min((-c / e[0]).floor());
+                    xr = xr.min((-c * inv).floor());
                 } else if c < 0.0 {
                     xr = -1.0;
                 }
@@ -168,7 +233,6 @@ pub fn raster_band(setup: &Setup, row0: usize, width: usize, inv_z: &mut [f32], 
             // Branch-free depth test over the span (the slices make the bounds checks one per
             // span), so the loop vectorises.
             let (zs, ids) = (&mut inv_z[span.clone()], &mut id[span]);
-            let ti = ti as u32;
             for (k, (zr, ir)) in zs.iter_mut().zip(ids.iter_mut()).enumerate() {
                 let z = (t.iz[0] * (xl + k) as f64 + row_iz) as f32;
                 let nearer = z > *zr;

@@ -711,20 +711,30 @@ impl StreetScene {
         }
     }
 
-    fn ground(&self, x: f32, z: f32, fp: f32, fpl: f32) -> [f32; 3] {
-        let (fp, fpl) = (Fp::new(fp), Fp::new(fpl));
-        let sd = self.seed;
+    // Inlined, as the facade and the whole albedo, into the renderer's pixel loop: a colour
+    // returned through memory costs a store-forwarding stall when the caller reads it back.
+    #[inline(always)]
+    fn ground(&self, x: f32, z: f32, fp: Fp, fpl: Fp) -> [f32; 3] {
         let k = self.map.segment(x as f64, z as f64);
-        let pal = &self.pal;
-        // One texture lookup per pixel: coarse patches and fine grain from the same octaves.
-        let verge = || {
-            let n = tnoise(x, z, 0.12, fpl, sd ^ 77);
-            let m = (n * 2.5 + 0.3).clamp(0.0, 1.0);
-            scale(mix(pal.grass, pal.dirt, m), 1.0 + 0.8 * n)
-        };
-        if k == NONE {
-            return verge();
+        if k != NONE {
+            if let Some(c) = self.road(k, x, z, fp, fpl) {
+                return c;
+            }
         }
+        // The verge. One texture lookup per pixel: coarse patches and fine grain from the
+        // same octaves.
+        let pal = &self.pal;
+        let n = tnoise(x, z, 0.12, fpl, self.seed ^ 77);
+        let m = (n * 2.5 + 0.3).clamp(0.0, 1.0);
+        scale(mix(pal.grass, pal.dirt, m), 1.0 + 0.8 * n)
+    }
+
+    /// The road, gutter, kerb and sidewalk at `(x, z)` near centreline segment `k`; `None`
+    /// beyond the sidewalk.
+    #[inline(always)]
+    fn road(&self, k: u32, x: f32, z: f32, fp: Fp, fpl: Fp) -> Option<[f32; 3]> {
+        let sd = self.seed;
+        let pal = &self.pal;
         let g = &self.segs[k as usize];
         let (wx, wz) = (x - g[0], z - g[1]);
         let t = wx * g[2] + wz * g[3];
@@ -746,20 +756,20 @@ impl StreetScene {
             let edge = band(a, 3.35, 3.5, fp);
             let paint = (dash + edge).min(1.0) * (0.9 + n);
             v += (pal.paint - v) * paint;
-            return [v, v, v * 1.02];
+            return Some([v, v, v * 1.02]);
         }
         if a < 4.1 {
             let v = 0.2 * (1.0 + 0.3 * tnoise(s, a, 2.0, fpl, sd ^ 11));
             // The kerb's face throws a dark line onto the gutter.
             let shadow = band(a, 4.03, 4.1, fp) * 0.5;
-            return [v * (1.0 - shadow); 3];
+            return Some([v * (1.0 - shadow); 3]);
         }
         if a < 4.3 {
             let joint = 1.0 - 0.3 * periodic_band(s, 1.0, 0.0, 0.02, fpl);
-            return [0.45 * joint; 3];
+            return Some([0.45 * joint; 3]);
         }
         if a < 6.6 {
-            let (u, v) = (s / 0.6, (a - 4.3) / 0.6);
+            let (u, v) = (s * (1.0 / 0.6), (a - 4.3) * (1.0 / 0.6));
             let tone = 0.9 + 0.2 * unit(hash2(u.floor() as i32, v.floor() as i32, sd ^ 13));
             let tone = tone + (1.0 - tone) * lod_mix(fpl, 0.6);
             let joints = periodic_band(s, 0.6, 0.0, 0.03, fpl).max(periodic_band(
@@ -770,12 +780,13 @@ impl StreetScene {
                 fp,
             ));
             let n = 1.0 + 0.4 * tnoise(x, z, 1.5, fpl, sd ^ 14);
-            return scale(pal.paving, tone * n * (1.0 - 0.35 * joints));
+            return Some(scale(pal.paving, tone * n * (1.0 - 0.35 * joints)));
         }
-        verge()
+        None
     }
 
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     fn facade(
         &self,
         st: &FacadeStyle,
@@ -794,79 +805,99 @@ impl StreetScene {
         if v < 0.35 {
             return scale(st.trim, 0.6);
         }
-        // The wall's own pattern, computed only where it shows.
-        let wall = || facade_wall(st, u, v, sd, fp);
-        // Windows on a grid of bays and floors, centred on the wall.
-        let bay = if st.kind == 3 { 1.5 } else { st.bay };
-        let nb = ((w - 0.8) / bay).floor();
-        if nb < 1.0 {
-            return wall();
-        }
-        let margin = (w - nb * bay) * 0.5;
-        let ub = u - margin;
-        if ub < 0.0 || ub > nb * bay {
-            return wall();
-        }
-        let bi = (ub / bay).floor();
-        let uf = ub - bi * bay;
-        let fl = (v / st.floor_h).floor();
-        let vf = v - fl * st.floor_h;
-        if (fl + 1.0) * st.floor_h > top + 0.3 {
-            return wall();
-        }
-        let (ww, wh, sill) = if st.kind == 3 {
-            (1.42, st.floor_h - 0.5, 0.25)
-        } else if fl == 0.0 && st.shop {
-            (bay - 0.35, 2.3, 0.45)
-        } else {
-            (
-                st.win_w.min(bay - 0.4),
-                st.win_h.min(st.floor_h - 0.9),
-                st.sill,
-            )
-        };
-        let (u0, u1) = ((bay - ww) * 0.5, (bay + ww) * 0.5);
-        let (v0, v1) = (sill, sill + wh);
-        let cover = band(uf, u0, u1, fp) * band(vf, v0, v1, fp);
-        if cover <= 0.0 {
-            return wall();
-        }
-        let wid = hash2(bi as i32 + (u0 * 10.0) as i32, fl as i32, sd ^ 0x51);
-        let r = unit(wid);
-        // Glass: dark with a brighter top (the sky's reflection), some with curtains or lit.
-        let t = ((vf - v0) / wh).clamp(0.0, 1.0);
-        let mut g = scale(st.glass, 1.0 + 1.5 * t);
-        if r < 0.25 {
-            g = mix(g, [0.55, 0.5, 0.42], 0.6 * band(vf, v0 + wh * 0.45, v1, fp));
-        } else if r > 0.93 {
-            g = [0.6, 0.5, 0.3];
-        }
-        let fw = 0.07;
-        let inner = band(uf, u0 + fw, u1 - fw, fp) * band(vf, v0 + fw, v1 - fw, fp);
-        let mullion = if ww > 1.2 {
-            band(uf, bay * 0.5 - 0.03, bay * 0.5 + 0.03, fp)
-        } else {
-            0.0
-        };
-        let win = mix(st.frame, g, (inner - mullion).max(0.0));
-        // Inside a window the wall does not show (mix(c, win, 1) is win to the last bit or so).
+        let (win, cover) = window(st, u, v, w, top, sd, fp).unwrap_or(([0.0; 3], 0.0));
+        // Inside a window the wall does not show (mix(c, win, 1) is win to the last bit or so),
+        // so its pattern is computed only where it shows, and at one place (all inlined).
         if cover >= 1.0 {
-            win
+            return win;
+        }
+        let wall = facade_wall(st, u, v, sd, fp);
+        if cover <= 0.0 {
+            wall
         } else {
-            mix(wall(), win, cover)
+            mix(wall, win, cover)
         }
     }
 }
 
+/// The window of a facade (style `st`, width `w`, windows below `top`) at `(u, v)`, if any
+/// covers the pixel: its colour and coverage in (0, 1].
+#[inline(always)]
+fn window(
+    st: &FacadeStyle,
+    u: f32,
+    v: f32,
+    w: f32,
+    top: f32,
+    sd: u32,
+    fp: Fp,
+) -> Option<([f32; 3], f32)> {
+    // Windows on a grid of bays and floors, centred on the wall.
+    let bay = if st.kind == 3 { 1.5 } else { st.bay };
+    // Multiplications by reciprocals here and below: divisions are slow.
+    let inv_bay = 1.0 / bay;
+    let nb = ((w - 0.8) * inv_bay).floor();
+    if nb < 1.0 {
+        return None;
+    }
+    let margin = (w - nb * bay) * 0.5;
+    let ub = u - margin;
+    if ub < 0.0 || ub > nb * bay {
+        return None;
+    }
+    let bi = (ub * inv_bay).floor();
+    let uf = ub - bi * bay;
+    let fl = (v / st.floor_h).floor();
+    let vf = v - fl * st.floor_h;
+    if (fl + 1.0) * st.floor_h > top + 0.3 {
+        return None;
+    }
+    let (ww, wh, sill) = if st.kind == 3 {
+        (1.42, st.floor_h - 0.5, 0.25)
+    } else if fl == 0.0 && st.shop {
+        (bay - 0.35, 2.3, 0.45)
+    } else {
+        (
+            st.win_w.min(bay - 0.4),
+            st.win_h.min(st.floor_h - 0.9),
+            st.sill,
+        )
+    };
+    let (u0, u1) = ((bay - ww) * 0.5, (bay + ww) * 0.5);
+    let (v0, v1) = (sill, sill + wh);
+    let cover = band(uf, u0, u1, fp) * band(vf, v0, v1, fp);
+    if cover <= 0.0 {
+        return None;
+    }
+    let wid = hash2(bi as i32 + (u0 * 10.0) as i32, fl as i32, sd ^ 0x51);
+    let r = unit(wid);
+    // Glass: dark with a brighter top (the sky's reflection), some with curtains or lit.
+    let t = ((vf - v0) / wh).clamp(0.0, 1.0);
+    let mut g = scale(st.glass, 1.0 + 1.5 * t);
+    if r < 0.25 {
+        g = mix(g, [0.55, 0.5, 0.42], 0.6 * band(vf, v0 + wh * 0.45, v1, fp));
+    } else if r > 0.93 {
+        g = [0.6, 0.5, 0.3];
+    }
+    let fw = 0.07;
+    let inner = band(uf, u0 + fw, u1 - fw, fp) * band(vf, v0 + fw, v1 - fw, fp);
+    let mullion = if ww > 1.2 {
+        band(uf, bay * 0.5 - 0.03, bay * 0.5 + 0.03, fp)
+    } else {
+        0.0
+    };
+    Some((mix(st.frame, g, (inner - mullion).max(0.0)), cover))
+}
+
 /// The wall of a facade at `(u, v)` (without windows or trim), grimier near the ground.
-#[inline]
+#[inline(always)]
 fn facade_wall(st: &FacadeStyle, u: f32, v: f32, sd: u32, fp: Fp) -> [f32; 3] {
     let c = match st.kind {
         1 => {
             // Bricks 0.24 x 0.075 m with staggered rows and 1 cm mortar.
-            let row = (v / 0.075).floor();
+            let row = (v * (1.0 / 0.075)).floor();
             let off = if (row as i32) & 1 == 1 { 0.12 } else { 0.0 };
-            let col = ((u + off) / 0.24).floor();
+            let col = ((u + off) * (1.0 / 0.24)).floor();
             let tone = 0.85 + 0.3 * unit(hash2(col as i32, row as i32, sd));
             // Per-brick tone fades to the mean once bricks are under a few pixels.
             let tone = tone + (1.0 - tone) * lod_mix(fp, 0.24);
@@ -885,7 +916,7 @@ fn facade_wall(st: &FacadeStyle, u: f32, v: f32, sd: u32, fp: Fp) -> [f32; 3] {
             let tone = 0.9
                 + 0.2
                     * unit(hash2(
-                        (u / pw).floor() as i32,
+                        (u * (1.0 / pw)).floor() as i32,
                         (v / st.floor_h).floor() as i32,
                         sd,
                     ));
@@ -904,7 +935,7 @@ fn facade_wall(st: &FacadeStyle, u: f32, v: f32, sd: u32, fp: Fp) -> [f32; 3] {
         _ => scale(st.wall, 1.0 + 0.12 * tnoise(u, v, 1.5, fp, sd)),
     };
     // Grime near the ground.
-    scale(c, 1.0 - 0.2 * (-v / 1.2).exp())
+    scale(c, 1.0 - 0.2 * (v * (-1.0 / 1.2)).exp())
 }
 
 /// Blends a fine pattern's mean back in when its feature size `cell` is below a pixel.
@@ -1156,6 +1187,11 @@ impl Shader for StreetScene {
     }
 
     fn albedo(&self, face: u32, p: &[f32; 3], cam: &[f64; 3], fp: f32, fp_long: f32) -> [f32; 3] {
+        self.albedo_fp(face, p, cam, Fp::new(fp), Fp::new(fp_long))
+    }
+
+    #[inline(always)]
+    fn albedo_fp(&self, face: u32, p: &[f32; 3], cam: &[f64; 3], fp: Fp, fp_long: Fp) -> [f32; 3] {
         if face == GROUND_FACE {
             return self.ground(p[0] + cam[0] as f32, p[2] + cam[2] as f32, fp, fp_long);
         }
@@ -1163,7 +1199,6 @@ impl Shader for StreetScene {
         let rel: [f32; 3] = std::array::from_fn(|i| (cam[i] - f.origin[i]) as f32 + p[i]);
         let u = rel[0] * f.u[0] + rel[1] * f.u[1] + rel[2] * f.u[2];
         let v = rel[0] * f.v[0] + rel[1] * f.v[1] + rel[2] * f.v[2];
-        let (fp, fp_long) = (Fp::new(fp), Fp::new(fp_long));
         let (xf, yf, zf) = (
             p[0] + cam[0] as f32,
             p[1] + cam[1] as f32,
