@@ -41,13 +41,29 @@ where
     }
 }
 
-/// `act(v * k + b)`, `act` LeakyReLU of slope `slope` when given, else the identity.
+/// `y = act(x * k + b)` over a slice, `act` LeakyReLU of slope `slope` when given, else the
+/// identity; `x` is `y` itself when `None`. The match on `slope` sits outside the loops, so each
+/// is a branch-free select that vectorises: a branch per value on the sign of the data would
+/// mispredict half the time.
 #[inline(always)]
-pub(crate) fn scale_act(v: f32, k: f32, b: f32, slope: Option<f32>) -> f32 {
-    let t = v * k + b;
+pub(crate) fn affine_act(x: Option<&[f32]>, y: &mut [f32], k: f32, b: f32, slope: Option<f32>) {
+    #[inline(always)]
+    fn run(x: Option<&[f32]>, y: &mut [f32], f: impl Fn(f32) -> f32) {
+        match x {
+            Some(x) => y.iter_mut().zip(x).for_each(|(o, &v)| *o = f(v)),
+            None => y.iter_mut().for_each(|o| *o = f(*o)),
+        }
+    }
     match slope {
-        Some(a) if t <= 0.0 => a * t,
-        _ => t,
+        Some(a) => run(x, y, |v| {
+            let t = v * k + b;
+            if t > 0.0 {
+                t
+            } else {
+                a * t
+            }
+        }),
+        None => run(x, y, |v| v * k + b),
     }
 }
 
@@ -62,10 +78,7 @@ fn affine(
 ) {
     per_plane(y, c, s, |i, ci, p| {
         let (k, b) = kb(ci);
-        let xs = &x[i * s..(i + 1) * s];
-        p.iter_mut()
-            .zip(xs)
-            .for_each(|(o, &v)| *o = scale_act(v, k, b, slope));
+        affine_act(Some(&x[i * s..(i + 1) * s]), p, k, b, slope);
     });
 }
 
@@ -222,7 +235,7 @@ pub fn batch_norm_eval_act_inplace(
     )?;
     per_plane(y, c, s, |_, ci, p| {
         let (k, b) = kb(ci);
-        p.iter_mut().for_each(|v| *v = scale_act(*v, k, b, slope));
+        affine_act(None, p, k, b, slope);
     });
     Ok(())
 }

@@ -387,13 +387,7 @@ impl Epilogue<'_> {
     /// Applies channel `c`'s map to `v` in place.
     #[inline]
     pub(crate) fn apply(&self, c: usize, v: &mut [f32]) {
-        let (k, b) = (self.scale[c], self.shift[c]);
-        match self.slope {
-            Some(a) => v
-                .iter_mut()
-                .for_each(|x| *x = crate::batchnorm::scale_act(*x, k, b, Some(a))),
-            None => v.iter_mut().for_each(|x| *x = *x * k + b),
-        }
+        crate::batchnorm::affine_act(None, v, self.scale[c], self.shift[c], self.slope);
     }
 }
 
