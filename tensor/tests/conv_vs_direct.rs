@@ -212,6 +212,14 @@ fn bad_shapes_are_errors() {
     let mut s = Scratch::new();
     let err = conv2d_forward(&g, &[0.0; 10], &[0.0; 108], &mut [0.0; 256], &mut s).unwrap_err();
     assert!(err.to_string().contains("input has 10 values"), "{err}");
+    let ep = Epilogue {
+        scale: &[1.0; 3],
+        shift: &[0.0; 4],
+        slope: None,
+    };
+    let (x, w) = (vec![0.0; 192], vec![0.0; 108]);
+    let err = conv2d_forward_fused(&g, &x, &w, &mut [0.0; 256], &mut s, &ep).unwrap_err();
+    assert!(err.to_string().contains("scale has 3 values"), "{err}");
 }
 
 proptest! {
