@@ -402,11 +402,12 @@ impl FrameProvider for PngFrames {
 /// A sequence with where its frames come from.
 pub type SequenceWithFrames = (KittiSequence, Box<dyn FrameProvider + Send>);
 
-/// A frame already in network layout.
+/// A frame already decoded (or rendered) and resized: 8-bit, a quarter of its network
+/// layout, which is rebuilt from it faster than copied.
 struct CachedFrame {
     seq: usize,
     frame: usize,
-    input: Vec<f32>,
+    img: Image,
 }
 
 /// Frames the source keeps: the two of the last pair, so that in-order reading decodes each
@@ -485,9 +486,11 @@ impl KittiSource {
     /// Writes frame `frame` of sequence `seq` into `out` (`3 x H x W`), from the cache or the
     /// provider.
     fn frame_into(&mut self, seq: usize, frame: usize, out: &mut [f32]) -> Result<()> {
+        let err = |e: DataError, name: &str| {
+            DataError::Invalid(format!("frame {frame} of sequence {name}: {e}"))
+        };
         if let Some(c) = self.cache.iter().find(|c| c.seq == seq && c.frame == frame) {
-            out.copy_from_slice(&c.input);
-            return Ok(());
+            return to_network_input(&c.img, out).map_err(|e| err(e, self.seqs[seq].0.name()));
         }
         let img = self.seqs[seq].1.frame(frame)?;
         let img = if (img.width, img.height) == (self.w, self.h) {
@@ -495,19 +498,11 @@ impl KittiSource {
         } else {
             resize_bilinear_antialias(&img, self.w, self.h)
         };
-        let mut input = if self.cache.len() == CACHED_FRAMES {
-            self.cache.remove(0).input
-        } else {
-            vec![0.0; out.len()]
-        };
-        to_network_input(&img, &mut input).map_err(|e| {
-            DataError::Invalid(format!(
-                "frame {frame} of sequence {}: {e}",
-                self.seqs[seq].0.name()
-            ))
-        })?;
-        out.copy_from_slice(&input);
-        self.cache.push(CachedFrame { seq, frame, input });
+        to_network_input(&img, out).map_err(|e| err(e, self.seqs[seq].0.name()))?;
+        if self.cache.len() == CACHED_FRAMES {
+            self.cache.remove(0);
+        }
+        self.cache.push(CachedFrame { seq, frame, img });
         Ok(())
     }
 }
