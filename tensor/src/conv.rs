@@ -440,7 +440,7 @@ fn forward(
     check_len(OP, "input", x.len(), g.n * g.cin * g.h * g.w)?;
     check_len(OP, "weight", w.len(), g.cout * k)?;
     check_len(OP, "output", y.len(), g.n * g.cout * ohw)?;
-    if g.cout <= crate::thin::THIN_COUT {
+    if crate::thin::takes(g) {
         crate::thin::thin_forward(g, x, w, y, scratch, ep);
         return Ok(());
     }

@@ -21,6 +21,8 @@ pub struct WorkerBuf {
 #[derive(Default, Debug)]
 pub struct Scratch {
     workers: Vec<WorkerBuf>,
+    /// A buffer one call prepares for all its workers (reordered weights).
+    pub(crate) shared: Vec<f32>,
 }
 
 impl Scratch {
@@ -34,7 +36,8 @@ impl Scratch {
         self.workers
             .iter()
             .map(|w| 4 * (w.col.capacity() + w.acc.capacity()))
-            .sum()
+            .sum::<usize>()
+            + 4 * self.shared.capacity()
     }
 
     /// Runs `ntasks` tasks over the current pool's threads, each worker taking a contiguous

@@ -1,5 +1,6 @@
 //! The forward of convolutions with few output channels (UL-VIO's conv1 and conv2: Cout 8
-//! and 16), computed directly instead of through im2col.
+//! and 16) and of the larger strided ones (conv3), computed directly instead of
+//! through im2col.
 //!
 //! With Cout = 8, im2col writes `Cin * kh * kw` column values for every 8 multiply-adds: the
 //! copy, not the arithmetic, sets the pace. Here each band of input rows is copied once into a
@@ -10,8 +11,14 @@
 use crate::conv::{Conv2dGeom, Epilogue};
 use crate::scratch::{Scratch, SyncPtr};
 
-/// Output channels up to which [`crate::conv::conv2d_forward`] takes this path.
-pub(crate) const THIN_COUT: usize = 16;
+/// Whether [`crate::conv::conv2d_forward`] takes this path: always for few output channels
+/// (im2col would write `K` values per 8 multiply-adds), and for strided layers with rows of
+/// 64 outputs or more, where skipping im2col and the GEMM's packing wins (measured at
+/// 256 x 512: conv3 gains about 10 %, conv4 with rows of 32 breaks even, and the smaller or
+/// stride-1 layers are faster as GEMMs).
+pub(crate) fn takes(g: &Conv2dGeom) -> bool {
+    g.cout <= 16 || (g.sw >= 2 && g.ow >= 64)
+}
 /// Output channels of a register block.
 const LANES: usize = 8;
 /// Output columns of a register block at most (16 with AVX-512, else 8).
@@ -91,7 +98,7 @@ fn split_row(src: &[f32], sw: usize, pw: usize, wq: usize, dst: &mut [f32]) {
     }
 }
 
-/// `y = conv(x, w)` for `g.cout <= THIN_COUT`; lengths were checked by the caller.
+/// `y = conv(x, w)` for the geometries [`takes`] picks; lengths were checked by the caller.
 pub(crate) fn thin_forward(
     g: &Conv2dGeom,
     x: &[f32],
@@ -106,7 +113,20 @@ pub(crate) fn thin_forward(
     let slab_len = g.cin * lay.slab_rows(g, lay.band_rows) * g.sw * lay.wq;
     let blocks = g.cout.div_ceil(LANES);
     let yp = SyncPtr(y.as_mut_ptr());
-    scratch.run(g.n * bands, slab_len, blocks * k * LANES, |t, buf| {
+    // Weights as [block][tap][8 channels], zero past Cout: one contiguous row per tap. Built
+    // once per call and shared by the workers (taken out of the scratch meanwhile).
+    let mut wt = std::mem::take(&mut scratch.shared);
+    wt.clear();
+    wt.resize(blocks * k * LANES, 0.0);
+    for (co, wc) in w.chunks_exact(k).enumerate() {
+        let (blk, c) = (co / LANES, co % LANES);
+        for (tap, &v) in wc.iter().enumerate() {
+            wt[(blk * k + tap) * LANES + c] = v;
+        }
+    }
+    let wt_ref = &wt;
+    scratch.run(g.n * bands, slab_len, 0, |t, buf| {
+        let wt = wt_ref;
         let (ni, b) = (t / bands, t % bands);
         let oy0 = b * lay.band_rows;
         let oy1 = (oy0 + lay.band_rows).min(g.oh);
@@ -120,14 +140,6 @@ pub(crate) fn thin_forward(
             rows,
             slab,
         );
-        // Weights as [block][tap][8 channels], zero past Cout: one contiguous row per tap.
-        let wt = &mut buf.acc;
-        for (i, v) in wt.iter_mut().enumerate() {
-            let (blk, rest) = (i / (k * LANES), i % (k * LANES));
-            let (tap, c) = (rest / LANES, rest % LANES);
-            let co = blk * LANES + c;
-            *v = if co < g.cout { w[co * k + tap] } else { 0.0 };
-        }
         // Each tap's slab offset, computed once (the divisions by the stride stay out of the loop).
         buf.idx.clear();
         for ci in 0..g.cin {
@@ -139,7 +151,7 @@ pub(crate) fn thin_forward(
             }
         }
         let offs = &buf.idx;
-        let step = if wide() { COLS } else { LANES };
+        let wide = wide();
         for oy in oy0..oy1 {
             for blk in 0..blocks {
                 let wb = &wt[blk * k * LANES..][..k * LANES];
@@ -148,14 +160,20 @@ pub(crate) fn thin_forward(
                 let row0 = (oy - oy0) * g.sh * g.sw * lay.wq;
                 let mut ox0 = 0;
                 while ox0 < g.ow {
-                    let width = (g.ow - ox0).min(step);
+                    // The widest block that fits: 16 columns with AVX-512, 8 with AVX2.
+                    let rest = g.ow - ox0;
+                    let width = match rest {
+                        COLS.. if wide => COLS,
+                        LANES.. => LANES,
+                        _ => rest,
+                    };
                     let mut acc = [[0f32; COLS]; LANES];
                     let xs = &slab[row0 + ox0..];
-                    // SAFETY: every tap reads `step` floats at a column below
+                    // SAFETY: every tap reads `width` floats at a column below
                     // ow + (kw - 1) / sw = wq, and the feature was detected.
                     match width {
                         COLS => unsafe { block_16(offs, xs, wb, &mut acc) },
-                        LANES if step == LANES => unsafe { block_8(offs, xs, wb, &mut acc) },
+                        LANES => unsafe { block_8(offs, xs, wb, &mut acc) },
                         _ => block_scalar(offs, xs, wb, width, &mut acc),
                     }
                     for (c, a) in acc.iter_mut().enumerate().take(nco) {
@@ -170,11 +188,12 @@ pub(crate) fn thin_forward(
                             std::ptr::copy_nonoverlapping(a.as_ptr(), dst, width);
                         }
                     }
-                    ox0 += step;
+                    ox0 += width;
                 }
             }
         }
     });
+    scratch.shared = wt;
 }
 
 /// Whether the 16-column AVX-512 block can run here.
