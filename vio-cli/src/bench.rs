@@ -87,7 +87,7 @@ pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Box<dyn std::error::Erro
     let infer_alloc = (tensor::alloc::allocated_bytes() - a0) / 10;
     let mut adapter = Adapter::new(&mut m, Optimizer::Sgd(Sgd::new(1e-4)))?;
     let mut err = None;
-    let tta = median_ms(20, || {
+    let tta = median_ms(30, || {
         if let Err(e) = adapter.step(&mut m, frames[0].data(), shape, imu.data()) {
             err = Some(e);
         }
@@ -141,7 +141,7 @@ pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Box<dyn std::error::Erro
     } else {
         println!("UL-VIO on {threads} threads, {} x {}", o.h, o.w);
         println!("  inference per frame pair      {infer:8.3} ms (median of 30), {infer_alloc} bytes allocated a frame");
-        println!("  adaptation step (BN-only)     {tta:8.3} ms (median of 20), {tta_alloc} bytes allocated a step");
+        println!("  adaptation step (BN-only)     {tta:8.3} ms (median of 30), {tta_alloc} bytes allocated a step");
         match train {
             Some(v) => println!("  training, batch 16            {v:8.1} samples/s"),
             None => println!("  training                      skipped (--train-steps 0)"),
