@@ -167,8 +167,18 @@ pub(crate) fn thin_forward(
                         LANES.. => LANES,
                         _ => rest,
                     };
-                    let mut acc = [[0f32; COLS]; LANES];
                     let xs = &slab[row0 + ox0..];
+                    if width == COLS && nco == LANES {
+                        // SAFETY: as below; the block's 8 output rows of 16 floats lie in
+                        // rows co0.. of this task's band, which no other task writes.
+                        unsafe {
+                            let dst = yp.get().add((ni * g.cout + co0) * ohw + oy * g.ow + ox0);
+                            block_16_store(offs, xs, wb, dst, ohw, ep, co0);
+                        }
+                        ox0 += width;
+                        continue;
+                    }
+                    let mut acc = [[0f32; COLS]; LANES];
                     // SAFETY: every tap reads `width` floats at a column below
                     // ow + (kw - 1) / sw = wq, and the feature was detected.
                     match width {
@@ -185,7 +195,13 @@ pub(crate) fn thin_forward(
                             let dst = yp
                                 .get()
                                 .add((ni * g.cout + co0 + c) * ohw + oy * g.ow + ox0);
-                            std::ptr::copy_nonoverlapping(a.as_ptr(), dst, width);
+                            // Constant lengths for the full blocks, so the copy is two
+                            // vector moves instead of a call to memcpy.
+                            match width {
+                                COLS => std::ptr::copy_nonoverlapping(a.as_ptr(), dst, COLS),
+                                LANES => std::ptr::copy_nonoverlapping(a.as_ptr(), dst, LANES),
+                                _ => std::ptr::copy_nonoverlapping(a.as_ptr(), dst, width),
+                            }
                         }
                     }
                     ox0 += width;
@@ -208,14 +224,16 @@ fn wide() -> bool {
     }
 }
 
-/// One 8-channel x 16-column block over every tap, `acc[c][l] = sum_t w[t][c] x[off_t + l]`,
-/// in AVX-512 registers: one load feeds 8 FMAs of 16 lanes.
+/// The sums of one 8-channel x 16-column block over every tap,
+/// `a[c][l] = sum_t w[t][c] x[off_t + l]`, in AVX-512 registers: one load feeds 8 FMAs of
+/// 16 lanes.
 ///
 /// # Safety
 /// AVX-512F must be available; `x` must hold 16 floats at every offset in `offs`, `w` 8 per tap.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn block_16(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
+#[inline]
+unsafe fn taps_16(offs: &[usize], x: &[f32], w: &[f32]) -> [std::arch::x86_64::__m512; LANES] {
     use std::arch::x86_64::*;
     let (xp, wp) = (x.as_ptr(), w.as_ptr());
     let mut a = [_mm512_setzero_ps(); LANES];
@@ -226,8 +244,73 @@ unsafe fn block_16(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS];
             *ac = _mm512_fmadd_ps(_mm512_set1_ps(*wt.add(c)), xv, *ac);
         }
     }
-    for (c, ac) in a.iter().enumerate() {
+    a
+}
+
+/// [`taps_16`] into `acc`.
+///
+/// # Safety
+/// As [`taps_16`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn block_16(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
+    use std::arch::x86_64::*;
+    for (c, ac) in taps_16(offs, x, w).iter().enumerate() {
         _mm512_storeu_ps(acc[c].as_mut_ptr(), *ac);
+    }
+}
+
+/// [`taps_16`] with the epilogue of channels `co0..co0 + 8` applied in registers (the same
+/// operations, in the same order, as [`Epilogue::apply`]), stored straight to
+/// `dst + c * stride`: no round trip through a buffer.
+///
+/// # Safety
+/// As [`taps_16`]; `dst + c * stride` must be valid for 16 floats for each `c < 8`, and `ep`
+/// must hold channels up to `co0 + 8`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn block_16_store(
+    offs: &[usize],
+    x: &[f32],
+    w: &[f32],
+    dst: *mut f32,
+    stride: usize,
+    ep: Option<&Epilogue>,
+    co0: usize,
+) {
+    use std::arch::x86_64::*;
+    for (c, mut v) in taps_16(offs, x, w).into_iter().enumerate() {
+        if let Some(ep) = ep {
+            let k = _mm512_set1_ps(ep.scale[co0 + c]);
+            v = _mm512_add_ps(_mm512_mul_ps(v, k), _mm512_set1_ps(ep.shift[co0 + c]));
+            if let Some(a) = ep.slope {
+                // v where v > 0, else a * v (NaN compares false and stays NaN).
+                let pos = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(v, _mm512_setzero_ps());
+                v = _mm512_mask_blend_ps(pos, _mm512_mul_ps(v, _mm512_set1_ps(a)), v);
+            }
+        }
+        _mm512_storeu_ps(dst.add(c * stride), v);
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+#[allow(clippy::too_many_arguments)]
+unsafe fn block_16_store(
+    offs: &[usize],
+    x: &[f32],
+    w: &[f32],
+    dst: *mut f32,
+    stride: usize,
+    ep: Option<&Epilogue>,
+    co0: usize,
+) {
+    let mut acc = [[0f32; COLS]; LANES];
+    block_scalar(offs, x, w, COLS, &mut acc);
+    for (c, a) in acc.iter_mut().enumerate() {
+        if let Some(ep) = ep {
+            ep.apply(co0 + c, a);
+        }
+        std::ptr::copy_nonoverlapping(a.as_ptr(), dst.add(c * stride), COLS);
     }
 }
 
