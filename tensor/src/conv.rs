@@ -456,7 +456,7 @@ fn forward(
     let co_per = g.cout.div_ceil(co_chunks);
     let yp = SyncPtr(y.as_mut_ptr());
     let col_len = k * g.band_rows() * g.ow;
-    scratch.run(spatial * co_chunks, col_len, 0, |t, buf| {
+    scratch.run_dynamic(spatial * co_chunks, col_len, |t, buf| {
         let (s, cc) = (t / co_chunks, t % co_chunks);
         let (ni, b) = (s / bands, s % bands);
         let (oy0, oy1) = g.band(b);

@@ -1,10 +1,22 @@
-//! Per-worker scratch buffers and the static task partition the parallel kernels share.
+//! Per-worker scratch buffers and the task partitions the parallel kernels share.
 //!
-//! Kernels split their work into independent tasks and give each worker a contiguous run of
-//! them, with a scratch buffer of its own that outlives the call: once warm, nothing allocates,
-//! and the split (hence every floating-point sum) is the same on every run.
+//! Kernels split their work into independent tasks, and each worker gets a scratch buffer of
+//! its own that outlives the call, so once warm nothing allocates. Where workers keep sums of
+//! their own (weight gradients), each takes a fixed contiguous run of tasks, so every
+//! floating-point sum is the same on every run; where tasks write disjoint outputs (forward
+//! convolutions), workers take the next free task, and the result is the same whoever ran it.
 
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// How [`Scratch`] hands tasks to workers.
+#[derive(Clone, Copy)]
+enum Split {
+    /// Contiguous runs fixed in advance: per-worker sums always cover the same tasks.
+    Static,
+    /// First come, first served.
+    Dynamic,
+}
 
 /// One worker's buffers.
 #[derive(Default, Debug)]
@@ -53,6 +65,31 @@ impl Scratch {
     where
         F: Fn(usize, &mut WorkerBuf) + Sync,
     {
+        self.run_as(Split::Static, ntasks, col_len, acc_len, f)
+    }
+
+    /// [`Scratch::run`] for tasks whose results do not depend on which worker runs them
+    /// (each writes its own outputs, with no per-worker sums): workers take the next task as
+    /// they come free, so a worker that starts late, or a core another tenant slows, holds up
+    /// no one.
+    pub(crate) fn run_dynamic<F>(&mut self, ntasks: usize, col_len: usize, f: F)
+    where
+        F: Fn(usize, &mut WorkerBuf) + Sync,
+    {
+        self.run_as(Split::Dynamic, ntasks, col_len, 0, f);
+    }
+
+    fn run_as<F>(
+        &mut self,
+        split: Split,
+        ntasks: usize,
+        col_len: usize,
+        acc_len: usize,
+        f: F,
+    ) -> &[WorkerBuf]
+    where
+        F: Fn(usize, &mut WorkerBuf) + Sync,
+    {
         let workers = rayon::current_num_threads().min(ntasks).max(1);
         if self.workers.len() < workers {
             self.workers.resize_with(workers, WorkerBuf::default);
@@ -65,10 +102,20 @@ impl Scratch {
             b.acc.clear();
             b.acc.resize(acc_len, 0.0);
         }
-        let body = |(wi, buf): (usize, &mut WorkerBuf)| {
-            for t in wi * ntasks / workers..(wi + 1) * ntasks / workers {
-                f(t, buf);
+        let next = AtomicUsize::new(0);
+        let body = |(wi, buf): (usize, &mut WorkerBuf)| match split {
+            Split::Static => {
+                for t in wi * ntasks / workers..(wi + 1) * ntasks / workers {
+                    f(t, buf);
+                }
             }
+            Split::Dynamic => loop {
+                let t = next.fetch_add(1, Ordering::Relaxed);
+                if t >= ntasks {
+                    break;
+                }
+                f(t, buf);
+            },
         };
         if workers == 1 {
             body((0, &mut bufs[0]));

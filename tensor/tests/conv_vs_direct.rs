@@ -236,3 +236,35 @@ proptest! {
         check(geom(n, cin, h, w, cout, k, s, p), seed, threads);
     }
 }
+
+#[test]
+fn the_forward_is_bitwise_the_same_on_any_thread_count() {
+    // Workers take tasks first come, first served: which worker runs a band must not matter.
+    for g in [
+        geom(1, 6, 64, 128, 8, 5, 2, 2),
+        geom(1, 16, 32, 130, 64, 5, 2, 2),
+        geom(2, 64, 16, 32, 64, 3, 1, 1),
+    ] {
+        let x = rand_vec(g.n * g.cin * g.h * g.w, 1);
+        let w = rand_vec(g.cout * g.k(), 2);
+        let on = |threads| {
+            let mut y = vec![0.0; g.n * g.cout * g.oh * g.ow];
+            let mut s = Scratch::new();
+            Threads::new(threads).unwrap().install(|| {
+                for _ in 0..3 {
+                    conv2d_forward(&g, &x, &w, &mut y, &mut s).unwrap();
+                }
+            });
+            y
+        };
+        let one = on(1);
+        for threads in [2, 3] {
+            assert!(
+                one.iter()
+                    .zip(on(threads))
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{g:?} on {threads} threads"
+            );
+        }
+    }
+}
