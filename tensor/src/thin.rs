@@ -1,6 +1,5 @@
 //! The forward of convolutions with few output channels (UL-VIO's conv1 and conv2: Cout 8
-//! and 16) and of the larger strided ones (conv3), computed directly instead of
-//! through im2col.
+//! and 16), computed directly instead of through im2col.
 //!
 //! With Cout = 8, im2col writes `Cin * kh * kw` column values for every 8 multiply-adds: the
 //! copy, not the arithmetic, sets the pace. Here each band of input rows is copied once into a
@@ -11,14 +10,14 @@
 use crate::conv::{Conv2dGeom, Epilogue};
 use crate::scratch::{Scratch, SyncPtr};
 
-/// Whether [`crate::conv::conv2d_forward`] takes this path: always for few output channels
-/// (im2col would write `K` values per 8 multiply-adds), and for strided layers with rows of
-/// 64 outputs or more, where skipping im2col and the GEMM's packing wins (measured at
-/// 256 x 512: conv3 gains about 10 %, conv4 with rows of 32 breaks even, and the smaller or
-/// stride-1 layers are faster as GEMMs).
+/// Whether [`crate::conv::conv2d_forward`] takes this path: for few output channels, where
+/// im2col would write `K` values per 8 multiply-adds. (Tried for the strided layers with
+/// rows of 64+ outputs too: conv3 gained ~10 % at 256 x 512, but the whole inference at
+/// 376 x 1241, where conv3 and conv4 took it, was ~20 % slower.)
 pub(crate) fn takes(g: &Conv2dGeom) -> bool {
-    g.cout <= 16 || (g.sw >= 2 && g.ow >= 64)
+    g.cout <= 16
 }
+
 /// Output channels of a register block.
 const LANES: usize = 8;
 /// Output columns of a register block at most (16 with AVX-512, else 8).

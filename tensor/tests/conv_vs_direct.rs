@@ -176,8 +176,7 @@ fn many_bands_and_batch() {
     check(geom(3, 2, 41, 300, 8, 5, 1, 2), 7, 2);
     check(geom(2, 6, 64, 256, 8, 5, 2, 2), 8, 2);
     check(geom(2, 3, 30, 400, 4, 3, 1, 0), 9, 1);
-    // Strided with rows of 64+ outputs and many channels: the direct kernel, channel blocks
-    // full and partial.
+    // Wide strided rows with channel counts that are not multiples of the 8-channel blocks.
     check(geom(2, 3, 20, 140, 40, 5, 2, 2), 10, 2);
     check(geom(1, 5, 9, 131, 19, 3, 2, 1), 11, 3);
 }
