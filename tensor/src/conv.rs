@@ -456,7 +456,7 @@ fn forward(
     let co_per = g.cout.div_ceil(co_chunks);
     let yp = SyncPtr(y.as_mut_ptr());
     let col_len = k * g.band_rows() * g.ow;
-    scratch.run_dynamic(spatial * co_chunks, col_len, |t, buf| {
+    scratch.run_dynamic(spatial * co_chunks, col_len, 0, |t, buf| {
         let (s, cc) = (t / co_chunks, t % co_chunks);
         let (ni, b) = (s / bands, s % bands);
         let (oy0, oy1) = g.band(b);
@@ -571,7 +571,8 @@ pub fn conv2d_backward_input(
     for phase in 0..2 {
         let per_image = (bands + 1 - phase) / 2;
         let slab_len = if g.sw > 1 { phased_slab_len(g) } else { 0 };
-        scratch.run(g.n * per_image, col_len, slab_len, |t, buf| {
+        // Within a phase tasks are independent: first come, first served.
+        scratch.run_dynamic(g.n * per_image, col_len, slab_len, |t, buf| {
             let (ni, b) = (t / per_image, 2 * (t % per_image) + phase);
             let (oy0, oy1) = g.band(b);
             let p = (oy1 - oy0) * g.ow;

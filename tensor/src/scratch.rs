@@ -71,12 +71,12 @@ impl Scratch {
     /// [`Scratch::run`] for tasks whose results do not depend on which worker runs them
     /// (each writes its own outputs, with no per-worker sums): workers take the next task as
     /// they come free, so a worker that starts late, or a core another tenant slows, holds up
-    /// no one.
-    pub(crate) fn run_dynamic<F>(&mut self, ntasks: usize, col_len: usize, f: F)
+    /// no one. `acc` is scratch here: at least `acc_len` floats, contents unspecified.
+    pub(crate) fn run_dynamic<F>(&mut self, ntasks: usize, col_len: usize, acc_len: usize, f: F)
     where
         F: Fn(usize, &mut WorkerBuf) + Sync,
     {
-        self.run_as(Split::Dynamic, ntasks, col_len, 0, f);
+        self.run_as(Split::Dynamic, ntasks, col_len, acc_len, f);
     }
 
     fn run_as<F>(
@@ -99,8 +99,14 @@ impl Scratch {
             if b.col.len() < col_len {
                 b.col.resize(col_len, 0.0);
             }
-            b.acc.clear();
-            b.acc.resize(acc_len, 0.0);
+            match split {
+                Split::Static => {
+                    b.acc.clear();
+                    b.acc.resize(acc_len, 0.0);
+                }
+                Split::Dynamic if b.acc.len() < acc_len => b.acc.resize(acc_len, 0.0),
+                Split::Dynamic => {}
+            }
         }
         let next = AtomicUsize::new(0);
         let body = |(wi, buf): (usize, &mut WorkerBuf)| match split {

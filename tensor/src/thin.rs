@@ -124,7 +124,7 @@ pub(crate) fn thin_forward(
         }
     }
     let wt_ref = &wt;
-    scratch.run_dynamic(g.n * bands, slab_len, |t, buf| {
+    scratch.run_dynamic(g.n * bands, slab_len, 0, |t, buf| {
         let wt = wt_ref;
         let (ni, b) = (t / bands, t % bands);
         let oy0 = b * lay.band_rows;
