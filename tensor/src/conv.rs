@@ -567,10 +567,58 @@ pub fn conv2d_backward_input(
     let bands = g.bands();
     let col_len = k * g.band_rows() * g.ow;
     let dxp = SyncPtr(dx.as_mut_ptr());
+    let slab_len = if g.sw > 1 { phased_slab_len(g) } else { 0 };
+    let threads = rayon::current_num_threads();
+    if g.n * (bands / 2) < 2 * threads && g.cin >= 2 * threads {
+        // Too few bands for the two phases below to keep every worker busy (the small late
+        // layers): split the input channels instead. A task owns its channels' planes, so it
+        // runs every band in order, with no phases.
+        let chunks = threads.min(g.cin);
+        let per = g.cin.div_ceil(chunks);
+        let taps = g.kh * g.kw;
+        scratch.run_dynamic(g.n * chunks, col_len, slab_len, |t, buf| {
+            let (ni, c) = (t / chunks, t % chunks);
+            let (c0, c1) = (c * per, ((c + 1) * per).min(g.cin));
+            if c0 >= c1 {
+                return;
+            }
+            let gc = Conv2dGeom { cin: c1 - c0, ..*g };
+            let kc = (c1 - c0) * taps;
+            // Columns c0 * taps.. of W: the weights these channels' taps see.
+            let wv = View {
+                data: &w[c0 * taps..(g.cout - 1) * k + c1 * taps],
+                rows: g.cout,
+                cols: kc,
+                stride: k,
+            };
+            for b in 0..bands {
+                let (oy0, oy1) = g.band(b);
+                let p = (oy1 - oy0) * g.ow;
+                let col = &mut buf.col[..kc * p];
+                let off = ni * g.cout * ohw + oy0 * g.ow;
+                let dyv = View {
+                    data: &dy[off..off + (g.cout - 1) * ohw + p],
+                    rows: g.cout,
+                    cols: p,
+                    stride: ohw,
+                };
+                gemm(col, p, wv, true, dyv, false, false);
+                // SAFETY: task (ni, c) alone touches channels c0..c1 of image ni.
+                unsafe {
+                    let dxi = dxp.get().add(ni * chw + c0 * g.h * g.w);
+                    if g.sw > 1 {
+                        col2im_add_phased(&gc, col, oy0, oy1, &mut buf.acc, dxi);
+                    } else {
+                        col2im_add(&gc, col, oy0, oy1, dxi);
+                    }
+                }
+            }
+        });
+        return Ok(());
+    }
     // Even bands first, then odd: bands two apart touch disjoint input rows.
     for phase in 0..2 {
         let per_image = (bands + 1 - phase) / 2;
-        let slab_len = if g.sw > 1 { phased_slab_len(g) } else { 0 };
         // Within a phase tasks are independent: first come, first served.
         scratch.run_dynamic(g.n * per_image, col_len, slab_len, |t, buf| {
             let (ni, b) = (t / per_image, 2 * (t % per_image) + phase);
