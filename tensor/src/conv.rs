@@ -221,6 +221,36 @@ fn im2col(g: &Conv2dGeom, x: &[f32], oy0: usize, oy1: usize, col: &mut [f32]) {
     }
 }
 
+/// [`im2col`] for strides above 1: the band's input rows are first split by column phase
+/// into `slab` (zero-padded, as the thin forward's), where every column row is a contiguous
+/// run, so each input value is deinterleaved once instead of once per kernel column.
+fn im2col_phased(
+    g: &Conv2dGeom,
+    x: &[f32],
+    oy0: usize,
+    oy1: usize,
+    slab: &mut [f32],
+    col: &mut [f32],
+) {
+    let (ow, p) = (g.ow, (oy1 - oy0) * g.ow);
+    let wq = g.ow + (g.kw - 1) / g.sw;
+    let rows = (oy1 - oy0 - 1) * g.sh + g.kh;
+    let slab = &mut slab[..g.cin * rows * g.sw * wq];
+    crate::thin::fill_slab(g, wq, x, oy0 * g.sh, rows, slab);
+    for ci in 0..g.cin {
+        for ky in 0..g.kh {
+            for kx in 0..g.kw {
+                let r = (ci * g.kh + ky) * g.kw + kx;
+                let dst = &mut col[r * p..(r + 1) * p];
+                for (j, seg) in dst.chunks_exact_mut(ow).enumerate() {
+                    let base = ((ci * rows + j * g.sh + ky) * g.sw + kx % g.sw) * wq + kx / g.sw;
+                    seg.copy_from_slice(&slab[base..base + ow]);
+                }
+            }
+        }
+    }
+}
+
 /// `dst[j] = src[j * stride]`. The common strides get loops of their own, with the stride a
 /// constant, so that LLVM turns them into vector shuffles.
 #[inline]
@@ -427,6 +457,47 @@ pub fn conv2d_forward_fused(
     forward(g, x, w, y, scratch, Some(ep))
 }
 
+/// Whether [`conv2d_chain_forward_fused`] can run `g1` then `g2`.
+pub fn can_chain(g1: &Conv2dGeom, g2: &Conv2dGeom) -> bool {
+    crate::thin::takes(g1)
+        && crate::thin::takes(g2)
+        && g2.n == g1.n
+        && g2.cin == g1.cout
+        && (g2.h, g2.w) == (g1.oh, g1.ow)
+}
+
+/// Two convolutions in a row, each with its epilogue: `y2 = conv2(conv1(x))` without
+/// storing conv1's output, which each band of `y2` recomputes (with its halo) into a
+/// per-worker buffer and consumes while it is in cache. Both layers need at most 16 output
+/// channels (the direct kernel; UL-VIO's conv1 and conv2), and `second`'s input must be
+/// `first`'s output. Equals two [`conv2d_forward_fused`] calls to the last bit.
+pub fn conv2d_chain_forward_fused(
+    first: (&Conv2dGeom, &[f32], &Epilogue),
+    second: (&Conv2dGeom, &[f32], &Epilogue),
+    x: &[f32],
+    y2: &mut [f32],
+    scratch: &mut Scratch,
+) -> Result<()> {
+    const OP: &str = "conv2d_chain_forward_fused";
+    let ((g1, w1, e1), (g2, w2, e2)) = (first, second);
+    ensure(can_chain(g1, g2), OP, || {
+        format!(
+            "cannot chain {g1:?} into {g2:?}: both need at most 16 output channels, and the \
+             second must read the first's output"
+        )
+    })?;
+    check_len(OP, "input", x.len(), g1.n * g1.cin * g1.h * g1.w)?;
+    check_len(OP, "first weight", w1.len(), g1.cout * g1.k())?;
+    check_len(OP, "second weight", w2.len(), g2.cout * g2.k())?;
+    check_len(OP, "output", y2.len(), g2.n * g2.cout * g2.oh * g2.ow)?;
+    for (e, c) in [(e1, g1.cout), (e2, g2.cout)] {
+        check_len(OP, "epilogue scale", e.scale.len(), c)?;
+        check_len(OP, "epilogue shift", e.shift.len(), c)?;
+    }
+    crate::thin::thin_chain_forward((g1, w1, Some(e1)), (g2, w2, Some(e2)), x, y2, scratch);
+    Ok(())
+}
+
 fn forward(
     g: &Conv2dGeom,
     x: &[f32],
@@ -456,7 +527,8 @@ fn forward(
     let co_per = g.cout.div_ceil(co_chunks);
     let yp = SyncPtr(y.as_mut_ptr());
     let col_len = k * g.band_rows() * g.ow;
-    scratch.run_dynamic(spatial * co_chunks, col_len, 0, |t, buf| {
+    let slab_len = if g.sw > 1 { phased_slab_len(g) } else { 0 };
+    scratch.run_dynamic(spatial * co_chunks, col_len, slab_len, |t, buf| {
         let (s, cc) = (t / co_chunks, t % co_chunks);
         let (ni, b) = (s / bands, s % bands);
         let (oy0, oy1) = g.band(b);
@@ -466,13 +538,12 @@ fn forward(
         }
         let p = (oy1 - oy0) * g.ow;
         let col = &mut buf.col[..k * p];
-        im2col(
-            g,
-            &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w],
-            oy0,
-            oy1,
-            col,
-        );
+        let xi = &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w];
+        if g.sw > 1 {
+            im2col_phased(g, xi, oy0, oy1, &mut buf.acc, col);
+        } else {
+            im2col(g, xi, oy0, oy1, col);
+        }
         let wv = View {
             data: &w[co0 * k..co1 * k],
             rows: co1 - co0,
@@ -516,13 +587,8 @@ pub fn conv2d_backward_weight(
         let (oy0, oy1) = g.band(b);
         let p = (oy1 - oy0) * g.ow;
         let col = &mut buf.col[..k * p];
-        im2col(
-            g,
-            &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w],
-            oy0,
-            oy1,
-            col,
-        );
+        let xi = &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w];
+        im2col(g, xi, oy0, oy1, col);
         let off = ni * g.cout * ohw + oy0 * g.ow;
         let dyv = View {
             data: &dy[off..off + (g.cout - 1) * ohw + p],

@@ -48,13 +48,20 @@ impl Layout {
 
 /// Copies input rows `iy0 ..` (padded coordinates) of `x [Cin, H, W]` into
 /// `slab[ci][r][phase][j] = x[ci][iy0 + r - ph][j * sw + phase - pw]` (zero outside).
-fn fill_slab(g: &Conv2dGeom, lay: &Layout, x: &[f32], iy0: usize, rows: usize, slab: &mut [f32]) {
-    let span = g.sw * lay.wq;
+pub(crate) fn fill_slab(
+    g: &Conv2dGeom,
+    wq: usize,
+    x: &[f32],
+    iy0: usize,
+    rows: usize,
+    slab: &mut [f32],
+) {
+    let span = g.sw * wq;
     for ci in 0..g.cin {
         for r in 0..rows {
             let dst = &mut slab[(ci * rows + r) * span..][..span];
             match (iy0 + r).checked_sub(g.ph).filter(|&iy| iy < g.h) {
-                Some(iy) => split_row(&x[(ci * g.h + iy) * g.w..][..g.w], g.sw, g.pw, lay.wq, dst),
+                Some(iy) => split_row(&x[(ci * g.h + iy) * g.w..][..g.w], g.sw, g.pw, wq, dst),
                 None => dst.fill(0.0),
             }
         }
@@ -97,6 +104,112 @@ fn split_row(src: &[f32], sw: usize, pw: usize, wq: usize, dst: &mut [f32]) {
     }
 }
 
+/// Weights as `[block][tap][8 channels]`, zero past Cout: one contiguous row per tap.
+fn reorder_weights(g: &Conv2dGeom, w: &[f32], wt: &mut [f32]) {
+    let k = g.k();
+    wt.fill(0.0);
+    for (co, wc) in w.chunks_exact(k).enumerate() {
+        let (blk, c) = (co / LANES, co % LANES);
+        for (tap, &v) in wc.iter().enumerate() {
+            wt[(blk * k + tap) * LANES + c] = v;
+        }
+    }
+}
+
+/// Where a band's output goes: channel `c`, row `oy`, column `ox` at
+/// `base + c * cstride + (oy - row0) * ow + ox`.
+#[derive(Clone, Copy)]
+struct Dst {
+    base: SyncPtr,
+    cstride: usize,
+    row0: usize,
+}
+
+/// Output rows `oy0..oy1` of the image `x [Cin, H, W]` (the geometry's), through `slab` and
+/// the tap offsets in `idx`, into `dst`.
+///
+/// # Safety
+/// `dst` must be valid for every output value of the band, and no other thread may touch
+/// them meanwhile; `wt` must come from [`reorder_weights`].
+#[allow(clippy::too_many_arguments)]
+unsafe fn band(
+    g: &Conv2dGeom,
+    lay: &Layout,
+    wt: &[f32],
+    x: &[f32],
+    (oy0, oy1): (usize, usize),
+    slab: &mut [f32],
+    idx: &mut Vec<usize>,
+    dst: Dst,
+    ep: Option<&Epilogue>,
+) {
+    let k = g.k();
+    let rows = lay.slab_rows(g, oy1 - oy0);
+    let slab = &mut slab[..g.cin * rows * g.sw * lay.wq];
+    fill_slab(g, lay.wq, x, oy0 * g.sh, rows, slab);
+    // Each tap's slab offset, computed once (the divisions by the stride stay out of the loop).
+    idx.clear();
+    for ci in 0..g.cin {
+        for ky in 0..g.kh {
+            for kx in 0..g.kw {
+                idx.push(((ci * rows + ky) * g.sw + kx % g.sw) * lay.wq + kx / g.sw);
+            }
+        }
+    }
+    let offs = &idx[..];
+    let wide = wide();
+    for oy in oy0..oy1 {
+        for blk in 0..g.cout.div_ceil(LANES) {
+            let wb = &wt[blk * k * LANES..][..k * LANES];
+            let co0 = blk * LANES;
+            let nco = (g.cout - co0).min(LANES);
+            let row0 = (oy - oy0) * g.sh * g.sw * lay.wq;
+            let at = |c: usize, ox: usize| {
+                dst.base
+                    .get()
+                    .add((co0 + c) * dst.cstride + (oy - dst.row0) * g.ow + ox)
+            };
+            let mut ox0 = 0;
+            while ox0 < g.ow {
+                // The widest block that fits: 16 columns with AVX-512, 8 with AVX2.
+                let rest = g.ow - ox0;
+                let width = match rest {
+                    COLS.. if wide => COLS,
+                    LANES.. => LANES,
+                    _ => rest,
+                };
+                let xs = &slab[row0 + ox0..];
+                // Every tap reads `width` floats at a column below ow + (kw - 1) / sw = wq,
+                // and the features were detected.
+                if width == COLS && nco == LANES {
+                    block_16_store(offs, xs, wb, at(0, ox0), dst.cstride, ep, co0);
+                    ox0 += width;
+                    continue;
+                }
+                let mut acc = [[0f32; COLS]; LANES];
+                match width {
+                    COLS => block_16(offs, xs, wb, &mut acc),
+                    LANES => block_8(offs, xs, wb, &mut acc),
+                    _ => block_scalar(offs, xs, wb, width, &mut acc),
+                }
+                for (c, a) in acc.iter_mut().enumerate().take(nco) {
+                    if let Some(ep) = ep {
+                        ep.apply(co0 + c, &mut a[..width]);
+                    }
+                    // Constant lengths for the full blocks, so the copy is two vector moves
+                    // instead of a call to memcpy.
+                    match width {
+                        COLS => std::ptr::copy_nonoverlapping(a.as_ptr(), at(c, ox0), COLS),
+                        LANES => std::ptr::copy_nonoverlapping(a.as_ptr(), at(c, ox0), LANES),
+                        _ => std::ptr::copy_nonoverlapping(a.as_ptr(), at(c, ox0), width),
+                    }
+                }
+                ox0 += width;
+            }
+        }
+    }
+}
+
 /// `y = conv(x, w)` for the geometries [`takes`] picks; lengths were checked by the caller.
 pub(crate) fn thin_forward(
     g: &Conv2dGeom,
@@ -107,105 +220,109 @@ pub(crate) fn thin_forward(
     ep: Option<&Epilogue>,
 ) {
     let lay = Layout::new(g);
-    let (k, ohw) = (g.k(), g.oh * g.ow);
+    let ohw = g.oh * g.ow;
     let bands = g.oh.div_ceil(lay.band_rows);
     let slab_len = g.cin * lay.slab_rows(g, lay.band_rows) * g.sw * lay.wq;
-    let blocks = g.cout.div_ceil(LANES);
-    let yp = SyncPtr(y.as_mut_ptr());
-    // Weights as [block][tap][8 channels], zero past Cout: one contiguous row per tap. Built
-    // once per call and shared by the workers (taken out of the scratch meanwhile).
+    // The reordered weights, built once per call and shared by the workers (taken out of the
+    // scratch meanwhile).
     let mut wt = std::mem::take(&mut scratch.shared);
-    wt.clear();
-    wt.resize(blocks * k * LANES, 0.0);
-    for (co, wc) in w.chunks_exact(k).enumerate() {
-        let (blk, c) = (co / LANES, co % LANES);
-        for (tap, &v) in wc.iter().enumerate() {
-            wt[(blk * k + tap) * LANES + c] = v;
-        }
-    }
-    let wt_ref = &wt;
+    wt.resize(g.cout.div_ceil(LANES) * g.k() * LANES, 0.0);
+    reorder_weights(g, w, &mut wt);
+    let (wt_ref, yp) = (&wt, SyncPtr(y.as_mut_ptr()));
     scratch.run_dynamic(g.n * bands, slab_len, 0, |t, buf| {
-        let wt = wt_ref;
         let (ni, b) = (t / bands, t % bands);
         let oy0 = b * lay.band_rows;
         let oy1 = (oy0 + lay.band_rows).min(g.oh);
-        let rows = lay.slab_rows(g, oy1 - oy0);
-        let slab = &mut buf.col[..g.cin * rows * g.sw * lay.wq];
-        fill_slab(
-            g,
-            &lay,
-            &x[ni * g.cin * g.h * g.w..][..g.cin * g.h * g.w],
-            oy0 * g.sh,
-            rows,
-            slab,
-        );
-        // Each tap's slab offset, computed once (the divisions by the stride stay out of the loop).
-        buf.idx.clear();
-        for ci in 0..g.cin {
-            for ky in 0..g.kh {
-                for kx in 0..g.kw {
-                    buf.idx
-                        .push(((ci * rows + ky) * g.sw + kx % g.sw) * lay.wq + kx / g.sw);
-                }
-            }
+        let chw = g.cin * g.h * g.w;
+        let dst = Dst {
+            // SAFETY: inside `y`: image ni starts there.
+            base: SyncPtr(unsafe { yp.get().add(ni * g.cout * ohw) }),
+            cstride: ohw,
+            row0: 0,
+        };
+        // SAFETY: task (ni, b) alone writes output rows oy0..oy1 of image ni.
+        unsafe {
+            band(
+                g,
+                &lay,
+                wt_ref,
+                &x[ni * chw..][..chw],
+                (oy0, oy1),
+                &mut buf.col,
+                &mut buf.idx,
+                dst,
+                ep,
+            );
         }
-        let offs = &buf.idx;
-        let wide = wide();
-        for oy in oy0..oy1 {
-            for blk in 0..blocks {
-                let wb = &wt[blk * k * LANES..][..k * LANES];
-                let co0 = blk * LANES;
-                let nco = (g.cout - co0).min(LANES);
-                let row0 = (oy - oy0) * g.sh * g.sw * lay.wq;
-                let mut ox0 = 0;
-                while ox0 < g.ow {
-                    // The widest block that fits: 16 columns with AVX-512, 8 with AVX2.
-                    let rest = g.ow - ox0;
-                    let width = match rest {
-                        COLS.. if wide => COLS,
-                        LANES.. => LANES,
-                        _ => rest,
-                    };
-                    let xs = &slab[row0 + ox0..];
-                    if width == COLS && nco == LANES {
-                        // SAFETY: as below; the block's 8 output rows of 16 floats lie in
-                        // rows co0.. of this task's band, which no other task writes.
-                        unsafe {
-                            let dst = yp.get().add((ni * g.cout + co0) * ohw + oy * g.ow + ox0);
-                            block_16_store(offs, xs, wb, dst, ohw, ep, co0);
-                        }
-                        ox0 += width;
-                        continue;
-                    }
-                    let mut acc = [[0f32; COLS]; LANES];
-                    // SAFETY: every tap reads `width` floats at a column below
-                    // ow + (kw - 1) / sw = wq, and the feature was detected.
-                    match width {
-                        COLS => unsafe { block_16(offs, xs, wb, &mut acc) },
-                        LANES => unsafe { block_8(offs, xs, wb, &mut acc) },
-                        _ => block_scalar(offs, xs, wb, width, &mut acc),
-                    }
-                    for (c, a) in acc.iter_mut().enumerate().take(nco) {
-                        if let Some(ep) = ep {
-                            ep.apply(co0 + c, &mut a[..width]);
-                        }
-                        // SAFETY: task (ni, b) alone writes output rows oy0..oy1 of image ni.
-                        unsafe {
-                            let dst = yp
-                                .get()
-                                .add((ni * g.cout + co0 + c) * ohw + oy * g.ow + ox0);
-                            // Constant lengths for the full blocks, so the copy is two
-                            // vector moves instead of a call to memcpy.
-                            match width {
-                                COLS => std::ptr::copy_nonoverlapping(a.as_ptr(), dst, COLS),
-                                LANES => std::ptr::copy_nonoverlapping(a.as_ptr(), dst, LANES),
-                                _ => std::ptr::copy_nonoverlapping(a.as_ptr(), dst, width),
-                            }
-                        }
-                    }
-                    ox0 += width;
-                }
-            }
+    });
+    scratch.shared = wt;
+}
+
+/// `y2 = conv2(conv1(x))`, each with its epilogue, both thin, without storing conv1's output:
+/// each band of `y2` computes the rows of conv1 it needs (with their halo) into a buffer of
+/// its own and runs conv2 on them while they are in cache. Shapes were checked by the caller.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn thin_chain_forward(
+    (g1, w1, ep1): (&Conv2dGeom, &[f32], Option<&Epilogue>),
+    (g2, w2, ep2): (&Conv2dGeom, &[f32], Option<&Epilogue>),
+    x: &[f32],
+    y2: &mut [f32],
+    scratch: &mut Scratch,
+) {
+    let (lay1, lay2) = (Layout::new(g1), Layout::new(g2));
+    let bands = g2.oh.div_ceil(lay2.band_rows);
+    // conv1 rows a band of conv2 needs, at most.
+    let rows1 = lay2.slab_rows(g2, lay2.band_rows).min(g1.oh);
+    let slab1 = g1.cin * lay1.slab_rows(g1, rows1) * g1.sw * lay1.wq;
+    let slab2 = g2.cin * lay2.slab_rows(g2, lay2.band_rows) * g2.sw * lay2.wq;
+    let t1_len = g1.cout * rows1 * g1.ow;
+    let mut wt = std::mem::take(&mut scratch.shared);
+    let n1 = g1.cout.div_ceil(LANES) * g1.k() * LANES;
+    wt.resize(n1 + g2.cout.div_ceil(LANES) * g2.k() * LANES, 0.0);
+    let (wt1, wt2) = wt.split_at_mut(n1);
+    reorder_weights(g1, w1, wt1);
+    reorder_weights(g2, w2, wt2);
+    let (wt1, wt2) = (&*wt1, &*wt2);
+    let yp = SyncPtr(y2.as_mut_ptr());
+    scratch.run_dynamic(g1.n * bands, slab1 + slab2, t1_len, |t, buf| {
+        let (ni, b) = (t / bands, t % bands);
+        let oy0 = b * lay2.band_rows;
+        let oy1 = (oy0 + lay2.band_rows).min(g2.oh);
+        // conv1 rows r0..r1 feed conv2 rows oy0..oy1 (the rest is conv2's zero padding).
+        let r0 = (oy0 * g2.sh).saturating_sub(g2.ph).min(g1.oh);
+        let r1 = ((oy1 - 1) * g2.sh + g2.kh).saturating_sub(g2.ph).min(g1.oh);
+        if r1 <= r0 {
+            return;
+        }
+        let (s1, s2) = buf.col.split_at_mut(slab1);
+        let t1 = &mut buf.acc[..g1.cout * (r1 - r0) * g1.ow];
+        let chw = g1.cin * g1.h * g1.w;
+        // SAFETY: `t1` is this worker's, with room for rows r0..r1 of every channel.
+        unsafe {
+            let dst = Dst {
+                base: SyncPtr(t1.as_mut_ptr()),
+                cstride: (r1 - r0) * g1.ow,
+                row0: r0,
+            };
+            let x1 = &x[ni * chw..][..chw];
+            band(g1, &lay1, wt1, x1, (r0, r1), s1, &mut buf.idx, dst, ep1);
+        }
+        // conv2 reads `t1` as an image of rows r0..r1: its padding grows by r0, so that
+        // padded row iy maps to t1 row iy - ph - r0.
+        let g2t = Conv2dGeom {
+            h: r1 - r0,
+            ph: g2.ph + r0,
+            ..*g2
+        };
+        let ohw = g2.oh * g2.ow;
+        // SAFETY: task (ni, b) alone writes output rows oy0..oy1 of image ni.
+        unsafe {
+            let dst = Dst {
+                base: SyncPtr(yp.get().add(ni * g2.cout * ohw)),
+                cstride: ohw,
+                row0: 0,
+            };
+            band(&g2t, &lay2, wt2, t1, (oy0, oy1), s2, &mut buf.idx, dst, ep2);
         }
     });
     scratch.shared = wt;

@@ -3,8 +3,8 @@
 
 use proptest::prelude::*;
 use tensor::conv::{
-    conv2d_backward_input, conv2d_backward_weight, conv2d_forward, conv2d_forward_fused,
-    Conv2dGeom, Epilogue,
+    conv2d_backward_input, conv2d_backward_weight, conv2d_chain_forward_fused, conv2d_forward,
+    conv2d_forward_fused, Conv2dGeom, Epilogue,
 };
 use tensor::dropout::SplitMix64;
 use tensor::{Scratch, Shape, Threads};
@@ -266,4 +266,80 @@ fn the_forward_is_bitwise_the_same_on_any_thread_count() {
             );
         }
     }
+}
+
+#[test]
+fn the_chained_pair_equals_two_fused_convolutions_bitwise() {
+    // UL-VIO's conv1 (6 -> 8, 5x5 s2) and conv2 (8 -> 16, 3x3 s2) at several sizes, odd ones
+    // and a batch of two included, on 1 to 3 threads; and a stride-1 pair.
+    let cases = [
+        (1, 6, 64, 128, (8, 5, 2, 2), (16, 3, 2, 1)),
+        (2, 6, 37, 75, (8, 5, 2, 2), (16, 3, 2, 1)),
+        (1, 6, 256, 512, (8, 5, 2, 2), (16, 3, 2, 1)),
+        (1, 3, 23, 41, (5, 3, 1, 1), (12, 3, 1, 0)),
+    ];
+    for (n, cin, h, w, (c1, k1, s1, p1), (c2, k2, s2, p2)) in cases {
+        let g1 = geom(n, cin, h, w, c1, k1, s1, p1);
+        let g2 = geom(n, c1, g1.oh, g1.ow, c2, k2, s2, p2);
+        let x = rand_vec(n * cin * h * w, 5);
+        let (w1, w2) = (rand_vec(c1 * g1.k(), 6), rand_vec(c2 * g2.k(), 7));
+        let (k1s, b1s) = (rand_vec(c1, 8), rand_vec(c1, 9));
+        let (k2s, b2s) = (rand_vec(c2, 10), rand_vec(c2, 11));
+        let e1 = Epilogue {
+            scale: &k1s,
+            shift: &b1s,
+            slope: Some(0.1),
+        };
+        let e2 = Epilogue {
+            scale: &k2s,
+            shift: &b2s,
+            slope: Some(0.1),
+        };
+        let mut s = Scratch::new();
+        let mut y1 = vec![0.0; n * c1 * g1.oh * g1.ow];
+        let mut want = vec![0.0; n * c2 * g2.oh * g2.ow];
+        conv2d_forward_fused(&g1, &x, &w1, &mut y1, &mut s, &e1).unwrap();
+        conv2d_forward_fused(&g2, &y1, &w2, &mut want, &mut s, &e2).unwrap();
+        for threads in [1, 2, 3] {
+            let mut got = vec![f32::NAN; want.len()];
+            Threads::new(threads).unwrap().install(|| {
+                conv2d_chain_forward_fused((&g1, &w1, &e1), (&g2, &w2, &e2), &x, &mut got, &mut s)
+                    .unwrap()
+            });
+            assert!(
+                got.iter()
+                    .zip(&want)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{g1:?} then {g2:?} on {threads} threads"
+            );
+        }
+    }
+    // A second layer that does not read the first's output is an error.
+    let g1 = geom(1, 6, 32, 64, 8, 5, 2, 2);
+    let g2 = geom(1, 8, 15, 32, 16, 3, 2, 1);
+    let e = Epilogue {
+        scale: &[1.0; 16],
+        shift: &[0.0; 16],
+        slope: None,
+    };
+    let e8 = Epilogue {
+        scale: &[1.0; 8],
+        shift: &[0.0; 8],
+        slope: None,
+    };
+    let (x, w1, w2) = (
+        vec![0.0; 6 * 32 * 64],
+        vec![0.0; 8 * 150],
+        vec![0.0; 16 * 72],
+    );
+    let mut y = vec![0.0; 16 * g2.oh * g2.ow];
+    let err = conv2d_chain_forward_fused(
+        (&g1, &w1, &e8),
+        (&g2, &w2, &e),
+        &x,
+        &mut y,
+        &mut Scratch::new(),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("cannot chain"), "{err}");
 }

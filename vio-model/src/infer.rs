@@ -9,7 +9,10 @@ use crate::net::{Mlp, UlVio, BN_EPS, IMU_CH, IMU_LEN, INERTIAL_DIM, LEAKY, VISUA
 use crate::ModelError;
 use autograd_lite::{BnParams, ParamId, Params};
 use tensor::batchnorm::{batch_norm_eval_act_inplace, eval_affine};
-use tensor::conv::{conv2d_forward, conv2d_forward_fused, Conv2dGeom, Epilogue};
+use tensor::conv::{
+    can_chain, conv2d_chain_forward_fused, conv2d_forward, conv2d_forward_fused, Conv2dGeom,
+    Epilogue,
+};
 use tensor::elementwise::{add_channel_bias, leaky_relu_inplace};
 use tensor::layout::{concat_channels, transpose_last2};
 use tensor::linear::linear_forward;
@@ -30,7 +33,7 @@ pub struct Session {
     mlp: [Vec<f32>; 2],
     pose_fused: Vec<f32>,
     pose_inertial: Vec<f32>,
-    /// The current layer's eval BatchNorm as scale and shift per channel.
+    /// The current layer's (or chained pair's) eval BatchNorm as scale and shift per channel.
     bn_scale: Vec<f32>,
     bn_shift: Vec<f32>,
 }
@@ -57,6 +60,30 @@ fn bn_act(p: &Params, bn: &BnParams, y: &mut [f32], shape: Shape) -> Result<(), 
         BN_EPS,
         Some(LEAKY),
     )?)
+}
+
+/// Eval BatchNorm `bn` and the LeakyReLU after it as a convolution epilogue, its scale and
+/// shift written into `scale` and `shift`.
+fn eval_epilogue<'a>(
+    p: &Params,
+    bn: &BnParams,
+    scale: &'a mut [f32],
+    shift: &'a mut [f32],
+) -> Result<Epilogue<'a>, ModelError> {
+    eval_affine(
+        val(p, bn.gamma),
+        val(p, bn.beta),
+        val(p, bn.running_mean),
+        val(p, bn.running_var),
+        BN_EPS,
+        scale,
+        shift,
+    )?;
+    Ok(Epilogue {
+        scale,
+        shift,
+        slope: Some(LEAKY),
+    })
 }
 
 fn ensure_len(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
@@ -123,37 +150,50 @@ impl Session {
             self.acts.resize_with(nl + 3, Vec::new);
         }
         // Visual encoder.
-        let mut shape = pair_shape;
-        for (i, l) in m.visual.layers.iter().enumerate() {
-            let g = Conv2dGeom::new(
+        let layers = &m.visual.layers;
+        let geom = |shape: Shape, l: &crate::net::ConvBn| {
+            Conv2dGeom::new(
                 shape,
                 p.get(l.w).value.shape(),
                 [l.stride, l.stride],
                 [l.pad, l.pad],
-            )?;
+            )
+        };
+        let mut shape = pair_shape;
+        let mut i = 0;
+        while i < nl {
+            let g = geom(shape, &layers[i])?;
+            // conv1 and conv2 run chained, so conv1's 4 MB output is never stored.
+            let next = match (i, layers.get(1)) {
+                (0, Some(l2)) => Some(geom(g.out_shape(), l2)?).filter(|g2| can_chain(&g, g2)),
+                _ => None,
+            };
+            let c2 = next.map_or(0, |g2| g2.cout);
+            let scale = ensure_len(&mut self.bn_scale, g.cout + c2);
+            let shift = ensure_len(&mut self.bn_shift, g.cout + c2);
+            let (s1, s2) = scale.split_at_mut(g.cout);
+            let (b1, b2) = shift.split_at_mut(g.cout);
+            let ep1 = eval_epilogue(p, &layers[i].bn, s1, b1)?;
             let (before, rest) = self.acts.split_at_mut(i);
             let x: &[f32] = if i == 0 { pair } else { &before[i - 1] };
-            let y = ensure_len(&mut rest[0], g.out_shape().numel());
-            let (scale, shift) = (
-                ensure_len(&mut self.bn_scale, g.cout),
-                ensure_len(&mut self.bn_shift, g.cout),
-            );
-            eval_affine(
-                val(p, l.bn.gamma),
-                val(p, l.bn.beta),
-                val(p, l.bn.running_mean),
-                val(p, l.bn.running_var),
-                BN_EPS,
-                scale,
-                shift,
-            )?;
-            let ep = Epilogue {
-                scale,
-                shift,
-                slope: Some(LEAKY),
-            };
-            conv2d_forward_fused(&g, x, val(p, l.w), y, &mut self.scratch, &ep)?;
-            shape = g.out_shape();
+            if let Some(g2) = next {
+                let ep2 = eval_epilogue(p, &layers[1].bn, s2, b2)?;
+                let y2 = ensure_len(&mut rest[1], g2.out_shape().numel());
+                conv2d_chain_forward_fused(
+                    (&g, val(p, layers[0].w), &ep1),
+                    (&g2, val(p, layers[1].w), &ep2),
+                    x,
+                    y2,
+                    &mut self.scratch,
+                )?;
+                shape = g2.out_shape();
+                i += 2;
+            } else {
+                let y = ensure_len(&mut rest[0], g.out_shape().numel());
+                conv2d_forward_fused(&g, x, val(p, layers[i].w), y, &mut self.scratch, &ep1)?;
+                shape = g.out_shape();
+                i += 1;
+            }
         }
         let (c, s) = (shape.dim(1), shape.dim(2) * shape.dim(3));
         global_avg_pool(
