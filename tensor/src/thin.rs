@@ -171,11 +171,12 @@ unsafe fn band(
             };
             let mut ox0 = 0;
             while ox0 < g.ow {
-                // The widest block that fits: 16 columns with AVX-512, 8 with AVX2.
+                // The widest block that fits: 16 columns with AVX-512 (fewer, masked, at the
+                // end of a row), 8 with AVX2.
                 let rest = g.ow - ox0;
                 let width = match rest {
                     COLS.. if wide => COLS,
-                    LANES.. => LANES,
+                    LANES.. if !wide => LANES,
                     _ => rest,
                 };
                 let xs = &slab[row0 + ox0..];
@@ -188,7 +189,7 @@ unsafe fn band(
                 }
                 let mut acc = [[0f32; COLS]; LANES];
                 match width {
-                    COLS => block_16(offs, xs, wb, &mut acc),
+                    _ if wide => block_16(offs, xs, wb, width, &mut acc),
                     LANES => block_8(offs, xs, wb, &mut acc),
                     _ => block_scalar(offs, xs, wb, width, &mut acc),
                 }
@@ -350,11 +351,32 @@ fn wide() -> bool {
 #[target_feature(enable = "avx512f")]
 #[inline]
 unsafe fn taps_16(offs: &[usize], x: &[f32], w: &[f32]) -> [std::arch::x86_64::__m512; LANES] {
+    taps_16_masked(offs, x, w, u16::MAX)
+}
+
+/// [`taps_16`] reading only the columns whose bit is set in `mask` (zero elsewhere): the
+/// last, narrower block of a row, which would otherwise take the scalar path.
+///
+/// # Safety
+/// AVX-512F must be available; `x` must hold the masked floats at every offset in `offs`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn taps_16_masked(
+    offs: &[usize],
+    x: &[f32],
+    w: &[f32],
+    mask: u16,
+) -> [std::arch::x86_64::__m512; LANES] {
     use std::arch::x86_64::*;
     let (xp, wp) = (x.as_ptr(), w.as_ptr());
     let mut a = [_mm512_setzero_ps(); LANES];
     for (t, &off) in offs.iter().enumerate() {
-        let xv = _mm512_loadu_ps(xp.add(off));
+        let xv = if mask == u16::MAX {
+            _mm512_loadu_ps(xp.add(off))
+        } else {
+            _mm512_maskz_loadu_ps(mask, xp.add(off))
+        };
         let wt = wp.add(t * LANES);
         for (c, ac) in a.iter_mut().enumerate() {
             *ac = _mm512_fmadd_ps(_mm512_set1_ps(*wt.add(c)), xv, *ac);
@@ -363,15 +385,22 @@ unsafe fn taps_16(offs: &[usize], x: &[f32], w: &[f32]) -> [std::arch::x86_64::_
     a
 }
 
-/// [`taps_16`] into `acc`.
+/// The first `width` (1 to 16) columns of [`taps_16`] into `acc`.
 ///
 /// # Safety
-/// As [`taps_16`].
+/// AVX-512F must be available; `x` must hold `width` floats at every offset in `offs`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn block_16(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
+unsafe fn block_16(
+    offs: &[usize],
+    x: &[f32],
+    w: &[f32],
+    width: usize,
+    acc: &mut [[f32; COLS]; LANES],
+) {
     use std::arch::x86_64::*;
-    for (c, ac) in taps_16(offs, x, w).iter().enumerate() {
+    let mask = (u32::MAX >> (32 - width.clamp(1, COLS))) as u16;
+    for (c, ac) in taps_16_masked(offs, x, w, mask).iter().enumerate() {
         _mm512_storeu_ps(acc[c].as_mut_ptr(), *ac);
     }
 }
@@ -431,8 +460,14 @@ unsafe fn block_16_store(
 }
 
 #[cfg(not(target_arch = "x86_64"))]
-unsafe fn block_16(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
-    block_scalar(offs, x, w, COLS, acc)
+unsafe fn block_16(
+    offs: &[usize],
+    x: &[f32],
+    w: &[f32],
+    width: usize,
+    acc: &mut [[f32; COLS]; LANES],
+) {
+    block_scalar(offs, x, w, width, acc)
 }
 
 /// The 8-column block in AVX2 registers (where AVX-512 is missing).
