@@ -7,7 +7,7 @@
 
 use crate::error::ensure;
 use crate::gemm::{gemm, gemm_raw, View};
-use crate::scratch::{Scratch, SyncPtr};
+use crate::scratch::{Scratch, SyncPtr, WorkerBuf};
 use crate::{Result, Shape};
 
 /// Floats of im2col columns a band aims at (fits L2 with room for the output).
@@ -565,6 +565,46 @@ fn forward(
     Ok(())
 }
 
+/// The `p` outputs from row `oy0` of image `ni` in `y [N, Cout, OH, OW]` (a band's output
+/// or its gradient), as a `Cout x p` view.
+fn band_view<'a>(g: &Conv2dGeom, y: &'a [f32], ni: usize, oy0: usize, p: usize) -> View<'a> {
+    let ohw = g.oh * g.ow;
+    let off = ni * g.cout * ohw + oy0 * g.ow;
+    View {
+        data: &y[off..off + (g.cout - 1) * ohw + p],
+        rows: g.cout,
+        cols: p,
+        stride: ohw,
+    }
+}
+
+/// One band `b` of image `ni`'s input gradient, for the input channels of `gc` (a copy of
+/// `g` with fewer `cin`): `dcol = Wc^T x dY` for the band, `wv` holding those channels'
+/// columns of W, then scattered into `dx`, which points at the first of those channels.
+///
+/// # Safety
+/// `dx` must point to `gc.cin` whole input planes, and no other thread may touch the input
+/// rows this band reaches in them meanwhile.
+unsafe fn input_grad_band(
+    g: &Conv2dGeom,
+    gc: &Conv2dGeom,
+    wv: View,
+    dy: &[f32],
+    (ni, b): (usize, usize),
+    buf: &mut WorkerBuf,
+    dx: *mut f32,
+) {
+    let (oy0, oy1) = g.band(b);
+    let p = (oy1 - oy0) * g.ow;
+    let col = &mut buf.col[..gc.k() * p];
+    gemm(col, p, wv, true, band_view(g, dy, ni, oy0, p), false, false);
+    if g.sw > 1 {
+        col2im_add_phased(gc, col, oy0, oy1, &mut buf.acc, dx);
+    } else {
+        col2im_add(gc, col, oy0, oy1, dx);
+    }
+}
+
 /// `dw (+)= dY x Col^T`, summed over the batch: the weight gradient. With `accumulate` false
 /// `dw` is overwritten.
 pub fn conv2d_backward_weight(
@@ -589,13 +629,7 @@ pub fn conv2d_backward_weight(
         let col = &mut buf.col[..k * p];
         let xi = &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w];
         im2col(g, xi, oy0, oy1, col);
-        let off = ni * g.cout * ohw + oy0 * g.ow;
-        let dyv = View {
-            data: &dy[off..off + (g.cout - 1) * ohw + p],
-            rows: g.cout,
-            cols: p,
-            stride: ohw,
-        };
+        let dyv = band_view(g, dy, ni, oy0, p);
         gemm(
             &mut buf.acc,
             k,
@@ -658,25 +692,10 @@ pub fn conv2d_backward_input(
                 stride: k,
             };
             for b in 0..bands {
-                let (oy0, oy1) = g.band(b);
-                let p = (oy1 - oy0) * g.ow;
-                let col = &mut buf.col[..kc * p];
-                let off = ni * g.cout * ohw + oy0 * g.ow;
-                let dyv = View {
-                    data: &dy[off..off + (g.cout - 1) * ohw + p],
-                    rows: g.cout,
-                    cols: p,
-                    stride: ohw,
-                };
-                gemm(col, p, wv, true, dyv, false, false);
                 // SAFETY: task (ni, c) alone touches channels c0..c1 of image ni.
                 unsafe {
                     let dxi = dxp.get().add(ni * chw + c0 * g.h * g.w);
-                    if g.sw > 1 {
-                        col2im_add_phased(&gc, col, oy0, oy1, &mut buf.acc, dxi);
-                    } else {
-                        col2im_add(&gc, col, oy0, oy1, dxi);
-                    }
+                    input_grad_band(g, &gc, wv, dy, (ni, b), buf, dxi);
                 }
             }
         });
@@ -688,25 +707,10 @@ pub fn conv2d_backward_input(
         // Within a phase tasks are independent: first come, first served.
         scratch.run_dynamic(g.n * per_image, col_len, slab_len, |t, buf| {
             let (ni, b) = (t / per_image, 2 * (t % per_image) + phase);
-            let (oy0, oy1) = g.band(b);
-            let p = (oy1 - oy0) * g.ow;
-            let col = &mut buf.col[..k * p];
-            let off = ni * g.cout * ohw + oy0 * g.ow;
-            let dyv = View {
-                data: &dy[off..off + (g.cout - 1) * ohw + p],
-                rows: g.cout,
-                cols: p,
-                stride: ohw,
-            };
-            gemm(col, p, View::new(w, g.cout, k), true, dyv, false, false);
             // SAFETY: within a phase, tasks reach disjoint input rows of their image.
             unsafe {
                 let dxi = dxp.get().add(ni * chw);
-                if g.sw > 1 {
-                    col2im_add_phased(g, col, oy0, oy1, &mut buf.acc, dxi);
-                } else {
-                    col2im_add(g, col, oy0, oy1, dxi);
-                }
+                input_grad_band(g, g, View::new(w, g.cout, k), dy, (ni, b), buf, dxi);
             }
         });
     }
