@@ -468,9 +468,10 @@ pub fn can_chain(g1: &Conv2dGeom, g2: &Conv2dGeom) -> bool {
 
 /// Two convolutions in a row, each with its epilogue: `y2 = conv2(conv1(x))` without
 /// storing conv1's output, which each band of `y2` recomputes (with its halo) into a
-/// per-worker buffer and consumes while it is in cache. Both layers need at most 16 output
-/// channels (the direct kernel; UL-VIO's conv1 and conv2), and `second`'s input must be
-/// `first`'s output. Equals two [`conv2d_forward_fused`] calls to the last bit.
+/// per-worker buffer and consumes while it is in cache. Both layers must take the direct
+/// kernel (UL-VIO's conv1 and conv2, with 8 and 16 output channels; see [`can_chain`]), and
+/// `second`'s input must be `first`'s output. Equals two [`conv2d_forward_fused`] calls to
+/// the last bit.
 pub fn conv2d_chain_forward_fused(
     first: (&Conv2dGeom, &[f32], &Epilogue),
     second: (&Conv2dGeom, &[f32], &Epilogue),
@@ -482,7 +483,7 @@ pub fn conv2d_chain_forward_fused(
     let ((g1, w1, e1), (g2, w2, e2)) = (first, second);
     ensure(can_chain(g1, g2), OP, || {
         format!(
-            "cannot chain {g1:?} into {g2:?}: both need at most 16 output channels, and the \
+            "cannot chain {g1:?} into {g2:?}: both must take the direct kernel, and the \
              second must read the first's output"
         )
     })?;

@@ -1,5 +1,5 @@
 //! The forward of convolutions with few output channels (UL-VIO's conv1 and conv2: Cout 8
-//! and 16), computed directly instead of through im2col.
+//! and 16) or few input channels (conv3: 16), computed directly instead of through im2col.
 //!
 //! With Cout = 8, im2col writes `Cin * kh * kw` column values for every 8 multiply-adds: the
 //! copy, not the arithmetic, sets the pace. Here each band of input rows is copied once into a
@@ -11,11 +11,12 @@ use crate::conv::{Conv2dGeom, Epilogue};
 use crate::scratch::{Scratch, SyncPtr};
 
 /// Whether [`crate::conv::conv2d_forward`] takes this path: for few output channels, where
-/// im2col would write `K` values per 8 multiply-adds. (Tried for the strided layers with
-/// rows of 64+ outputs too: conv3 gained ~10 % at 256 x 512, but the whole inference at
-/// 376 x 1241, where conv3 and conv4 took it, was ~20 % slower.)
+/// im2col would write `K` values per 8 multiply-adds, and for strided layers with few input
+/// channels and rows of 64+ outputs (conv3: 16 -> 64, 5x5, stride 2), measured 6 % faster
+/// than im2col + GEMM at 256 x 512 and faster at 376 x 1241 too. With 64 input channels
+/// (conv4), or rows of 32 or fewer outputs, im2col + GEMM wins.
 pub(crate) fn takes(g: &Conv2dGeom) -> bool {
-    g.cout <= 16
+    g.cout <= 16 || (g.sw >= 2 && g.ow >= 64 && g.cin <= 16)
 }
 
 /// Output channels of a register block.

@@ -176,7 +176,8 @@ fn many_bands_and_batch() {
     check(geom(3, 2, 41, 300, 8, 5, 1, 2), 7, 2);
     check(geom(2, 6, 64, 256, 8, 5, 2, 2), 8, 2);
     check(geom(2, 3, 30, 400, 4, 3, 1, 0), 9, 1);
-    // Wide strided rows with channel counts that are not multiples of the 8-channel blocks.
+    // Wide strided rows of few input channels (the direct kernel, as conv3), with output
+    // channel counts that are not multiples of its 8-channel blocks.
     check(geom(2, 3, 20, 140, 40, 5, 2, 2), 10, 2);
     check(geom(1, 5, 9, 131, 19, 3, 2, 1), 11, 3);
 }
