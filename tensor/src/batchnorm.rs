@@ -67,9 +67,9 @@ pub(crate) fn affine_act(x: Option<&[f32]>, y: &mut [f32], k: f32, b: f32, slope
     }
 }
 
-/// `y = act(x * k[c] + b[c])` per channel, in one pass.
+/// `y = act(x * k[c] + b[c])` per channel, in one pass; in place when `x` is `None`.
 fn affine(
-    x: &[f32],
+    x: Option<&[f32]>,
     y: &mut [f32],
     c: usize,
     s: usize,
@@ -78,7 +78,7 @@ fn affine(
 ) {
     per_plane(y, c, s, |i, ci, p| {
         let (k, b) = kb(ci);
-        affine_act(Some(&x[i * s..(i + 1) * s]), p, k, b, slope);
+        affine_act(x.map(|x| &x[i * s..(i + 1) * s]), p, k, b, slope);
     });
 }
 
@@ -206,7 +206,7 @@ pub fn batch_norm_eval(
     ensure(y.len() == x.len(), "batch_norm_eval", || {
         "output length differs from input".into()
     })?;
-    affine(x, y, c, s, act, kb);
+    affine(Some(x), y, c, s, act, kb);
     Ok(())
 }
 
@@ -233,10 +233,7 @@ pub fn batch_norm_eval_act_inplace(
         running_var,
         eps,
     )?;
-    per_plane(y, c, s, |_, ci, p| {
-        let (k, b) = kb(ci);
-        affine_act(None, p, k, b, slope);
-    });
+    affine(None, y, c, s, slope, kb);
     Ok(())
 }
 
@@ -300,7 +297,7 @@ pub fn batch_norm_train(
         }
     });
     let (mu, is) = (&*saved_mean, &*saved_invstd);
-    affine(x, y, c, s, act, |ci| {
+    affine(Some(x), y, c, s, act, |ci| {
         let k = gamma[ci] * is[ci];
         (k, beta[ci] - mu[ci] * k)
     });

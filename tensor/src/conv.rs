@@ -495,7 +495,7 @@ pub fn conv2d_chain_forward_fused(
         check_len(OP, "epilogue scale", e.scale.len(), c)?;
         check_len(OP, "epilogue shift", e.shift.len(), c)?;
     }
-    crate::thin::thin_chain_forward((g1, w1, Some(e1)), (g2, w2, Some(e2)), x, y2, scratch);
+    crate::thin::thin_chain_forward((g1, w1, e1), (g2, w2, e2), x, y2, scratch);
     Ok(())
 }
 

@@ -265,8 +265,8 @@ pub(crate) fn thin_forward(
 /// its own and runs conv2 on them while they are in cache. Shapes were checked by the caller.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn thin_chain_forward(
-    (g1, w1, ep1): (&Conv2dGeom, &[f32], Option<&Epilogue>),
-    (g2, w2, ep2): (&Conv2dGeom, &[f32], Option<&Epilogue>),
+    (g1, w1, ep1): (&Conv2dGeom, &[f32], &Epilogue),
+    (g2, w2, ep2): (&Conv2dGeom, &[f32], &Epilogue),
     x: &[f32],
     y2: &mut [f32],
     scratch: &mut Scratch,
@@ -307,7 +307,17 @@ pub(crate) fn thin_chain_forward(
                 row0: r0,
             };
             let x1 = &x[ni * chw..][..chw];
-            band(g1, &lay1, wt1, x1, (r0, r1), s1, &mut buf.idx, dst, ep1);
+            band(
+                g1,
+                &lay1,
+                wt1,
+                x1,
+                (r0, r1),
+                s1,
+                &mut buf.idx,
+                dst,
+                Some(ep1),
+            );
         }
         // conv2 reads `t1` as an image of rows r0..r1: its padding grows by r0, so that
         // padded row iy maps to t1 row iy - ph - r0.
@@ -324,7 +334,17 @@ pub(crate) fn thin_chain_forward(
                 cstride: ohw,
                 row0: 0,
             };
-            band(&g2t, &lay2, wt2, t1, (oy0, oy1), s2, &mut buf.idx, dst, ep2);
+            band(
+                &g2t,
+                &lay2,
+                wt2,
+                t1,
+                (oy0, oy1),
+                s2,
+                &mut buf.idx,
+                dst,
+                Some(ep2),
+            );
         }
     });
     scratch.shared = wt;
