@@ -11,7 +11,7 @@ use crate::image::{read_png, Image};
 use crate::mat::mat_variable;
 use crate::resize::{resize_bilinear_antialias, to_network_input};
 use std::path::{Path, PathBuf};
-use vio_model::train::DataSource;
+use vio_model::train::{check_sample_buffers, DataSource};
 use vio_model::ModelError;
 
 /// The training sequences of the spec's split.
@@ -523,18 +523,8 @@ impl DataSource for KittiSource {
         imu: &mut [f32],
         target: &mut [f32],
     ) -> std::result::Result<(), ModelError> {
+        check_sample_buffers((self.h, self.w), pair, imu, target)?;
         let plane = 3 * self.h * self.w;
-        if pair.len() != 2 * plane || imu.len() != IMU_WINDOW * 6 || target.len() != 6 {
-            return Err(DataError::Invalid(format!(
-                "buffers of {}, {} and {} values, want {}, {} and 6",
-                pair.len(),
-                imu.len(),
-                target.len(),
-                2 * plane,
-                IMU_WINDOW * 6
-            ))
-            .into());
-        }
         let (s, p) = self
             .sample(i)
             .ok_or_else(|| DataError::Invalid(format!("sample {i} of {}", self.index.len())))?;

@@ -41,6 +41,26 @@ pub trait DataSource {
     ) -> Result<(), ModelError>;
 }
 
+/// Checks the buffers a [`DataSource::fill`] writes for frames of `(h, w)`: `6 x H x W` pixel
+/// values, the IMU window and the pose.
+pub fn check_sample_buffers(
+    (h, w): (usize, usize),
+    pair: &[f32],
+    imu: &[f32],
+    target: &[f32],
+) -> Result<(), ModelError> {
+    if pair.len() != 6 * h * w || imu.len() != IMU_VALUES || target.len() != POSE_VALUES {
+        return Err(ModelError::Arg(format!(
+            "buffers of {}, {} and {} values, want {}, {IMU_VALUES} and {POSE_VALUES}",
+            pair.len(),
+            imu.len(),
+            target.len(),
+            6 * h * w
+        )));
+    }
+    Ok(())
+}
+
 /// A source held in memory, for tests and small experiments.
 #[derive(Clone, Debug)]
 pub struct InMemorySource {
@@ -65,6 +85,7 @@ impl DataSource for InMemorySource {
         imu: &mut [f32],
         target: &mut [f32],
     ) -> Result<(), ModelError> {
+        check_sample_buffers((self.h, self.w), pair, imu, target)?;
         let p = self
             .pairs
             .get(i)

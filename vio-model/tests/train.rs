@@ -123,3 +123,16 @@ fn flip_mirrors_frames_and_negates_the_mirrored_components() {
     assert_eq!(&imu[..6], &[0.0, -1.0, 2.0, -3.0, 4.0, -5.0]);
     assert_eq!(target, [1.0, -2.0, -3.0, -4.0, 5.0, 6.0]);
 }
+
+#[test]
+fn a_source_rejects_buffers_of_the_wrong_size() {
+    use vio_model::train::DataSource;
+    let mut s = source(2, 8, 16, 1);
+    let (mut pair, mut imu, mut t) = (vec![0.0; 6 * 8 * 16], vec![0.0; 66], vec![0.0; 6]);
+    assert!(s.fill(1, &mut pair, &mut imu, &mut t).is_ok());
+    let e = s.fill(1, &mut pair, &mut imu[..65], &mut t).unwrap_err();
+    assert!(e.to_string().contains("buffers of 768, 65 and 6"), "{e}");
+    assert!(s.fill(1, &mut pair[1..], &mut imu, &mut t).is_err());
+    assert!(s.fill(1, &mut pair, &mut imu, &mut t[..5]).is_err());
+    assert!(s.fill(2, &mut pair, &mut imu, &mut t).is_err());
+}
