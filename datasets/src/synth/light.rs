@@ -154,15 +154,6 @@ impl Lighting {
         })
     }
 
-    /// `c` seen through `dist` metres of haze.
-    #[inline]
-    pub fn fog(&self, c: [f32; 3], dist: f32) -> [f32; 3] {
-        if !self.fog_dist.is_finite() {
-            return c;
-        }
-        mix(c, self.horizon, haze(dist / self.fog_dist))
-    }
-
     /// The sky in world direction `d` (unit, y down); `fp` is the angular size of a pixel
     /// in radians. Below the horizon it is the haze colour, which distant ground fades to.
     pub fn sky(&self, d: &[f32; 3], fp: f32) -> [f32; 3] {
@@ -208,9 +199,9 @@ impl Lighting {
     }
 
     /// Finishes one row: hazes the linear radiance `rgb` (one plane per channel) by the
-    /// distances `dist` as [`Lighting::fog`] does (`dist` is left holding the haze
-    /// fractions), then tone-maps it as [`Lighting::to_u8`] into `out` (`rgb` interleaved,
-    /// or grey when `GREY`). `tone` is scratch of the row's length per channel. In passes
+    /// distances `dist` (towards the horizon colour, by `1 - exp(-x^2)` to second order, `x`
+    /// being `dist` over the haze distance; `dist` is left holding those fractions), then
+    /// tone-maps it as [`Lighting::to_u8`] into `out` (`rgb` interleaved, or grey when `GREY`). `tone` is scratch of the row's length per channel. In passes
     /// over whole planes, so the arithmetic vectorises and only the table lookups are scalar.
     pub fn finish_row<const GREY: bool>(
         &self,

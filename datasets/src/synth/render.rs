@@ -21,14 +21,9 @@ pub trait Shader: Sync {
     fn setup(&self, cam: &Pose, k: &Intrinsics, out: &mut Setup);
     /// The albedo at the world point `cam + p` on `face` (`p` is the offset from the camera,
     /// world axes); `fp` is the pixel's footprint in metres across the view ray and `fp_long`
-    /// along the surface's slant.
-    fn albedo(&self, face: u32, p: &[f32; 3], cam: &[f64; 3], fp: f32, fp_long: f32) -> [f32; 3];
-    /// [`Shader::albedo`] with the footprints' reciprocals already known (the renderer gets
-    /// them for a whole row at once); worlds that filter by footprint should override it.
-    #[inline]
-    fn albedo_fp(&self, face: u32, p: &[f32; 3], cam: &[f64; 3], fp: Fp, fp_long: Fp) -> [f32; 3] {
-        self.albedo(face, p, cam, fp.m, fp_long.m)
-    }
+    /// along the surface's slant, with their reciprocals (the renderer gets them for a whole
+    /// row at once).
+    fn albedo(&self, face: u32, p: &[f32; 3], cam: &[f64; 3], fp: Fp, fp_long: Fp) -> [f32; 3];
     /// The world's light.
     fn light(&self) -> &Lighting;
 }
@@ -192,7 +187,7 @@ fn render_as<S: Shader + ?Sized, const GREY: bool>(
                                 m: fp.m / cos,
                                 inv: fp.inv * cos,
                             };
-                            let a = world.albedo_fp(t.face, &p, &cam.t, fp, fpl);
+                            let a = world.albedo(t.face, &p, &cam.t, fp, fpl);
                             std::array::from_fn(|c| a[c] * t.light[c])
                         };
                         for (plane, v) in s.rgb.iter_mut().zip(c) {

@@ -219,12 +219,13 @@ impl Shader for RoomScene {
         setup_objects(&self.geo, cam, k, 100.0, out);
     }
 
-    fn albedo(&self, face: u32, p: &[f32; 3], cam: &[f64; 3], _fp: f32, fp: f32) -> [f32; 3] {
+    fn albedo(&self, face: u32, p: &[f32; 3], cam: &[f64; 3], _fp: Fp, fp_long: Fp) -> [f32; 3] {
         let f = &self.geo.faces[face as usize];
         let rel: [f32; 3] = std::array::from_fn(|i| (cam[i] - f.origin[i]) as f32 + p[i]);
         let u = rel[0] * f.u[0] + rel[1] * f.u[1] + rel[2] * f.u[2];
         let v = rel[0] * f.v[0] + rel[1] * f.v[1] + rel[2] * f.v[2];
-        let fp = Fp::new(fp);
+        // The room filters by the slanted footprint alone, its reciprocal taken afresh.
+        let fp = Fp::new(fp_long.m);
         let sd = self.seed ^ f.tag;
         let g = match f.mat {
             Material::Wall(s) => self.wall(s, u, v, f.tag, fp),

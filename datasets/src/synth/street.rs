@@ -1186,12 +1186,8 @@ impl Shader for StreetScene {
         out.tris.append(&mut objects.tris);
     }
 
-    fn albedo(&self, face: u32, p: &[f32; 3], cam: &[f64; 3], fp: f32, fp_long: f32) -> [f32; 3] {
-        self.albedo_fp(face, p, cam, Fp::new(fp), Fp::new(fp_long))
-    }
-
     #[inline(always)]
-    fn albedo_fp(&self, face: u32, p: &[f32; 3], cam: &[f64; 3], fp: Fp, fp_long: Fp) -> [f32; 3] {
+    fn albedo(&self, face: u32, p: &[f32; 3], cam: &[f64; 3], fp: Fp, fp_long: Fp) -> [f32; 3] {
         if face == GROUND_FACE {
             return self.ground(p[0] + cam[0] as f32, p[2] + cam[2] as f32, fp, fp_long);
         }
