@@ -58,6 +58,24 @@ fn direct(g: &Conv2dGeom, x: &[f32], w: &[f32], dy: &[f32]) -> (Vec<f64>, Vec<f6
     (y, dx, dw)
 }
 
+/// `t > 0 ? t : 0.1 t` of `t = y * scale[c] + shift[c]`, by hand in f64, for the outputs `y`
+/// of `g`.
+fn affine_leaky(g: &Conv2dGeom, y: &[f64], scale: &[f32], shift: &[f32]) -> Vec<f64> {
+    let ohw = g.oh * g.ow;
+    y.iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            let c = i / ohw % g.cout;
+            let t = v * scale[c] as f64 + shift[c] as f64;
+            if t > 0.0 {
+                t
+            } else {
+                0.1 * t
+            }
+        })
+        .collect()
+}
+
 fn max_err(a: &[f32], b: &[f64]) -> f64 {
     a.iter()
         .zip(b)
@@ -77,20 +95,7 @@ fn check(g: Conv2dGeom, seed: u64, threads: usize) {
     let mut dw = vec![f32::NAN; w.len()];
     // The fused epilogue: a per-channel affine map then LeakyReLU 0.1, by hand in f64.
     let (scale, shift) = (rand_vec(g.cout, seed + 3), rand_vec(g.cout, seed + 4));
-    let ohw = g.oh * g.ow;
-    let rfused: Vec<f64> = ry
-        .iter()
-        .enumerate()
-        .map(|(i, &v)| {
-            let c = i / ohw % g.cout;
-            let t = v * scale[c] as f64 + shift[c] as f64;
-            if t > 0.0 {
-                t
-            } else {
-                0.1 * t
-            }
-        })
-        .collect();
+    let rfused = affine_leaky(&g, &ry, &scale, &shift);
     let mut fused = vec![f32::NAN; ry.len()];
     pool.install(|| {
         let ep = Epilogue {
@@ -301,6 +306,18 @@ fn the_chained_pair_equals_two_fused_convolutions_bitwise() {
         let mut want = vec![0.0; n * c2 * g2.oh * g2.ow];
         conv2d_forward_fused(&g1, &x, &w1, &mut y1, &mut s, &e1).unwrap();
         conv2d_forward_fused(&g2, &y1, &w2, &mut want, &mut s, &e2).unwrap();
+        if h * w <= 64 * 128 {
+            // And both against the direct convolution in f64 with the epilogues by hand.
+            let no_dy = |g: &Conv2dGeom| vec![0.0; g.n * g.cout * g.oh * g.ow];
+            let r1 = affine_leaky(&g1, &direct(&g1, &x, &w1, &no_dy(&g1)).0, &k1s, &b1s);
+            let r1: Vec<f32> = r1.iter().map(|&v| v as f32).collect();
+            let r2 = affine_leaky(&g2, &direct(&g2, &r1, &w2, &no_dy(&g2)).0, &k2s, &b2s);
+            assert!(
+                max_err(&want, &r2) < 1e-4,
+                "{g1:?} then {g2:?}: {}",
+                max_err(&want, &r2)
+            );
+        }
         for threads in [1, 2, 3] {
             let mut got = vec![f32::NAN; want.len()];
             Threads::new(threads).unwrap().install(|| {
