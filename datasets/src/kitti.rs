@@ -424,6 +424,9 @@ pub struct KittiSource {
     h: usize,
     w: usize,
     cache: Vec<CachedFrame>,
+    /// Every frame decoded so far, per sequence, while within `store_budget` bytes.
+    store: Vec<Vec<Option<Image>>>,
+    store_budget: usize,
 }
 
 impl KittiSource {
@@ -449,7 +452,23 @@ impl KittiSource {
             h,
             w,
             cache: Vec::with_capacity(CACHED_FRAMES),
+            store: Vec::new(),
+            store_budget: 0,
         })
+    }
+
+    /// Keeps every frame once decoded (or rendered), 8-bit at `H x W`, up to `bytes` in all:
+    /// from the second epoch on, training reads frames from memory (3 H W bytes a frame:
+    /// 6.8 GB for the seven KITTI training drives at 256 x 512). Frames past the budget are
+    /// decoded again each time.
+    pub fn keep_frames(mut self, bytes: usize) -> Self {
+        self.store = self
+            .seqs
+            .iter()
+            .map(|(s, _)| (0..s.len()).map(|_| None).collect())
+            .collect();
+        self.store_budget = bytes;
+        self
     }
 
     /// KITTI sequences `names` under `root`, frames from their PNG files.
@@ -489,8 +508,16 @@ impl KittiSource {
         let err = |e: DataError, name: &str| {
             DataError::Invalid(format!("frame {frame} of sequence {name}: {e}"))
         };
-        if let Some(c) = self.cache.iter().find(|c| c.seq == seq && c.frame == frame) {
-            return to_network_input(&c.img, out).map_err(|e| err(e, self.seqs[seq].0.name()));
+        let stored = self
+            .store
+            .get(seq)
+            .and_then(|s| s.get(frame))
+            .and_then(Option::as_ref);
+        if let Some(img) = stored.or_else(|| {
+            let c = self.cache.iter().find(|c| c.seq == seq && c.frame == frame);
+            c.map(|c| &c.img)
+        }) {
+            return to_network_input(img, out).map_err(|e| err(e, self.seqs[seq].0.name()));
         }
         let img = self.seqs[seq].1.frame(frame)?;
         let img = if (img.width, img.height) == (self.w, self.h) {
@@ -499,6 +526,13 @@ impl KittiSource {
             resize_bilinear_antialias(&img, self.w, self.h)
         };
         to_network_input(&img, out).map_err(|e| err(e, self.seqs[seq].0.name()))?;
+        if let Some(slot) = self.store.get_mut(seq).and_then(|s| s.get_mut(frame)) {
+            if img.data.len() <= self.store_budget {
+                self.store_budget -= img.data.len();
+                *slot = Some(img);
+                return Ok(());
+            }
+        }
         if self.cache.len() == CACHED_FRAMES {
             self.cache.remove(0);
         }

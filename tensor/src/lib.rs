@@ -9,7 +9,8 @@
 //!   [`layout`] (concat, transpose), [`dropout`] (seeded masks).
 //!
 //! Parallel kernels run on the rayon pool they are called in: all cores by default, or a
-//! [`Threads`] pool of the caller's size. Buffers that outlive a call live in a [`Scratch`],
+//! [`Threads`] pool of the caller's size, whose workers flush subnormal numbers to zero
+//! ([`flushed`] runs work there without touching the caller's floating-point mode). Buffers that outlive a call live in a [`Scratch`],
 //! so a warm caller does not allocate.
 
 pub mod alloc;
@@ -33,4 +34,4 @@ pub use error::{Result, TensorError};
 pub use scratch::Scratch;
 pub use shape::{Shape, MAX_RANK};
 pub use tensor::Tensor;
-pub use threads::{current_threads, Threads};
+pub use threads::{current_threads, flushed, FloatMode, Threads};

@@ -2,12 +2,14 @@
 //! table or one JSON object (`infer_ms`, `tta_step_ms`, `train_samples_per_s`, `peak_rss_mb`).
 
 use autograd_lite::{Adam, Sgd};
+use datasets::kitti::KittiSource;
+use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};
 use std::time::Instant;
-use tensor::dropout::SplitMix64;
-use tensor::{Shape, Tensor};
+use tensor::Shape;
 use vio_model::infer::Session;
-use vio_model::train::{InMemorySource, TrainConfig, Trainer};
-use vio_model::UlVio;
+use vio_model::train::{DataSource, InMemorySource, TrainConfig, Trainer};
+use vio_model::weights::read_checkpoint;
+use vio_model::{InertialDecoderPolicy, UlVio};
 use vio_tta::{Adapter, Optimizer};
 
 /// What to measure.
@@ -19,7 +21,34 @@ pub struct BenchOpts {
     /// Training steps at batch 16 to time (0 skips training).
     pub train_steps: usize,
     pub json: bool,
+    /// The weights to time (`None`: a fresh initialisation).
+    pub weights: Option<std::path::PathBuf>,
 }
+
+/// Samples of a rendered street drive (procedural seed 1) at `h x w`: real frames, synthesised
+/// IMU and targets, as the network sees them in use.
+fn street_samples(h: usize, w: usize, n: usize) -> Result<InMemorySource, Error> {
+    let mut o = SynthOptions::new(World::Street, DriveSpec::Procedural(1), "unused");
+    (o.height, o.width, o.frames) = (Some(h), Some(w), Some(n + 1));
+    let mut src = KittiSource::new(vec![rendered_sequence(&o)?], h, w)?;
+    let mut data = InMemorySource {
+        h,
+        w,
+        pairs: vec![],
+        imus: vec![],
+        targets: vec![],
+    };
+    for i in 0..n {
+        let (mut p, mut u, mut t) = (vec![0.0; 6 * h * w], [0.0; 66], [0.0; 6]);
+        src.fill(i, &mut p, &mut u, &mut t)?;
+        data.pairs.push(p);
+        data.imus.push(u);
+        data.targets.push(t);
+    }
+    Ok(data)
+}
+
+type Error = Box<dyn std::error::Error + Send + Sync>;
 
 /// Median of `n` timings of `f`, in milliseconds, after 3 warm-up calls.
 fn median_ms(n: usize, mut f: impl FnMut()) -> f64 {
@@ -50,45 +79,64 @@ fn peak_rss_mb() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
-fn rand(shape: &[usize], rng: &mut SplitMix64) -> Tensor {
-    let s = Shape::new(shape).expect("rank <= 4");
-    Tensor::from_vec(s, (0..s.numel()).map(|_| rng.uniform() - 0.5).collect()).expect("sized")
+/// Resets the resident-set high-water mark to the current size (Linux; elsewhere a no-op).
+fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+fn weights_name(o: &BenchOpts) -> String {
+    o.weights
+        .as_ref()
+        .map_or("fresh".into(), |p| p.display().to_string())
 }
 
 /// Runs the measurements on the current thread pool and prints them.
-pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
-    let mut rng = SplitMix64(0);
-    let mut m = UlVio::new(0, true);
+pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Error> {
+    let load = |decoder: InertialDecoderPolicy| -> Result<UlVio, Error> {
+        Ok(match &o.weights {
+            Some(p) => UlVio::from_checkpoint(&read_checkpoint(p)?, decoder)?.0,
+            None => UlVio::new(0, decoder != InertialDecoderPolicy::Absent),
+        })
+    };
+    let mut m = load(InertialDecoderPolicy::Fresh(0))?;
     let shape = Shape::from([1, 6, o.h, o.w]);
-    // A stream of distinct frame pairs in, poses out: the memory of a run over a sequence.
-    let frames: Vec<Tensor> = (0..4).map(|_| rand(&[1, 6, o.h, o.w], &mut rng)).collect();
-    let imu = rand(&[1, 11, 6], &mut rng);
+    let data = street_samples(o.h, o.w, 4)?;
+    let frames = &data.pairs;
+    let imu = &data.imus[0];
+    // A stream of distinct frame pairs in, poses out: the memory of a run over a sequence,
+    // counted from here (the renderer's scene is gone).
+    reset_peak_rss();
     let mut session = Session::new();
     let t0 = Instant::now();
     let mut checksum = 0.0f32;
     for i in 0..o.frames {
         checksum += session
-            .run(&m, frames[i % frames.len()].data(), shape, imu.data())?
+            .run(
+                &m,
+                &frames[i % frames.len()],
+                shape,
+                &data.imus[i % frames.len()],
+            )?
             .fused[0];
     }
     let stream_ms = t0.elapsed().as_secs_f64() * 1e3 / o.frames.max(1) as f64;
     let rss = peak_rss_mb().unwrap_or(f64::NAN);
     let infer = median_ms(30, || {
         session
-            .run(&m, frames[0].data(), shape, imu.data())
+            .run(&m, &frames[0], shape, imu)
             .map(|p| p.fused[0])
             .unwrap_or(f32::NAN);
     });
     // Bytes a warm frame allocates, over 10 frames outside the timing harness.
     let a0 = tensor::alloc::allocated_bytes();
     for _ in 0..10 {
-        session.run(&m, frames[0].data(), shape, imu.data())?;
+        session.run(&m, &frames[0], shape, imu)?;
     }
     let infer_alloc = (tensor::alloc::allocated_bytes() - a0) / 10;
     let mut adapter = Adapter::new(&mut m, Optimizer::Sgd(Sgd::new(1e-4)))?;
     let mut err = None;
     let tta = median_ms(30, || {
-        if let Err(e) = adapter.step(&mut m, frames[0].data(), shape, imu.data()) {
+        if let Err(e) = adapter.step(&mut m, &frames[0], shape, imu) {
             err = Some(e);
         }
     });
@@ -97,25 +145,13 @@ pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Box<dyn std::error::Erro
     }
     let a0 = tensor::alloc::allocated_bytes();
     for _ in 0..10 {
-        adapter.step(&mut m, frames[0].data(), shape, imu.data())?;
+        adapter.step(&mut m, &frames[0], shape, imu)?;
     }
     let tta_alloc = (tensor::alloc::allocated_bytes() - a0) / 10;
     let train = if o.train_steps > 0 {
-        let mut tm = UlVio::new(1, false);
-        let n = 16;
-        let mut data = InMemorySource {
-            h: o.h,
-            w: o.w,
-            pairs: (0..n)
-                .map(|_| rand(&[6, o.h, o.w], &mut rng).into_vec())
-                .collect(),
-            imus: (0..n)
-                .map(|_| std::array::from_fn(|_| rng.normal()))
-                .collect(),
-            targets: (0..n)
-                .map(|_| std::array::from_fn(|_| rng.normal() * 0.1))
-                .collect(),
-        };
+        let mut tm = load(InertialDecoderPolicy::Absent)?;
+        let mut data = street_samples(o.h, o.w, 16)?;
+        let n = data.len();
         let mut t = Trainer::new(TrainConfig::stage1(1), &mut tm)?;
         t.opt = Adam::new(1e-4, 5e-6);
         let idx: Vec<usize> = (0..n).collect();
@@ -135,11 +171,16 @@ pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Box<dyn std::error::Erro
     if o.json {
         let tr = train.map_or("null".to_string(), |v| format!("{v:.2}"));
         println!(
-            "{{\"infer_ms\": {infer:.3}, \"tta_step_ms\": {tta:.3}, \"train_samples_per_s\": {tr}, \"peak_rss_mb\": {rss:.1}, \"threads\": {threads}, \"height\": {}, \"width\": {}, \"stream_ms_per_pair\": {stream_ms:.3}, \"stream_pairs\": {}, \"infer_alloc_bytes_per_frame\": {infer_alloc}, \"tta_alloc_bytes_per_step\": {tta_alloc}}}",
-            o.h, o.w, o.frames
+            "{{\"infer_ms\": {infer:.3}, \"tta_step_ms\": {tta:.3}, \"train_samples_per_s\": {tr}, \"peak_rss_mb\": {rss:.1}, \"threads\": {threads}, \"height\": {}, \"width\": {}, \"stream_ms_per_pair\": {stream_ms:.3}, \"stream_pairs\": {}, \"weights\": \"{}\", \"infer_alloc_bytes_per_frame\": {infer_alloc}, \"tta_alloc_bytes_per_step\": {tta_alloc}}}",
+            o.h, o.w, o.frames, weights_name(o)
         );
     } else {
-        println!("UL-VIO on {threads} threads, {} x {}", o.h, o.w);
+        println!(
+            "UL-VIO on {threads} threads, {} x {}, weights {}, rendered street frames",
+            o.h,
+            o.w,
+            weights_name(o)
+        );
         println!("  inference per frame pair      {infer:8.3} ms (median of 30), {infer_alloc} bytes allocated a frame");
         println!("  adaptation step (BN-only)     {tta:8.3} ms (median of 30), {tta_alloc} bytes allocated a step");
         match train {

@@ -105,9 +105,19 @@ enum Cmd {
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
+        /// The weights to time (default: the released ones in ../shared if present); `fresh`
+        /// times a fresh initialisation.
+        #[arg(long)]
+        weights: Option<PathBuf>,
     },
     /// Print the thread count and the build's SIMD features.
     Env,
+}
+
+/// The weights commands use when none are given: the release in `../shared`, when present.
+fn default_weights() -> Option<PathBuf> {
+    let p = PathBuf::from("../shared/weights/ulvio_v1.safetensors");
+    p.exists().then_some(p)
 }
 
 /// "256x512" -> (256, 512).
@@ -161,6 +171,10 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             );
             println!(
                 "(bytes include BatchNorm running statistics and counters; parameters do not)"
+            );
+            println!(
+                "subnormal floats flushed to zero on loading: {}",
+                thousands(report.subnormals_flushed)
             );
             if report.inertial_decoder_missing {
                 println!("note: no inertial decoder in this file (the release has none); train one with stage 2");
@@ -243,13 +257,20 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             frames,
             train_steps,
             json,
+            weights,
         } => {
+            let weights = match weights {
+                Some(p) if p.as_os_str() == "fresh" => None,
+                Some(p) => Some(p),
+                None => default_weights(),
+            };
             let o = bench::BenchOpts {
                 h: size.0,
                 w: size.1,
                 frames,
                 train_steps,
                 json,
+                weights,
             };
             pool.install(|| bench::run(&o, pool.count()))
                 .map_err(|e| e as Box<dyn std::error::Error>)?;

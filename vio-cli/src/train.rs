@@ -34,6 +34,10 @@ pub struct TrainArgs {
     /// Adam's learning rate.
     #[arg(long, default_value_t = 1e-4)]
     pub lr: f32,
+    /// Learning-rate steps as EPOCH:RATE pairs, e.g. `6:3e-5,9:1e-5` (the rate from that
+    /// epoch on, counting from 0).
+    #[arg(long, default_value = "", value_parser = parse_lr_steps)]
+    pub lr_steps: LrSteps,
     /// Stop after this many steps in all.
     #[arg(long)]
     pub max_steps: Option<usize>,
@@ -49,12 +53,39 @@ pub struct TrainArgs {
     /// Checkpoint folder (model.safetensors, trainer.safetensors), written each epoch.
     #[arg(long)]
     pub out: PathBuf,
+    /// Keep rendered frames in memory up to this many GB (training and validation each), so
+    /// that epochs after the first render nothing (0: render every time).
+    #[arg(long, default_value_t = 8.0)]
+    pub keep_frames_gb: f64,
     /// Seed of the scenes, the sample order, flips and dropout.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
 }
 
 type Error = Box<dyn std::error::Error>;
+
+/// `(epoch, rate)` pairs of `--lr-steps`.
+#[derive(Clone, Debug)]
+pub struct LrSteps(pub Vec<(usize, f32)>);
+
+fn parse_lr_steps(s: &str) -> Result<LrSteps, String> {
+    s.split(',')
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+        .map(|p| {
+            let (e, r) = p
+                .split_once(':')
+                .ok_or_else(|| format!("`{p}`: expected EPOCH:RATE, e.g. 6:3e-5"))?;
+            let e = e.parse().map_err(|_| format!("`{e}` is not an epoch"))?;
+            let r: f32 = r.parse().map_err(|_| format!("`{r}` is not a rate"))?;
+            if !(r.is_finite() && r > 0.0) {
+                return Err(format!("rate `{r}` must be positive"));
+            }
+            Ok((e, r))
+        })
+        .collect::<Result<_, _>>()
+        .map(LrSteps)
+}
 
 /// A source over rendered sequences of the comma-separated `drives` (None when empty).
 fn source(drives: &str, a: &TrainArgs) -> Result<Option<KittiSource>, Error> {
@@ -74,7 +105,10 @@ fn source(drives: &str, a: &TrainArgs) -> Result<Option<KittiSource>, Error> {
         o.seed = a.seed;
         seqs.push(rendered_sequence(&o)?);
     }
-    Ok(Some(KittiSource::new(seqs, a.size.0, a.size.1)?))
+    let bytes = (a.keep_frames_gb.max(0.0) * 1e9) as usize;
+    Ok(Some(
+        KittiSource::new(seqs, a.size.0, a.size.1)?.keep_frames(bytes),
+    ))
 }
 
 pub fn run(a: TrainArgs) -> Result<(), Error> {
@@ -103,6 +137,7 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
         cfg.batch = b;
     }
     cfg.lr = a.lr;
+    cfg.lr_steps = a.lr_steps.0.clone();
     cfg.max_steps = a.max_steps;
     cfg.seed = a.seed;
     cfg.progress = true;

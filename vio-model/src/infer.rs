@@ -121,8 +121,18 @@ impl Session {
     }
 
     /// Runs `pair [N, 6, H, W]` (pixels `value/255 - 0.5`, frame t first) and `imu [N, 11, 6]`
-    /// through `m` in eval mode.
+    /// through `m` in eval mode, on threads that flush subnormals ([`tensor::flushed`]).
     pub fn run<'a>(
+        &'a mut self,
+        m: &UlVio,
+        pair: &[f32],
+        pair_shape: Shape,
+        imu: &[f32],
+    ) -> Result<Poses<'a>, ModelError> {
+        tensor::flushed(|| self.run_here(m, pair, pair_shape, imu))
+    }
+
+    fn run_here<'a>(
         &'a mut self,
         m: &UlVio,
         pair: &[f32],

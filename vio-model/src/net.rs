@@ -91,6 +91,10 @@ pub struct LoadReport {
     pub inertial_decoder_missing: bool,
     /// ... and the model got a fresh one (else it has none).
     pub inertial_decoder_initialised: bool,
+    /// Subnormal floats (magnitude below `f32::MIN_POSITIVE`) set to zero of the same sign on
+    /// loading: trained weights hold many, arithmetic on them is 10-100x slower on current
+    /// CPUs, and the kernels flush them anyway (see [`tensor::flushed`]).
+    pub subnormals_flushed: usize,
 }
 
 /// The network: parameters (inside the tape's [`Graph`]) and where each layer's are.
@@ -337,6 +341,7 @@ impl UlVio {
 
     /// A model with the values of `ck`. Every tensor must be present with its shape, except the
     /// inertial decoder's, which `policy` decides about; anything else in `ck` is an error.
+    /// Subnormal values are flushed to zero (counted in the report).
     pub fn from_checkpoint(
         ck: &Checkpoint,
         policy: InertialDecoderPolicy,
@@ -350,9 +355,10 @@ impl UlVio {
             InertialDecoderPolicy::Absent => 0,
         };
         let mut m = UlVio::new(seed, has_decoder || policy != InertialDecoderPolicy::Absent);
-        let report = LoadReport {
+        let mut report = LoadReport {
             inertial_decoder_missing: !has_decoder,
             inertial_decoder_initialised: !has_decoder && m.inertial_decoder.is_some(),
+            subnormals_flushed: 0,
         };
         let mut seen = std::collections::HashSet::new();
         for (name, v) in &ck.tensors {
@@ -392,7 +398,11 @@ impl UlVio {
                     msg: format!("shape {:?}, the model wants {:?}", t.dims(), p.value.dims()),
                 });
             }
-            p.value.data_mut().copy_from_slice(t.data());
+            for (d, &v) in p.value.data_mut().iter_mut().zip(t.data()) {
+                let flush = v.is_subnormal();
+                report.subnormals_flushed += usize::from(flush);
+                *d = if flush { 0.0f32.copysign(v) } else { v };
+            }
         }
         for (_, p) in m.params().iter() {
             let fresh_decoder =

@@ -283,6 +283,19 @@ impl Trainer {
                 hflip(p, w, u, t);
             }
         }
+        let loss = tensor::flushed(|| self.optimise(model, n, (h, w), &mut rng))?;
+        self.step += 1;
+        Ok(loss)
+    }
+
+    /// The forward, backward and Adam step on the filled batch of `n` samples.
+    fn optimise(
+        &mut self,
+        model: &mut UlVio,
+        n: usize,
+        (h, w): (usize, usize),
+        rng: &mut SplitMix64,
+    ) -> Result<f32, ModelError> {
         let g = &mut model.graph;
         g.reset();
         let (pair, imu, target) = (&self.pair, &self.imu, &self.target);
@@ -313,7 +326,6 @@ impl Trainer {
         model.graph.backward(loss)?;
         self.opt.lr = self.cfg.lr_at(self.epoch);
         self.opt.step(&mut model.graph.params);
-        self.step += 1;
         Ok(model.graph.value(loss).data()[0])
     }
 

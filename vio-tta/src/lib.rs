@@ -60,8 +60,19 @@ impl Adapter {
 
     /// One online step on a batch-1 pair `[1, 6, H, W]` and IMU window `11 x 6`: forward with
     /// BatchNorm in eval mode, `L_TTA = ||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2` with the
-    /// inertial pose detached, the BN-only backward, one optimizer step.
+    /// inertial pose detached, the BN-only backward, one optimizer step. Runs on threads that
+    /// flush subnormals ([`tensor::flushed`]).
     pub fn step(
+        &mut self,
+        model: &mut UlVio,
+        pair: &[f32],
+        pair_shape: Shape,
+        imu: &[f32],
+    ) -> Result<StepResult, ModelError> {
+        tensor::flushed(|| self.step_here(model, pair, pair_shape, imu))
+    }
+
+    fn step_here(
         &mut self,
         model: &mut UlVio,
         pair: &[f32],

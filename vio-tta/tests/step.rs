@@ -87,3 +87,16 @@ fn step_updates_only_visual_bn_by_sgd_and_is_allocation_free_when_warm() {
     });
     assert!(Adapter::new(&mut UlVio::new(1, false), Optimizer::Sgd(Sgd::new(0.1))).is_err());
 }
+
+#[test]
+fn a_step_from_outside_any_pool_leaves_the_caller_float_mode_alone() {
+    let (h, w) = (64, 64);
+    let pair: Vec<f32> = (0..6 * h * w).map(|i| (i % 17) as f32 / 34.0).collect();
+    let mut m = UlVio::new(5, true);
+    let mut a = Adapter::new(&mut m, Optimizer::Sgd(Sgd::new(1e-3))).unwrap();
+    let mode = tensor::FloatMode::current();
+    a.step(&mut m, &pair, Shape::from([1, 6, h, w]), &[0.2; 66])
+        .unwrap();
+    assert_eq!(tensor::FloatMode::current(), mode);
+    assert!(std::hint::black_box(f32::MIN_POSITIVE * 0.5).is_subnormal());
+}
