@@ -1,5 +1,6 @@
 //! conv2d forward, input-gradient and weight-gradient for the eight UL-VIO visual-encoder
-//! layers at 256 x 512, batch 1, on 2 threads (`ULVIO_THREADS` to change), in GFLOP/s; and the
+//! layers (trained weights: `ULVIO_WEIGHTS`, default the release in `../shared`) at 256 x 512,
+//! batch 1, on 2 threads (`ULVIO_THREADS` to change), in GFLOP/s; and the
 //! whole encoder's conv + BatchNorm + LeakyReLU chain.
 //!
 //! `cargo bench -p benches --bench conv`; criterion's "elem/s" is FLOP/s (2 per MAC). A table
@@ -23,7 +24,18 @@ struct Layer {
     dw: Vec<f32>,
 }
 
+/// The eight layers at `h x w`: the trained weights of [`benches::bench_weights`] when there
+/// are some (else uniform noise), and uniform inputs and gradients.
 fn layers(h: usize, w: usize) -> Vec<Layer> {
+    let ck = benches::bench_weights()
+        .map(|p| vio_model::weights::read_checkpoint(&p).expect("readable weights"));
+    let trained = |name: &str| match ck
+        .as_ref()?
+        .get(&format!("visual_encoder.{name}.conv.weight"))
+    {
+        Some(vio_model::weights::Value::F32(t)) => Some(t.data().to_vec()),
+        _ => None,
+    };
     let mut rng = SplitMix64(1);
     let (mut h, mut w) = (h, w);
     VISUAL_LAYERS
@@ -42,7 +54,7 @@ fn layers(h: usize, w: usize) -> Vec<Layer> {
                 name,
                 g,
                 x: v(cin * g.h * g.w),
-                w: v(cout * g.k()),
+                w: trained(name).unwrap_or_else(|| v(cout * g.k())),
                 y: v(cout * g.oh * g.ow),
                 dx: v(cin * g.h * g.w),
                 dw: v(cout * g.k()),

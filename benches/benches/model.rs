@@ -1,47 +1,46 @@
 //! Whole-network timings on 2 threads (`ULVIO_THREADS` to change): batch-1 inference per frame
 //! pair at 256 x 512 (and 128 x 256, 376 x 1241), one adaptation step (eval-mode forward, the
 //! BN-only backward, SGD on the visual gamma/beta), and a training step at batch 16 (train-mode
-//! BatchNorm, dropout, Adam on everything).
+//! BatchNorm, dropout, Adam on everything). Trained weights (`ULVIO_WEIGHTS`, default the
+//! release in `../shared`) on rendered street frames, as users run it.
 //!
 //! `cargo bench -p benches --bench model`. Compare with `../shared/peers/bench_torch.py` and
 //! `bench_torch_train.py` run in the same minute.
 
 use autograd_lite::Sgd;
-use benches::{bench_threads, rand_tensor};
+use benches::{bench_threads, street_samples};
 use criterion::{criterion_group, criterion_main, Criterion};
-use tensor::dropout::SplitMix64;
 use tensor::Threads;
 use vio_model::infer::Session;
-use vio_model::train::{InMemorySource, TrainConfig, Trainer};
-use vio_model::UlVio;
+use vio_model::train::{TrainConfig, Trainer};
 use vio_tta::{Adapter, Optimizer};
 
 fn bench(c: &mut Criterion) {
     let threads = bench_threads();
     let pool = Threads::new(threads).unwrap();
-    let mut rng = SplitMix64(0);
-    let mut m = UlVio::new(0, true);
-    let imu = rand_tensor(&[1, 11, 6], &mut rng);
+    let mut m = benches::bench_model(true);
     for (h, w) in [(256, 512), (128, 256), (376, 1241)] {
-        let pair = rand_tensor(&[1, 6, h, w], &mut rng);
+        let data = street_samples(h, w, 1);
+        let shape = tensor::Shape::from([1, 6, h, w]);
         let mut s = Session::new();
         c.bench_function(&format!("infer_{h}x{w}_{threads}t"), |b| {
             b.iter(|| {
                 pool.install(|| {
-                    s.run(&m, pair.data(), pair.shape(), imu.data())
+                    s.run(&m, &data.pairs[0], shape, &data.imus[0])
                         .unwrap()
                         .fused[0]
                 })
             })
         });
     }
-    let pair = rand_tensor(&[1, 6, 256, 512], &mut rng);
+    let data = street_samples(256, 512, 1);
+    let shape = tensor::Shape::from([1, 6, 256, 512]);
     let mut adapter = Adapter::new(&mut m, Optimizer::Sgd(Sgd::new(1e-4))).unwrap();
     c.bench_function(&format!("tta_step_256x512_{threads}t"), |b| {
         b.iter(|| {
             pool.install(|| {
                 adapter
-                    .step(&mut m, pair.data(), pair.shape(), imu.data())
+                    .step(&mut m, &data.pairs[0], shape, &data.imus[0])
                     .unwrap()
                     .loss
             })
@@ -49,20 +48,8 @@ fn bench(c: &mut Criterion) {
     });
 
     // The training step is Trainer::step_on, over 16 samples held in memory.
-    let mut m = UlVio::new(0, false);
-    let mut data = InMemorySource {
-        h: 256,
-        w: 512,
-        pairs: (0..16)
-            .map(|_| rand_tensor(&[6, 256, 512], &mut rng).into_vec())
-            .collect(),
-        imus: (0..16)
-            .map(|_| std::array::from_fn(|_| rng.normal()))
-            .collect(),
-        targets: (0..16)
-            .map(|_| std::array::from_fn(|_| rng.normal() * 0.1))
-            .collect(),
-    };
+    let mut m = benches::bench_model(false);
+    let mut data = street_samples(256, 512, 16);
     let mut trainer = Trainer::new(TrainConfig::stage1(1), &mut m).unwrap();
     let idx: Vec<usize> = (0..16).collect();
     let mut g = c.benchmark_group("train");

@@ -531,3 +531,46 @@ fn calib_reads_kitti_values() {
     assert!((r[2][0] - 1.0).abs() < 1e-3);
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn kept_frames_are_decoded_once_and_give_the_same_samples() {
+    let root = tmp("keep");
+    write_layout(&root, &four_poses(), &four_frames());
+    let (h, w) = (2, 4);
+    // A source counting its decodes, keeping up to `budget` bytes of frames.
+    let source = |budget: Option<usize>| {
+        let seq = KittiSequence::open(&root, "00").unwrap();
+        let mut png = seq.png_frames().unwrap();
+        let loads = Arc::new(AtomicUsize::new(0));
+        let counter = loads.clone();
+        let frames: Box<dyn FrameProvider + Send> = Box::new(move |i| {
+            counter.fetch_add(1, Ordering::SeqCst);
+            png.frame(i)
+        });
+        let src = KittiSource::new(vec![(seq, frames)], h, w).unwrap();
+        let src = match budget {
+            Some(b) => src.keep_frames(b),
+            None => src,
+        };
+        (src, loads)
+    };
+    let sample = |src: &mut KittiSource, i: usize| {
+        let (mut p, mut u, mut t) = (vec![0.0; 6 * h * w], vec![0.0; 66], vec![0.0; 6]);
+        src.fill(i, &mut p, &mut u, &mut t).unwrap();
+        (p, u, t)
+    };
+    let (mut plain, _) = source(None);
+    let (mut kept, loads) = source(Some(1 << 20));
+    // Out of order, twice over: every frame decoded once, samples as without keeping.
+    for i in [2, 0, 1, 2, 1, 0] {
+        assert_eq!(sample(&mut kept, i), sample(&mut plain, i), "sample {i}");
+    }
+    assert_eq!(loads.load(Ordering::SeqCst), 4);
+    // A budget of one frame (3 h w bytes) keeps one; the others are decoded each time.
+    let (mut small, loads) = source(Some(3 * h * w));
+    for i in [0, 2, 0, 2] {
+        assert_eq!(sample(&mut small, i), sample(&mut plain, i), "sample {i}");
+    }
+    assert_eq!(loads.load(Ordering::SeqCst), 1 + 3 + 3);
+    std::fs::remove_dir_all(&root).ok();
+}

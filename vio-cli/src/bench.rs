@@ -2,8 +2,7 @@
 //! table or one JSON object (`infer_ms`, `tta_step_ms`, `train_samples_per_s`, `peak_rss_mb`).
 
 use autograd_lite::{Adam, Sgd};
-use datasets::kitti::KittiSource;
-use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};
+use datasets::synth::{rendered_samples, DriveSpec, SynthOptions, World};
 use std::time::Instant;
 use tensor::Shape;
 use vio_model::infer::Session;
@@ -29,23 +28,8 @@ pub struct BenchOpts {
 /// IMU and targets, as the network sees them in use.
 fn street_samples(h: usize, w: usize, n: usize) -> Result<InMemorySource, Error> {
     let mut o = SynthOptions::new(World::Street, DriveSpec::Procedural(1), "unused");
-    (o.height, o.width, o.frames) = (Some(h), Some(w), Some(n + 1));
-    let mut src = KittiSource::new(vec![rendered_sequence(&o)?], h, w)?;
-    let mut data = InMemorySource {
-        h,
-        w,
-        pairs: vec![],
-        imus: vec![],
-        targets: vec![],
-    };
-    for i in 0..n {
-        let (mut p, mut u, mut t) = (vec![0.0; 6 * h * w], [0.0; 66], [0.0; 6]);
-        src.fill(i, &mut p, &mut u, &mut t)?;
-        data.pairs.push(p);
-        data.imus.push(u);
-        data.targets.push(t);
-    }
-    Ok(data)
+    (o.height, o.width) = (Some(h), Some(w));
+    Ok(rendered_samples(&o, n)?)
 }
 
 type Error = Box<dyn std::error::Error + Send + Sync>;

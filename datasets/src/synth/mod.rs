@@ -419,6 +419,38 @@ pub fn rendered_sequence(opts: &SynthOptions) -> Result<crate::kitti::SequenceWi
     Ok((seq, Box::new(renderer)))
 }
 
+/// The first `n` samples of the sequence `opts` describes, rendered and held in memory: frame
+/// pairs as the network takes them, IMU windows and relative-pose targets (benchmarks and
+/// tests that want real frames, not noise).
+pub fn rendered_samples(opts: &SynthOptions, n: usize) -> Result<vio_model::train::InMemorySource> {
+    use vio_model::train::DataSource;
+    let (h, w) = match opts.world {
+        World::Street => (opts.height.unwrap_or(256), opts.width.unwrap_or(512)),
+        World::Drone => (opts.height.unwrap_or(480), opts.width.unwrap_or(752)),
+    };
+    let mut o = opts.clone();
+    (o.height, o.width) = (Some(h), Some(w));
+    o.frames = Some(o.frames.map_or(n + 1, |f| f.max(n + 1)));
+    let mut src = crate::kitti::KittiSource::new(vec![rendered_sequence(&o)?], h, w)?;
+    let n = n.min(src.len());
+    let mut data = vio_model::train::InMemorySource {
+        h,
+        w,
+        pairs: Vec::with_capacity(n),
+        imus: Vec::with_capacity(n),
+        targets: Vec::with_capacity(n),
+    };
+    for i in 0..n {
+        let (mut p, mut u, mut t) = (vec![0.0; 6 * h * w], [0.0; 66], [0.0; 6]);
+        src.fill(i, &mut p, &mut u, &mut t)
+            .map_err(|e| DataError::Invalid(format!("sample {i}: {e}")))?;
+        data.pairs.push(p);
+        data.imus.push(u);
+        data.targets.push(t);
+    }
+    Ok(data)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
