@@ -47,6 +47,9 @@ enum Cmd {
         /// How to store the floats.
         #[arg(long, value_enum, default_value = "f32")]
         dtype: Dtype,
+        /// A metadata record to add, as KEY=VALUE (repeatable).
+        #[arg(long = "meta", value_parser = parse_meta)]
+        meta: Vec<(String, String)>,
     },
     /// Train on synthetic street sequences rendered along drives (stage 1: the visual and
     /// inertial encoders and the fused decoder; stage 2: the inertial decoder alone).
@@ -120,6 +123,14 @@ fn default_weights() -> Option<PathBuf> {
     p.exists().then_some(p)
 }
 
+/// "key=value" -> (key, value).
+fn parse_meta(s: &str) -> Result<(String, String), String> {
+    let (k, v) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}`: expected KEY=VALUE"))?;
+    Ok((k.trim().to_string(), v.to_string()))
+}
+
 /// "256x512" -> (256, 512).
 fn parse_size(s: &str) -> Result<(usize, usize), String> {
     let (h, w) = s
@@ -184,6 +195,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             input,
             output,
             dtype,
+            meta,
         } => {
             let mut ck = read_checkpoint(&input)?;
             let floats = ck
@@ -198,6 +210,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                     .map(|n| n.to_string_lossy().into_owned())
                     .unwrap_or_default(),
             );
+            ck.metadata.extend(meta);
             let store = match dtype {
                 Dtype::F32 => StoreAs::F32,
                 Dtype::F16 => StoreAs::F16,
