@@ -64,6 +64,7 @@ pub fn read_safetensors(path: &Path) -> Result<Checkpoint, ModelError> {
 
 /// Parses safetensors bytes; `path` names them in errors.
 pub fn parse_safetensors(bytes: &[u8], path: &Path) -> Result<Checkpoint, ModelError> {
+    check_offsets(bytes).map_err(|msg| format_err(path, msg))?;
     let st = SafeTensors::deserialize(bytes)
         .map_err(|e| format_err(path, format!("not a safetensors file: {e}")))?;
     let (_, meta) =
@@ -84,6 +85,40 @@ pub fn parse_safetensors(bytes: &[u8], path: &Path) -> Result<Checkpoint, ModelE
         metadata: meta.metadata().clone().unwrap_or_default(),
         stored_bytes,
     })
+}
+
+/// Every tensor's data must end within the file. Checked before the `safetensors` crate sees
+/// the header: its 0.8 validation adds the largest end offset to the header length unchecked,
+/// which overflows (a panic in debug builds) for offsets near 2^64.
+fn check_offsets(bytes: &[u8]) -> Result<(), String> {
+    let n = bytes
+        .get(..8)
+        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+        .ok_or("not a safetensors file: shorter than its 8-byte header length")?;
+    let header = usize::try_from(n)
+        .ok()
+        .and_then(|n| bytes.get(8..8usize.checked_add(n)?))
+        .ok_or_else(|| {
+            format!(
+                "not a safetensors file: header of {n} bytes in a file of {}",
+                bytes.len()
+            )
+        })?;
+    let Ok(serde_json::Value::Object(entries)) = serde_json::from_slice(header) else {
+        // Left for the parser to name.
+        return Ok(());
+    };
+    let data = (bytes.len() - 8 - header.len()) as u64;
+    for (name, e) in &entries {
+        if let Some(offsets) = e.get("data_offsets").and_then(|o| o.as_array()) {
+            if offsets.iter().any(|o| o.as_u64().is_none_or(|o| o > data)) {
+                return Err(format!(
+                    "tensor `{name}`: data offsets {offsets:?} beyond the file's {data} data bytes"
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn convert(name: &str, v: &TensorView<'_>) -> Result<Value, String> {

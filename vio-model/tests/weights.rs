@@ -139,3 +139,24 @@ fn bad_checkpoints_name_the_tensor() {
     .unwrap();
     assert!(UlVio::from_checkpoint(&ck, InertialDecoderPolicy::Absent).is_ok());
 }
+
+#[test]
+fn offsets_near_u64_max_are_an_error_not_an_overflow() {
+    // Found by fuzzing: safetensors 0.8 adds the end offset to the header length unchecked.
+    let header = format!(
+        r#"{{"a":{{"dtype":"U8","shape":[2],"data_offsets":[{},{}]}}}}"#,
+        u64::MAX - 1,
+        u64::MAX
+    );
+    let mut f = (header.len() as u64).to_le_bytes().to_vec();
+    f.extend(header.as_bytes());
+    f.extend([0u8; 2]);
+    let e = parse_safetensors(&f, Path::new("huge.safetensors")).unwrap_err();
+    let e = e.to_string();
+    assert!(e.contains("huge.safetensors") && e.contains("`a`"), "{e}");
+    // A header length past the file.
+    let mut f = 1_000_000u64.to_le_bytes().to_vec();
+    f.extend(b"{}");
+    let e = parse_safetensors(&f, Path::new("short.safetensors")).unwrap_err();
+    assert!(e.to_string().contains("short.safetensors"), "{e}");
+}
