@@ -4,7 +4,8 @@
 #   training drives (with their real IMU) and three procedural drives (synthesised IMU),
 #   validated on 05, 07, 10 each epoch; then stage 2 (the inertial decoder alone).
 # Each stage resumes from its checkpoint folder when one is there, so the run can span sittings
-# (resuming from a full checkpoint is exact). Logs go to training/logs/.
+# (resuming from a full checkpoint is exact). Logs go to training/logs/; `export` writes the
+# embedded default weights.
 # Usage: training/source.sh [stage1|stage2|export|all]   (OUT=dir to move the checkpoints)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -20,19 +21,41 @@ resume() { [ -f "$1/trainer.safetensors" ] && echo --resume || true; }
 
 stage1() {
   "$BIN" --threads "$THREADS" train --stage 1 --drives "$DRIVES" --val "$VAL" \
-    --init ../shared/weights/ulvio_v1.safetensors --epochs 12 --lr 1e-4 --lr-steps 6:3e-5,9:1e-5 \
+    --init ../shared/weights/ulvio_v1.safetensors --epochs 6 --lr 1e-4 --lr-steps 2:3e-5,4:1e-5 \
     --keep-frames-gb 9 --out "$OUT/stage1" $(resume "$OUT/stage1") | tee -a training/logs/stage1.log
 }
 
 stage2() {
   "$BIN" --threads "$THREADS" train --stage 2 --drives "$DRIVES" --val "$VAL" \
-    --init "$OUT/stage1/model.safetensors" --epochs 30 --lr 1e-3 --lr-steps 15:3e-4,25:1e-4 \
+    --init "$OUT/stage1/model.safetensors" --epochs 20 --lr 1e-3 --lr-steps 10:3e-4,16:1e-4 \
     --keep-frames-gb 9 --out "$OUT/stage2" $(resume "$OUT/stage2") | tee -a training/logs/stage2.log
+}
+
+# The stage-2 model as the embedded default weights: f16, with a metadata record of how it was
+# made and the check numbers (computed on the f16 values) that vio-cli/tests/embedded.rs
+# reproduces.
+export_weights() {
+  local dst=vio-model/weights/ulvio-source.safetensors tmp
+  tmp=$(mktemp -d)
+  "$BIN" convert "$OUT/stage2/model.safetensors" "$tmp/f16.safetensors" --dtype f16 >/dev/null
+  local meta=()
+  while IFS= read -r l; do meta+=(--meta "$l"); done < <(
+    cargo run --release -q -p vio-cli --example window_metrics -- "$tmp/f16.safetensors")
+  "$BIN" convert "$tmp/f16.safetensors" "$dst" --dtype f16 "${meta[@]}" \
+    --meta "command=training/source.sh all" \
+    --meta "commit=$(git rev-parse --short HEAD)" \
+    --meta "epochs=stage 1: $(grep -c '^epoch' training/logs/stage1.log), stage 2: $(grep -c '^epoch' training/logs/stage2.log)" \
+    --meta "stage1_last=$(grep '^epoch' training/logs/stage1.log | tail -1)" \
+    --meta "stage2_last=$(grep '^epoch' training/logs/stage2.log | tail -1)" \
+    --meta "data=street world along KITTI $DRIVES (real IMU for kitti drives); validation $VAL"
+  rm -r "$tmp"
+  ls -l "$dst"
 }
 
 case "${1:-all}" in
   stage1) stage1 ;;
   stage2) stage2 ;;
-  all) stage1; stage2 ;;
-  *) echo "usage: $0 [stage1|stage2|all]" >&2; exit 2 ;;
+  export) export_weights ;;
+  all) stage1; stage2; export_weights ;;
+  *) echo "usage: $0 [stage1|stage2|export|all]" >&2; exit 2 ;;
 esac

@@ -502,6 +502,26 @@ impl KittiSource {
         self.index.get(i).copied()
     }
 
+    /// Writes sample `i`'s IMU window and target; returns its (sequence, pair).
+    fn write_motion(
+        &self,
+        i: usize,
+        imu: &mut [f32],
+        target: &mut [f32],
+    ) -> Result<(usize, usize)> {
+        let (s, p) = self
+            .sample(i)
+            .ok_or_else(|| DataError::Invalid(format!("sample {i} of {}", self.index.len())))?;
+        let seq = &self.seqs[s].0;
+        for (o, v) in imu.iter_mut().zip(seq.imu_window(p)?.iter().flatten()) {
+            *o = *v as f32;
+        }
+        for (o, v) in target.iter_mut().zip(&seq.targets()[p]) {
+            *o = *v as f32;
+        }
+        Ok((s, p))
+    }
+
     /// Writes frame `frame` of sequence `seq` into `out` (`3 x H x W`), from the cache or the
     /// provider.
     fn frame_into(&mut self, seq: usize, frame: usize, out: &mut [f32]) -> Result<()> {
@@ -559,19 +579,21 @@ impl DataSource for KittiSource {
     ) -> std::result::Result<(), ModelError> {
         check_sample_buffers((self.h, self.w), pair, imu, target)?;
         let plane = 3 * self.h * self.w;
-        let (s, p) = self
-            .sample(i)
-            .ok_or_else(|| DataError::Invalid(format!("sample {i} of {}", self.index.len())))?;
-        let seq = &self.seqs[s].0;
-        for (o, v) in imu.iter_mut().zip(seq.imu_window(p)?.iter().flatten()) {
-            *o = *v as f32;
-        }
-        for (o, v) in target.iter_mut().zip(&seq.targets()[p]) {
-            *o = *v as f32;
-        }
+        let (s, p) = self.write_motion(i, imu, target)?;
         let (a, b) = pair.split_at_mut(plane);
         self.frame_into(s, p, a)?;
         self.frame_into(s, p + 1, b)?;
+        Ok(())
+    }
+
+    fn fill_motion(
+        &mut self,
+        i: usize,
+        imu: &mut [f32],
+        target: &mut [f32],
+    ) -> std::result::Result<(), ModelError> {
+        check_sample_buffers((0, 0), &[], imu, target)?;
+        self.write_motion(i, imu, target)?;
         Ok(())
     }
 }

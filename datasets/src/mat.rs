@@ -69,17 +69,37 @@ const MX_UINT64: u8 = 15;
 
 const HEADER: usize = 128;
 
+/// Most bytes one compressed element may inflate to (256 MiB; the KITTI IMU files hold about
+/// 2 MB). Deflate expands at most 1032:1, so an element also may not claim more than that
+/// ratio of its compressed size.
+pub const MAX_INFLATED: u64 = 256 << 20;
+const MAX_INFLATE_RATIO: u64 = 1032;
+
+/// Which arrays a parse decodes.
+#[derive(Clone, Copy)]
+enum Want<'a> {
+    All,
+    /// Only this one; the others are skipped before their values are decoded.
+    Named(&'a str),
+    /// None: names and dimensions only (values left empty).
+    Names,
+}
+
 /// Reads every numeric array of a MATLAB v5 file; arrays of other classes are skipped.
 pub fn read_mat(path: &Path) -> Result<Vec<MatArray>> {
     let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
     parse_mat(&bytes, path)
 }
 
-/// Reads the numeric array `name` of a MATLAB v5 file.
+/// Reads the numeric array `name` of a MATLAB v5 file, decoding no other array's values.
 pub fn mat_variable(path: &Path, name: &str) -> Result<MatArray> {
-    let arrays = read_mat(path)?;
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    if let Some(a) = parse(&bytes, path, Want::Named(name))?.into_iter().next() {
+        return Ok(a);
+    }
+    let arrays = parse(&bytes, path, Want::Names)?;
     let names: Vec<String> = arrays.iter().map(|a| format!("`{}`", a.name)).collect();
-    arrays.into_iter().find(|a| a.name == name).ok_or_else(|| {
+    Err({
         DataError::parse(
             path,
             None,
@@ -97,6 +117,10 @@ pub fn mat_variable(path: &Path, name: &str) -> Result<MatArray> {
 
 /// Parses the bytes of a MATLAB v5 file; `path` names them in errors.
 pub fn parse_mat(bytes: &[u8], path: &Path) -> Result<Vec<MatArray>> {
+    parse(bytes, path, Want::All)
+}
+
+fn parse(bytes: &[u8], path: &Path, want: Want<'_>) -> Result<Vec<MatArray>> {
     let bad = |msg: String| DataError::parse(path, None, msg);
     if bytes.len() < HEADER {
         return Err(bad(format!(
@@ -119,7 +143,7 @@ pub fn parse_mat(bytes: &[u8], path: &Path) -> Result<Vec<MatArray>> {
     let mut walker = Elements::new(&bytes[HEADER..], HEADER, big, true);
     while let Some(el) = walker.next_element().map_err(bad)? {
         match el.ty {
-            MI_MATRIX => out.extend(parse_matrix(el.data, el.start + 8, big).map_err(bad)?),
+            MI_MATRIX => out.extend(parse_matrix(el.data, el.start + 8, big, want).map_err(bad)?),
             MI_COMPRESSED => {
                 let inner = inflate(el.data, el.start, Bytes { big }).map_err(bad)?;
                 let mut w = Elements::new(&inner, 0, big, false);
@@ -130,7 +154,7 @@ pub fn parse_mat(bytes: &[u8], path: &Path) -> Result<Vec<MatArray>> {
                     ))
                 })? {
                     if e.ty == MI_MATRIX {
-                        let m = parse_matrix(e.data, e.start + 8, big).map_err(|m| {
+                        let m = parse_matrix(e.data, e.start + 8, big, want).map_err(|m| {
                             bad(format!(
                                 "in the compressed element at byte {}: {m}",
                                 el.start
@@ -168,6 +192,14 @@ fn inflate(data: &[u8], at: usize, order: Bytes) -> std::result::Result<Vec<u8>,
     };
     // Read up to 8 bytes past the element (room for padding): asking for more than the element
     // makes the decoder reach the stream's end and verify its checksum.
+    let most = MAX_INFLATED.min(MAX_INFLATE_RATIO * data.len() as u64 + 64);
+    if declared > most {
+        return Err(format!(
+            "compressed element at byte {at}: its {} bytes claim {declared} bytes inflated \
+             (at most {most})",
+            data.len()
+        ));
+    }
     let limit = declared + 8;
     let mut out = tag.to_vec();
     (&mut dec).take(limit).read_to_end(&mut out).map_err(fail)?;
@@ -310,6 +342,7 @@ fn parse_matrix(
     buf: &[u8],
     base: usize,
     big: bool,
+    want: Want<'_>,
 ) -> std::result::Result<Option<MatArray>, String> {
     if buf.is_empty() {
         // MATLAB writes empty miMATRIX elements for empty cells.
@@ -353,6 +386,17 @@ fn parse_matrix(
     let name = String::from_utf8_lossy(name_el.data)
         .trim_end_matches('\0')
         .to_string();
+    match want {
+        Want::Named(n) if n != name => return Ok(None),
+        Want::Names => {
+            return Ok(Some(MatArray {
+                name,
+                dims,
+                data: vec![],
+            }))
+        }
+        _ => {}
+    }
     let real = w.expect(
         "real part",
         &[
@@ -559,6 +603,32 @@ mod tests {
                 data: vec![-3.0, 0.0, 700.0],
             }]
         );
+    }
+
+    #[test]
+    fn compressed_elements_claiming_more_than_they_can_hold_are_refused() {
+        // An inner miMATRIX tag claiming 2 GB, then 100 KB of zeros: the stream could inflate
+        // to that much, but not from 300 compressed bytes, and not past MAX_INFLATED anyway.
+        for claim in [2_000_000_000u32, 400_000] {
+            let mut inner = 14u32.to_le_bytes().to_vec();
+            inner.extend(claim.to_le_bytes());
+            inner.extend(vec![0u8; 100_000]);
+            let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
+            std::io::Write::write_all(&mut z, &inner).unwrap();
+            let z = z.finish().unwrap();
+            assert!(z.len() < 400);
+            let mut f = header(false);
+            f.extend_from_slice(&15u32.to_le_bytes());
+            f.extend_from_slice(&(z.len() as u32).to_le_bytes());
+            f.extend_from_slice(&z);
+            let e = parse_mat(&f, Path::new("bomb.mat"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.starts_with("bomb.mat") && e.contains("claim"),
+                "{claim}: {e}"
+            );
+        }
     }
 
     #[test]

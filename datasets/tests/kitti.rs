@@ -572,5 +572,15 @@ fn kept_frames_are_decoded_once_and_give_the_same_samples() {
         assert_eq!(sample(&mut small, i), sample(&mut plain, i), "sample {i}");
     }
     assert_eq!(loads.load(Ordering::SeqCst), 1 + 3 + 3);
+    // Stage 2's samples: the same IMU and target, no frame decoded.
+    let (mut motion, loads) = source(None);
+    let (mut u, mut t) = (vec![0.0; 66], vec![0.0; 6]);
+    motion.fill_motion(1, &mut u, &mut t).unwrap();
+    let (_, want_u, want_t) = sample(&mut plain, 1);
+    assert_eq!((u, t), (want_u, want_t));
+    assert_eq!(loads.load(Ordering::SeqCst), 0);
+    assert!(motion
+        .fill_motion(3, &mut [0.0; 66], &mut [0.0; 6])
+        .is_err());
     std::fs::remove_dir_all(&root).ok();
 }

@@ -39,6 +39,18 @@ pub trait DataSource {
         imu: &mut [f32],
         target: &mut [f32],
     ) -> Result<(), ModelError>;
+
+    /// Writes sample `i`'s IMU window and target only (stage 2 needs no frames). The default
+    /// fills a whole sample into a buffer of its own; sources that can skip the frames should.
+    fn fill_motion(
+        &mut self,
+        i: usize,
+        imu: &mut [f32],
+        target: &mut [f32],
+    ) -> Result<(), ModelError> {
+        let (h, w) = self.frame_size();
+        self.fill(i, &mut vec![0.0; 6 * h * w], imu, target)
+    }
 }
 
 /// Checks the buffers a [`DataSource::fill`] writes for frames of `(h, w)`: `6 x H x W` pixel
@@ -266,7 +278,8 @@ impl Trainer {
     ) -> Result<f32, ModelError> {
         let (h, w) = data.frame_size();
         let n = idx.len();
-        let px = 6 * h * w;
+        let frames = self.cfg.stage == Stage::One;
+        let px = if frames { 6 * h * w } else { 0 };
         self.pair.resize(n * px, 0.0);
         self.imu.resize(n * IMU_VALUES, 0.0);
         self.target.resize(n * POSE_VALUES, 0.0);
@@ -278,7 +291,11 @@ impl Trainer {
                 &mut self.imu[j * IMU_VALUES..][..IMU_VALUES],
                 &mut self.target[j * POSE_VALUES..][..POSE_VALUES],
             );
-            data.fill(i, p, u, t)?;
+            if frames {
+                data.fill(i, p, u, t)?;
+            } else {
+                data.fill_motion(i, u, t)?;
+            }
             if self.cfg.flip && rng.uniform() < 0.5 {
                 hflip(p, w, u, t);
             }
