@@ -6,9 +6,14 @@
 //!
 //! - [`adapter`]: the online step, [`Adapter`]: conv1, then (after the caller picks the row)
 //!   the rest of the forward and one SGD (or Adam) step on `L_TTA`; non-finite steps skipped.
+//! - [`ddf`]: the 32-value domain distinctive feature from conv1's output.
 
 #![warn(missing_docs)]
 
 pub mod adapter;
+pub mod ddf;
+mod error;
 
 pub use adapter::{Adapter, Conv1Out, Optimizer, StepResult, Update};
+pub use ddf::{Ddf, DDF_LEN};
+pub use error::{DictionaryProblem, TtaError};
