@@ -7,16 +7,43 @@
 //! - [`adapter`]: the online step, [`Adapter`]: conv1, then (after the caller picks the row)
 //!   the rest of the forward and one SGD (or Adam) step on `L_TTA`; non-finite steps skipped.
 //! - [`ddf`]: the 32-value domain distinctive feature from conv1's output.
+//! - [`dictionary`]: [`BnDictionary`], rows of BatchNorm gamma/beta, row 0 the source.
 //! - [`matching`]: ddf proxies, nearest-proxy matching and open-set domain creation.
+//! - [`imu`]: IMU samples at any rate resampled onto the network's 11-sample window.
+//! - [`pose`]: Euler poses as transforms and their chaining (spec section 2).
+//! - [`odometry`]: [`Odometry`], the streaming type an application holds.
+//!
+//! ```no_run
+//! use vio_tta::{Config, ImuSample, Odometry};
+//! # fn frames() -> Vec<(Vec<f32>, f64, Vec<ImuSample>)> { vec![] }
+//! # fn clean_pairs() -> Vec<Vec<f32>> { vec![] }
+//! let model = vio_model::UlVio::new(0, true); // or trained weights with an inertial decoder
+//! let mut odo = Odometry::new(model, Config::new(256, 512))?;
+//! odo.calibrate_source(&clean_pairs())?; // 16 clean 6 x 256 x 512 frame pairs
+//! for (frame, time, imu) in frames() {
+//!     if let Some(e) = odo.push(&frame, time, &imu)? {
+//!         println!("{:?} domain {} pose {:?}", e.fused, e.domain.k, e.pose);
+//!     }
+//! }
+//! # Ok::<(), vio_tta::TtaError>(())
+//! ```
 
 #![warn(missing_docs)]
 
 pub mod adapter;
 pub mod ddf;
+pub mod dictionary;
 mod error;
+pub mod imu;
 pub mod matching;
+pub mod odometry;
+pub mod pose;
 
 pub use adapter::{Adapter, Conv1Out, Optimizer, StepResult, Update};
 pub use ddf::{Ddf, DDF_LEN};
+pub use dictionary::BnDictionary;
 pub use error::{DictionaryProblem, TtaError};
+pub use imu::{ImuSample, ImuWindow};
 pub use matching::{Domains, Match, OpenSet, Origin, Proxy, CALIBRATION_FRAMES};
+pub use odometry::{Config, Estimate, Odometry, DEFAULT_LR};
+pub use pose::Pose;

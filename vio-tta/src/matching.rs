@@ -135,6 +135,15 @@ impl Domains {
         self.proxies.len() - 1
     }
 
+    /// Sets proxy `k`, or appends it when `k == len`.
+    pub(crate) fn set(&mut self, k: usize, p: Proxy) {
+        if k == self.proxies.len() {
+            self.proxies.push(p);
+        } else {
+            self.proxies[k] = p;
+        }
+    }
+
     /// The nearest proxy to `d` and its distance (`None` without proxies); ties go to the
     /// lower index.
     pub fn nearest(&self, d: &Ddf) -> Option<(usize, f32)> {

@@ -1,0 +1,387 @@
+//! The streaming API an application holds: [`Odometry`] takes one camera frame at a time with
+//! the IMU samples since the previous one, and returns the relative and accumulated pose,
+//! adapting its visual BatchNorm rows on the way (spec section 4).
+
+use crate::adapter::{Adapter, Optimizer, StepResult, Update};
+use crate::ddf::{ddf_from_conv1, Ddf, SourceNorm};
+use crate::dictionary::BnDictionary;
+use crate::imu::{check_samples, flat, ImuHistory, ImuSample, ImuWindow, Seq};
+use crate::matching::{Domains, Match, OpenSet, Proxy};
+use crate::pose::{compose, from_relative, Pose, IDENTITY};
+use crate::TtaError;
+use std::time::{Duration, Instant};
+use tensor::Shape;
+use vio_model::net::{ALPHA, IMU_CH, IMU_LEN};
+use vio_model::UlVio;
+
+/// The default learning rate of the adaptation (the paper gives none; 1e-4 is its training
+/// rate and what the benches time).
+pub const DEFAULT_LR: f32 = 1e-4;
+
+/// How an [`Odometry`] runs.
+#[derive(Clone, Debug)]
+pub struct Config {
+    /// Frame height in pixels (at least 64; 256 for the released model).
+    pub height: usize,
+    /// Frame width in pixels (at least 64; 512 for the released model).
+    pub width: usize,
+    /// The optimizer of each dictionary row, as a fresh template: every row gets its own copy,
+    /// so that Adam's moments (or SGD momentum) of one domain never mix with another's.
+    /// Default plain SGD at [`DEFAULT_LR`], as the paper's Algorithm 1.
+    pub optimizer: Optimizer,
+    /// The rotation weight of `L_TTA` (default 100).
+    pub alpha: f32,
+    /// Open-set domain creation ([`OpenSet`]); default `None`, the paper's closed set.
+    pub open_set: Option<OpenSet>,
+}
+
+impl Config {
+    /// Frames of `height x width` pixels, SGD at [`DEFAULT_LR`], alpha 100, closed set.
+    pub fn new(height: usize, width: usize) -> Self {
+        Config {
+            height,
+            width,
+            optimizer: Optimizer::sgd(DEFAULT_LR),
+            alpha: ALPHA,
+            open_set: None,
+        }
+    }
+}
+
+/// What one frame pair gave.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    /// This frame's time (s).
+    pub time: f64,
+    /// The fused pose `y_f` from the previous frame to this one, `[rx, ry, rz, tx, ty, tz]`:
+    /// Euler angles in radians (`R = Rz(rz) Ry(ry) Rx(rx)`) and translation in metres, in the
+    /// camera frame (x right, y down, z forward). Output before this frame's update, as in the
+    /// paper's Algorithm 1.
+    pub fused: [f32; 6],
+    /// The inertial-only pose `y_i`, the pseudo-label, same layout.
+    pub inertial: [f32; 6],
+    /// This frame's pose relative to the first frame's, `P_(i+1) = P_i [R(y_f) | t(y_f)]` from
+    /// the identity (camera frame, metres). A non-finite `fused` (only from extreme inputs) is
+    /// not chained: the pose then stays where it was.
+    pub pose: Pose,
+    /// The matched dictionary row (0: the source) and the distance to its proxy.
+    pub domain: Match,
+    /// This pair's ddf.
+    pub ddf: Ddf,
+    /// `L_TTA` of this pair before the update.
+    pub loss: f32,
+    /// Whether adaptation ran: [`Update::Frozen`] for the source row, else applied or skipped.
+    pub update: Update,
+    /// Wall time of the whole call.
+    pub elapsed: Duration,
+}
+
+/// Visual-inertial odometry with online adaptation, frame by frame.
+///
+/// Frames are `3 x H x W` buffers, channel-major RGB (all of R, then G, then B; rows top to
+/// bottom, pixels left to right), each value `v / 255 - 0.5` for the 8-bit value `v`; the
+/// network sees the previous frame and this one stacked as `6 x H x W`. IMU samples come with
+/// their time ([`ImuSample`]), at any rate; each is given once, in time order, with the first
+/// frame after it arrived. Frame and IMU times share one clock, in seconds.
+///
+/// Before the first frame, record the source domain's ddf proxy with
+/// [`Odometry::calibrate_source`] (clean frame pairs) and the known corrupted domains with
+/// [`Odometry::add_domain`].
+///
+/// Once warm (every row in use stepped once), a frame allocates nothing, except one that
+/// creates an open-set row.
+#[derive(Debug)]
+pub struct Odometry {
+    model: UlVio,
+    adapter: Adapter,
+    /// Each row's optimizer (row 0's is never used); swapped into the adapter for a step.
+    row_opts: Vec<Optimizer>,
+    dict: BnDictionary,
+    domains: Domains,
+    source: SourceNorm,
+    cfg: Config,
+    /// `[previous frame | latest frame]`, 6 x H x W: the latest frame is kept in the second half.
+    pair: Vec<f32>,
+    /// The next pair, built here and swapped with `pair` once a frame is through.
+    next: Vec<f32>,
+    prev_time: Option<f64>,
+    imu: ImuHistory,
+    pose: Pose,
+    frames: u64,
+}
+
+/// Checks a frame buffer: its length, then that every value is finite.
+fn check_frame(buf: &[f32], want: usize) -> Result<(), TtaError> {
+    if buf.len() != want {
+        return Err(TtaError::FrameSize {
+            got: buf.len(),
+            want,
+        });
+    }
+    // Blocks of a branch-free fold vectorise; the index is looked for only on failure.
+    if buf
+        .chunks(256)
+        .any(|c| c.iter().fold(false, |bad, v| bad | !v.is_finite()))
+    {
+        let index = buf.iter().position(|v| !v.is_finite()).unwrap_or(0);
+        return Err(TtaError::NonFinitePixel { index });
+    }
+    Ok(())
+}
+
+impl Odometry {
+    /// An odometry running `model` (which needs an inertial decoder: its pose is the
+    /// pseudo-label) on frames of `cfg.height x cfg.width`. The model's current visual
+    /// BatchNorm gamma/beta become the source row 0; every other parameter is frozen.
+    pub fn new(mut model: UlVio, cfg: Config) -> Result<Self, TtaError> {
+        UlVio::check_inputs(
+            Shape::from([1, 6, cfg.height, cfg.width]),
+            Shape::from([1, IMU_LEN, IMU_CH]),
+        )?;
+        let lr = cfg.optimizer.lr();
+        if !(lr.is_finite() && lr > 0.0 && cfg.alpha.is_finite() && cfg.alpha >= 0.0) {
+            return Err(TtaError::Arg(format!(
+                "learning rate {lr} must be finite and positive, alpha {} finite and not negative",
+                cfg.alpha
+            )));
+        }
+        if let Some(o) = cfg.open_set {
+            if !(o.factor.is_finite() && o.factor > 0.0) {
+                return Err(TtaError::Arg(format!(
+                    "open-set factor {} must be finite and positive",
+                    o.factor
+                )));
+            }
+        }
+        let mut adapter = Adapter::new(&mut model, cfg.optimizer.clone())?;
+        adapter.alpha = cfg.alpha;
+        let n = 6 * cfg.height * cfg.width;
+        Ok(Odometry {
+            dict: BnDictionary::new(&model),
+            source: SourceNorm::from_model(&model)?,
+            row_opts: vec![cfg.optimizer.clone()],
+            domains: Domains::new(),
+            adapter,
+            model,
+            pair: vec![0.0; n],
+            next: vec![0.0; n],
+            prev_time: None,
+            imu: ImuHistory::default(),
+            pose: IDENTITY,
+            frames: 0,
+            cfg,
+        })
+    }
+
+    fn frame_len(&self) -> usize {
+        3 * self.cfg.height * self.cfg.width
+    }
+
+    fn pair_shape(&self) -> Shape {
+        Shape::from([1, 6, self.cfg.height, self.cfg.width])
+    }
+
+    /// Feeds one frame (`3 x H x W`, see [`Odometry`]) taken at `time` (s), with the IMU
+    /// samples that arrived since the previous frame. Returns `None` for the first frame (or
+    /// the first after [`Odometry::reset`]), which only starts the stream, else the pair's
+    /// [`Estimate`].
+    ///
+    /// The IMU samples, with those kept from earlier calls, must reach from the previous
+    /// frame's time or earlier to this frame's time or later (on the first frame: to its time
+    /// or earlier); they are resampled onto the network's 11 samples over the interval
+    /// ([`crate::imu::resample`]). A frame that comes before the IMU samples after it must wait
+    /// for them.
+    ///
+    /// Rejected, with the odometry left exactly as it was (so pass the same IMU samples again
+    /// with the next try): a frame of the wrong size ([`TtaError::FrameSize`]), a NaN or
+    /// infinite pixel or IMU value, IMU times that do not increase, too few IMU samples for the
+    /// interval ([`TtaError::ImuCoverage`]), a time that is not after the previous frame's
+    /// ([`TtaError::Timestamp`]), and a call before the source proxy is recorded.
+    pub fn push(
+        &mut self,
+        frame: &[f32],
+        time: f64,
+        imu: &[ImuSample],
+    ) -> Result<Option<Estimate>, TtaError> {
+        let start = Instant::now();
+        if !time.is_finite() || self.prev_time.is_some_and(|p| time <= p) {
+            return Err(TtaError::Timestamp {
+                previous: self.prev_time,
+                time,
+            });
+        }
+        check_frame(frame, self.frame_len())?;
+        if self.domains.proxies().is_empty() {
+            return Err(TtaError::NotCalibrated);
+        }
+        check_samples(imu, self.imu.last_time())?;
+        let seq = Seq(&self.imu.kept, imu);
+        let n3 = frame.len();
+        let Some(t0) = self.prev_time else {
+            // The first frame: the next interval starts here, so a sample at or before it is
+            // needed.
+            seq.check_reaches_back(time)?;
+            self.imu.advance(imu, time);
+            self.pair[n3..].copy_from_slice(frame);
+            self.prev_time = Some(time);
+            self.frames = 1;
+            return Ok(None);
+        };
+        seq.check_covers(t0, time)?;
+        let mut window: ImuWindow = [[0.0; IMU_CH]; IMU_LEN];
+        seq.resample(t0, time, &mut window);
+        // Checked: from here on only an internal model error can fail.
+        self.next[..n3].copy_from_slice(&self.pair[n3..]);
+        self.next[n3..].copy_from_slice(frame);
+        let (m, ddf, r) = tensor::flushed(|| self.adapt(&window))?;
+        std::mem::swap(&mut self.pair, &mut self.next);
+        self.imu.advance(imu, time);
+        self.prev_time = Some(time);
+        self.frames += 1;
+        if r.pose_fused.iter().all(|v| v.is_finite()) {
+            self.pose = compose(&self.pose, &from_relative(&r.pose_fused));
+        }
+        Ok(Some(Estimate {
+            time,
+            fused: r.pose_fused,
+            inertial: r.pose_inertial,
+            pose: self.pose,
+            domain: m,
+            ddf,
+            loss: r.loss,
+            update: r.update,
+            elapsed: start.elapsed(),
+        }))
+    }
+
+    /// The online step on the pair in `next` (spec section 4): conv1 -> ddf -> match k -> load
+    /// row k -> the rest of the forward -> y_f; if k != 0 one step on row k, stored back.
+    fn adapt(&mut self, window: &ImuWindow) -> Result<(Match, Ddf, StepResult), TtaError> {
+        let shape = self.pair_shape();
+        let o1 = self.adapter.conv1(&mut self.model, &self.next, shape)?;
+        let ddf = ddf_from_conv1(o1.values, &self.source)?;
+        let m = self.domains.observe(&ddf, self.cfg.open_set)?;
+        if m.created {
+            self.dict.add_source_copy();
+            self.row_opts.push(self.cfg.optimizer.clone());
+        }
+        self.dict.load(m.k, self.model.params_mut())?;
+        // The row's own optimizer state steps it.
+        std::mem::swap(&mut self.adapter.opt, &mut self.row_opts[m.k]);
+        let r = self.adapter.finish(&mut self.model, flat(window), m.k != 0);
+        std::mem::swap(&mut self.adapter.opt, &mut self.row_opts[m.k]);
+        let r = r?;
+        if r.update == Update::Applied {
+            self.dict.store(m.k, self.model.params())?;
+        }
+        Ok((m, ddf, r))
+    }
+
+    /// The ddf of one frame pair `6 x H x W` (previous frame first; pixels as in
+    /// [`Odometry`]), `i2` with the source row's conv1 BatchNorm. Changes no state.
+    pub fn pair_ddf(&mut self, pair: &[f32]) -> Result<Ddf, TtaError> {
+        check_frame(pair, 2 * self.frame_len())?;
+        let shape = self.pair_shape();
+        tensor::flushed(|| {
+            let o1 = self.adapter.conv1(&mut self.model, pair, shape)?;
+            ddf_from_conv1(o1.values, &self.source)
+        })
+    }
+
+    fn calibrated_proxy<I>(&mut self, pairs: I) -> Result<Proxy, TtaError>
+    where
+        I: IntoIterator,
+        I::Item: AsRef<[f32]>,
+    {
+        let ddfs = pairs
+            .into_iter()
+            .map(|p| self.pair_ddf(p.as_ref()))
+            .collect::<Result<Vec<_>, _>>()?;
+        Proxy::calibrate(&ddfs)
+    }
+
+    /// Records (or re-records) the source proxy `d^0` from clean frame pairs (`6 x H x W`
+    /// each; default [`crate::CALIBRATION_FRAMES`] of them): their mean ddf and spread.
+    pub fn calibrate_source<I>(&mut self, pairs: I) -> Result<Proxy, TtaError>
+    where
+        I: IntoIterator,
+        I::Item: AsRef<[f32]>,
+    {
+        let p = self.calibrated_proxy(pairs)?;
+        self.domains.set(0, p);
+        Ok(p)
+    }
+
+    /// Adds a known domain: a new dictionary row (a copy of the source row) whose proxy is
+    /// the mean ddf of `pairs` (frame pairs of that domain, `6 x H x W` each). Returns its
+    /// index `k`. Needs the source proxy first.
+    pub fn add_domain<I>(&mut self, pairs: I) -> Result<usize, TtaError>
+    where
+        I: IntoIterator,
+        I::Item: AsRef<[f32]>,
+    {
+        if self.domains.proxies().is_empty() {
+            return Err(TtaError::NotCalibrated);
+        }
+        let p = self.calibrated_proxy(pairs)?;
+        let k = self.dict.add_source_copy();
+        self.domains.set(k, p);
+        self.row_opts.push(self.cfg.optimizer.clone());
+        Ok(k)
+    }
+
+    /// Forgets the stream (previous frame, kept IMU samples, accumulated pose), keeping the
+    /// dictionary and proxies: the next frame starts a new trajectory at the identity.
+    pub fn reset(&mut self) {
+        self.prev_time = None;
+        self.imu.kept.clear();
+        self.pose = IDENTITY;
+        self.frames = 0;
+    }
+
+    /// The model. Its visual BatchNorm gamma/beta hold the row of the latest frame.
+    pub fn model(&self) -> &UlVio {
+        &self.model
+    }
+
+    /// The BN dictionary.
+    pub fn dictionary(&self) -> &BnDictionary {
+        &self.dict
+    }
+
+    /// The proxies, one per dictionary row.
+    pub fn domains(&self) -> &Domains {
+        &self.domains
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
+    /// The latest frame's pose relative to the first frame's (identity before a pair).
+    pub fn pose(&self) -> &Pose {
+        &self.pose
+    }
+
+    /// The latest frame's time (s), `None` before the first frame.
+    pub fn previous_time(&self) -> Option<f64> {
+        self.prev_time
+    }
+
+    /// The latest frame (`3 x H x W`), `None` before the first frame.
+    pub fn previous_frame(&self) -> Option<&[f32]> {
+        self.prev_time.map(|_| &self.pair[self.frame_len()..])
+    }
+
+    /// The IMU samples kept for the next interval: from the last at or before the latest frame
+    /// on.
+    pub fn imu_kept(&self) -> &[ImuSample] {
+        &self.imu.kept
+    }
+
+    /// Frames accepted since the start (or the last [`Odometry::reset`]).
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+}

@@ -1,0 +1,557 @@
+//! The streaming odometry against independent answers: a source-domain frame changes no bit; a
+//! known-domain frame moves only its row, by exactly the SGD update of the gradient the tape
+//! gives on a separate copy of the model; rejected inputs leave every field as it was; open-set
+//! rows are created and followed; non-finite steps are skipped.
+
+use tensor::{Shape, Threads};
+use vio_model::net::{pose_loss, ALPHA};
+use vio_model::{ForwardOpts, UlVio};
+use vio_tta::{Config, ImuSample, OpenSet, Optimizer, Origin, TtaError, Update};
+
+mod common;
+use common::*;
+
+/// Runs `f` on two threads that flush subnormals, as an application would.
+fn pooled<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    Threads::new(2).unwrap().install(f)
+}
+
+/// The tape's own gradient of `L_TTA` w.r.t. the visual BatchNorm gamma/beta, on a fresh copy
+/// of model `seed` whose gamma/beta are `row`: returns (fused pose, inertial pose, loss, the
+/// gradient as one row).
+fn tape_gradient(
+    seed: u64,
+    row: &[f32],
+    pair: &[f32],
+    imu: &[f32],
+) -> ([f32; 6], [f32; 6], f32, Vec<f32>) {
+    let mut m = model(seed);
+    let bn = m.visual_bn_params();
+    let mut rest = row;
+    for &id in &bn {
+        let v = m.params_mut().get_mut(id).value.data_mut();
+        let (head, tail) = rest.split_at(v.len());
+        v.copy_from_slice(head);
+        rest = tail;
+    }
+    m.params_mut().set_requires_grad_where(false, |_| true);
+    for &id in &bn {
+        m.params_mut().set_requires_grad(id, true);
+    }
+    m.graph.reset();
+    let p = m
+        .graph
+        .input_with(Shape::from([1, 6, H, W]), false, |d| {
+            d.copy_from_slice(pair)
+        })
+        .unwrap();
+    let i = m
+        .graph
+        .input_with(Shape::from([1, 11, 6]), false, |d| d.copy_from_slice(imu))
+        .unwrap();
+    let out = m.forward(p, i, ForwardOpts::eval()).unwrap();
+    let yi = m.graph.value(out.pose_inertial.unwrap()).clone();
+    let label = m.graph.input(&yi, false).unwrap();
+    let loss = pose_loss(&mut m.graph, out.pose_fused, label, ALPHA).unwrap();
+    let lv = m.graph.value(loss).data()[0];
+    let mut f = [0.0; 6];
+    f.copy_from_slice(m.graph.value(out.pose_fused).data());
+    let mut yi6 = [0.0; 6];
+    yi6.copy_from_slice(yi.data());
+    m.graph.backward(loss).unwrap();
+    let g = bn
+        .iter()
+        .flat_map(|&id| m.params().get(id).grad.data().to_vec())
+        .collect();
+    (f, yi6, lv, g)
+}
+
+#[test]
+fn a_source_frame_changes_no_bit_and_a_domain_frame_takes_exactly_one_sgd_step() {
+    let seed = 3;
+    let lr = 0.05;
+    let mut cfg = Config::new(H, W);
+    cfg.optimizer = Optimizer::sgd(lr);
+    pooled(|| {
+        let mut o = calibrated(seed, cfg);
+        let untouched = params_bits(&model(seed));
+        // Source frames: pairs of clean frames match row 0; nothing moves.
+        let before = snapshot(&o);
+        assert_eq!(before.params, untouched, "calibration changes no parameter");
+        assert!(o
+            .push(&clean(100), 0.0, &imu_for_frame(0))
+            .unwrap()
+            .is_none());
+        let e = o.push(&clean(101), DT, &imu_for_frame(1)).unwrap().unwrap();
+        assert_eq!(e.domain.k, 0);
+        assert_eq!(e.update, Update::Frozen);
+        let after = snapshot(&o);
+        assert_eq!(after.params, untouched, "a k = 0 frame changed a parameter");
+        assert_eq!(after.rows, before.rows);
+        assert_eq!(after.proxies, before.proxies);
+
+        // A second domain, so that "only row k" is checked against another adapted row too.
+        let other: Vec<Vec<f32>> = (0..2)
+            .map(|i| {
+                pair(
+                    &clean(300 + i).iter().map(|v| -v).collect::<Vec<_>>(),
+                    &clean(301),
+                )
+            })
+            .collect();
+        assert_eq!(o.add_domain(&other).unwrap(), 2);
+        let rows0 = snapshot(&o).rows;
+
+        // A dark pair, the calibration's own first pair: nearest to proxy 1.
+        o.reset();
+        o.push(&dark(200), 0.0, &imu_for_frame(0)).unwrap();
+        let row1 = o.dictionary().row(1).to_vec();
+        let e = o.push(&dark(201), DT, &imu_for_frame(1)).unwrap().unwrap();
+        assert_eq!(e.domain.k, 1);
+        let d1 = o.domains().proxies()[1].ddf;
+        let by_hand = e
+            .ddf
+            .iter()
+            .zip(&d1)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f32>()
+            .sqrt();
+        assert!(
+            (e.domain.distance - by_hand).abs() <= 1e-5 * by_hand,
+            "{} vs {by_hand}",
+            e.domain.distance
+        );
+        assert_eq!(e.update, Update::Applied);
+        let (f, yi, loss, g) =
+            tape_gradient(seed, &row1, &pair(&dark(200), &dark(201)), &window(0));
+        for (a, b) in e.fused.iter().zip(&f).chain(e.inertial.iter().zip(&yi)) {
+            assert!(
+                (a - b).abs() < 1e-5,
+                "{:?} {:?} vs the tape's {f:?} {yi:?}",
+                e.fused,
+                e.inertial
+            );
+        }
+        assert!(
+            (e.loss - loss).abs() <= 1e-4 * loss.max(1.0),
+            "{} vs {loss}",
+            e.loss
+        );
+        let new = o.dictionary().row(1);
+        let largest = g.iter().fold(0.0f32, |m, x| m.max((lr * x).abs()));
+        assert!(
+            largest > 1e-4,
+            "the update ({largest}) must dwarf the tolerance"
+        );
+        for (i, ((&old, &n), &gi)) in row1.iter().zip(new).zip(&g).enumerate() {
+            assert!(
+                (old - lr * gi - n).abs() <= 1e-6 * (1.0 + old.abs()),
+                "row 1 value {i}: {old} - {lr} x {gi} != {n}"
+            );
+        }
+        let after = snapshot(&o);
+        assert_eq!(after.rows[0], rows0[0], "the source row was written");
+        assert_eq!(after.rows[2], rows0[2], "another domain's row moved");
+        // The model holds row 1 now, and no other parameter moved.
+        let bn: Vec<String> = o
+            .model()
+            .visual_bn_params()
+            .iter()
+            .map(|&id| o.model().params().get(id).name.clone())
+            .collect();
+        let mut at = 0;
+        for ((name, now), (_, was)) in after.params.iter().zip(&untouched) {
+            if bn.contains(name) {
+                assert_eq!(now, &bits(&new[at..at + now.len()]), "{name} is not row 1");
+                at += now.len();
+            } else {
+                assert_eq!(now, was, "{name} must stay frozen");
+            }
+        }
+        // Back to the source: the model holds row 0 again, bit for bit the original weights.
+        let rows1 = snapshot(&o).rows;
+        o.reset();
+        o.push(&clean(102), 0.0, &imu_for_frame(0)).unwrap();
+        let e = o.push(&clean(103), DT, &imu_for_frame(1)).unwrap().unwrap();
+        assert_eq!((e.domain.k, e.update), (0, Update::Frozen));
+        assert_eq!(snapshot(&o).params, untouched);
+        assert_eq!(snapshot(&o).rows, rows1);
+    });
+}
+
+#[test]
+fn rejected_inputs_leave_every_field_unchanged() {
+    let cfg = Config::new(H, W);
+    pooled(|| {
+        let mut o = calibrated(5, cfg.clone());
+        let mut twin = calibrated(5, cfg);
+        // Start not calibrated: a push is refused.
+        let mut bare = Odometry::new(model(5), Config::new(H, W)).unwrap();
+        assert!(matches!(
+            bare.push(&clean(1), 0.0, &imu_for_frame(0)),
+            Err(TtaError::NotCalibrated)
+        ));
+        assert_eq!(snapshot(&bare).frames, 0);
+
+        // First frame: an IMU stream that starts after it cannot cover the next interval.
+        let late = [ImuSample::new(0.05, imu_values(0, 5))];
+        let s0 = snapshot(&o);
+        assert!(matches!(
+            o.push(&dark(1), 0.0, &late),
+            Err(TtaError::ImuCoverage { .. })
+        ));
+        assert_eq!(snapshot(&o), s0);
+        // Two good frames (one adapting step), mirrored on the twin.
+        for odo in [&mut o, &mut twin] {
+            odo.push(&dark(1), 0.0, &imu_for_frame(0)).unwrap();
+            let e = odo.push(&dark(2), DT, &imu_for_frame(1)).unwrap().unwrap();
+            assert_eq!(e.update, Update::Applied);
+        }
+        let s = snapshot(&o);
+        let good = imu_for_frame(2);
+        let mut nan_frame = dark(3);
+        nan_frame[77] = f32::NAN;
+        let mut inf_frame = dark(3);
+        inf_frame[5] = f32::INFINITY;
+        let mut nan_imu = good.clone();
+        nan_imu[4].values[2] = f32::NAN;
+        let mut inf_time = good.clone();
+        inf_time[3].time = f64::INFINITY;
+        let mut unordered = good.clone();
+        unordered.swap(2, 3);
+        let repeated_kept = [ImuSample::new(DT, imu_values(1, 0))]; // the kept sample's time
+        let short = good[..9].to_vec(); // ends before the frame's time
+        let t = 2.0 * DT;
+        let cases: Vec<(&str, Result<_, TtaError>)> = vec![
+            ("short frame", o.push(&dark(3)[1..], t, &good)),
+            (
+                "long frame",
+                o.push(&[dark(3), vec![0.0]].concat(), t, &good),
+            ),
+            ("a pair", o.push(&pair(&dark(3), &dark(3)), t, &good)),
+            ("NaN pixel", o.push(&nan_frame, t, &good)),
+            ("infinite pixel", o.push(&inf_frame, t, &good)),
+            ("NaN IMU value", o.push(&dark(3), t, &nan_imu)),
+            ("infinite IMU time", o.push(&dark(3), t, &inf_time)),
+            ("IMU out of order", o.push(&dark(3), t, &unordered)),
+            ("IMU time repeated", o.push(&dark(3), t, &repeated_kept)),
+            ("too few IMU samples", o.push(&dark(3), t, &short)),
+            ("no IMU samples", o.push(&dark(3), t, &[])),
+            ("time repeated", o.push(&dark(3), DT, &good)),
+            ("time backwards", o.push(&dark(3), 0.5 * DT, &good)),
+            ("NaN time", o.push(&dark(3), f64::NAN, &good)),
+            ("infinite time", o.push(&dark(3), f64::INFINITY, &good)),
+        ];
+        for (what, r) in cases {
+            let e = r.expect_err(what);
+            let ok = match what {
+                "short frame" | "long frame" | "a pair" => {
+                    matches!(e, TtaError::FrameSize { want, .. } if want == 3 * H * W)
+                }
+                "NaN pixel" => matches!(e, TtaError::NonFinitePixel { index: 77 }),
+                "infinite pixel" => matches!(e, TtaError::NonFinitePixel { index: 5 }),
+                "NaN IMU value" => matches!(e, TtaError::NonFiniteImu { index: 4 }),
+                "infinite IMU time" => matches!(e, TtaError::NonFiniteImu { index: 3 }),
+                "IMU out of order" => matches!(e, TtaError::ImuOrder { index: 3, .. }),
+                "IMU time repeated" => matches!(e, TtaError::ImuOrder { index: 0, .. }),
+                "too few IMU samples" | "no IMU samples" => {
+                    matches!(e, TtaError::ImuCoverage { to, .. } if to == t)
+                }
+                _ => matches!(e, TtaError::Timestamp { previous: Some(p), .. } if p == DT),
+            };
+            assert!(ok, "{what}: {e:?}");
+            assert_eq!(snapshot(&o), s, "{what} changed the odometry");
+        }
+        // The hidden state too (kept pair, optimizer): the next good frame gives the twin's
+        // answer to the bit.
+        let a = o.push(&dark(3), t, &good).unwrap().unwrap();
+        let b = twin.push(&dark(3), t, &good).unwrap().unwrap();
+        assert_eq!(
+            (a.fused, a.inertial, a.pose, a.loss),
+            (b.fused, b.inertial, b.pose, b.loss)
+        );
+        assert_eq!(snapshot(&o), snapshot(&twin));
+    });
+}
+
+#[test]
+fn the_pose_chains_the_fused_relative_poses_from_the_identity() {
+    pooled(|| {
+        let mut o = calibrated(7, Config::new(H, W));
+        o.push(&clean(10), 0.0, &imu_for_frame(0)).unwrap();
+        let mut p = vio_tta::pose::IDENTITY;
+        for i in 1..4 {
+            let e = o
+                .push(&clean(10 + i as u64), i as f64 * DT, &imu_for_frame(i))
+                .unwrap()
+                .unwrap();
+            // P_(i+1) = P_i [R | t] with R = Rz Ry Rx, multiplied out by hand.
+            let [rx, ry, rz, tx, ty, tz] = e.fused.map(|v| v as f64);
+            let rxm = [
+                [1.0, 0.0, 0.0],
+                [0.0, rx.cos(), -rx.sin()],
+                [0.0, rx.sin(), rx.cos()],
+            ];
+            let rym = [
+                [ry.cos(), 0.0, ry.sin()],
+                [0.0, 1.0, 0.0],
+                [-ry.sin(), 0.0, ry.cos()],
+            ];
+            let rzm = [
+                [rz.cos(), -rz.sin(), 0.0],
+                [rz.sin(), rz.cos(), 0.0],
+                [0.0, 0.0, 1.0],
+            ];
+            let mul = |a: [[f64; 3]; 3], b: [[f64; 3]; 3]| {
+                let mut c = [[0.0; 3]; 3];
+                for r in 0..3 {
+                    for k in 0..3 {
+                        c[r][k] = (0..3).map(|j| a[r][j] * b[j][k]).sum();
+                    }
+                }
+                c
+            };
+            let r = mul(mul(rzm, rym), rxm);
+            let t = [tx, ty, tz];
+            let mut q = [[0.0; 4]; 3];
+            for row in 0..3 {
+                for col in 0..3 {
+                    q[row][col] = (0..3).map(|j| p[row][j] * r[j][col]).sum();
+                }
+                q[row][3] = (0..3).map(|j| p[row][j] * t[j]).sum::<f64>() + p[row][3];
+            }
+            p = q;
+            for (a, b) in e.pose.iter().flatten().zip(p.iter().flatten()) {
+                assert!((a - b).abs() < 1e-12, "{:?} vs {p:?}", e.pose);
+            }
+            assert_eq!(o.pose(), &e.pose);
+        }
+    });
+}
+
+#[test]
+fn open_set_rows_are_created_followed_and_capped() {
+    let mut cfg = Config::new(H, W);
+    cfg.optimizer = Optimizer::sgd(1e-3);
+    cfg.open_set = Some(OpenSet {
+        factor: 3.0,
+        max_created: 1,
+    });
+    pooled(|| {
+        let mut o = calibrated(9, cfg);
+        let calibrated_proxies = o.domains().proxies().to_vec();
+        // Inverted, bright frames: far from the clean and the dark proxies.
+        let bright = |s: u64| {
+            clean(s)
+                .iter()
+                .map(|v| (0.5 - v * 0.5).min(0.5))
+                .collect::<Vec<_>>()
+        };
+        let ddf1 = o.pair_ddf(&pair(&bright(1), &bright(2))).unwrap();
+        assert!(o.domains().is_novel(&ddf1, 3.0));
+        o.push(&bright(1), 0.0, &imu_for_frame(0)).unwrap();
+        let e = o.push(&bright(2), DT, &imu_for_frame(1)).unwrap().unwrap();
+        assert!(e.domain.created);
+        assert_eq!(e.domain.k, 2);
+        assert_eq!(e.ddf, ddf1);
+        assert_eq!(e.update, Update::Applied);
+        assert_eq!(o.dictionary().rows(), 3);
+        let p = o.domains().proxies()[2];
+        assert_eq!((p.origin, p.frames, p.ddf), (Origin::Created, 1, ddf1));
+        // Its radius: the mean of the calibrated radii.
+        let want = (calibrated_proxies[0].radius + calibrated_proxies[1].radius) / 2.0;
+        assert!((p.radius - want).abs() <= 1e-6 * want);
+        // Its row started as the source's and took one step.
+        assert_ne!(o.dictionary().row(2), o.dictionary().row(0));
+        // The next bright pair matches it, and the proxy moves to the mean of the two ddfs.
+        let ddf2 = o.pair_ddf(&pair(&bright(2), &bright(3))).unwrap();
+        let e = o
+            .push(&bright(3), 2.0 * DT, &imu_for_frame(2))
+            .unwrap()
+            .unwrap();
+        assert_eq!((e.domain.k, e.domain.created), (2, false));
+        let p = o.domains().proxies()[2];
+        assert_eq!(p.frames, 2);
+        for i in 0..32 {
+            let mean = (ddf1[i] + ddf2[i]) / 2.0;
+            assert!((p.ddf[i] - mean).abs() <= 1e-6 * (1.0 + mean.abs()));
+        }
+        // Calibrated proxies never moved, though frames matched near them.
+        o.push(&dark(201), 3.0 * DT, &imu_for_frame(3)).unwrap();
+        let e = o
+            .push(&dark(202), 4.0 * DT, &imu_for_frame(4))
+            .unwrap()
+            .unwrap();
+        assert_eq!(e.domain.k, 1);
+        assert_eq!(&o.domains().proxies()[..2], &calibrated_proxies[..]);
+        // The cap: a further novel domain (noise) takes its nearest row instead of a new one.
+        let noise = |s: u64| {
+            let mut r = tensor::dropout::SplitMix64(s);
+            (0..3 * H * W)
+                .map(|_| r.uniform() - 0.5)
+                .collect::<Vec<_>>()
+        };
+        let dn = o.pair_ddf(&pair(&noise(1), &noise(2))).unwrap();
+        assert!(
+            o.domains().is_novel(&dn, 3.0),
+            "the noise pair should be novel"
+        );
+        o.reset();
+        o.push(&noise(1), 0.0, &imu_for_frame(0)).unwrap();
+        let e = o.push(&noise(2), DT, &imu_for_frame(1)).unwrap().unwrap();
+        assert!(!e.domain.created);
+        assert_eq!(e.domain.k, o.domains().nearest(&dn).unwrap().0);
+        assert_eq!(o.dictionary().rows(), 3);
+    });
+}
+
+#[test]
+fn the_ddf_ignores_the_adapted_row() {
+    // The ddf's i2 uses the source conv1 BatchNorm: adapting a row (with a large rate, so conv1's
+    // gamma/beta in it move) leaves a pair's ddf bit for bit as it was, and the ddf equals the
+    // tape's own (mean_std of o1 and of the source i2).
+    let mut cfg = Config::new(H, W);
+    cfg.optimizer = Optimizer::sgd(10.0);
+    pooled(|| {
+        let mut o = calibrated(11, cfg);
+        let probe = pair(&dark(5), &clean(6));
+        let before = o.pair_ddf(&probe).unwrap();
+        o.push(&dark(200), 0.0, &imu_for_frame(0)).unwrap();
+        let e = o.push(&dark(201), DT, &imu_for_frame(1)).unwrap().unwrap();
+        assert_eq!((e.domain.k, e.update), (1, Update::Applied));
+        let l1 = o.model().visual.layers[0].bn.gamma;
+        assert_ne!(
+            o.model().params().get(l1).value.data(),
+            &[1.0f32; 8][..],
+            "conv1's gamma in row 1 moved"
+        );
+        assert_eq!(o.pair_ddf(&probe).unwrap(), before);
+        let mut m = model(11);
+        m.graph.reset();
+        let p = m
+            .graph
+            .input_with(Shape::from([1, 6, H, W]), false, |d| {
+                d.copy_from_slice(&probe)
+            })
+            .unwrap();
+        let i = m
+            .graph
+            .input_with(Shape::from([1, 11, 6]), false, |d| d.fill(0.0))
+            .unwrap();
+        let out = m
+            .forward(
+                p,
+                i,
+                ForwardOpts {
+                    ddf: true,
+                    ..ForwardOpts::eval()
+                },
+            )
+            .unwrap();
+        let want = m.graph.value(out.ddf.unwrap()).data();
+        for (a, b) in before.iter().zip(want) {
+            assert!(
+                (a - b).abs() <= 1e-5 * (1.0 + b.abs()),
+                "{before:?} vs {want:?}"
+            );
+        }
+    });
+}
+
+#[test]
+fn a_non_finite_step_is_skipped_and_the_row_keeps_its_values() {
+    pooled(|| {
+        // Finite but huge IMU values overflow the pseudo-label: the loss is infinite.
+        let mut o = calibrated(13, Config::new(H, W));
+        let huge = |f: usize| {
+            imu_for_frame(f)
+                .into_iter()
+                .map(|mut s| {
+                    s.values = [3e37; 6];
+                    s
+                })
+                .collect::<Vec<_>>()
+        };
+        let rows = snapshot(&o).rows;
+        o.push(&dark(200), 0.0, &huge(0)).unwrap();
+        let e = o.push(&dark(201), DT, &huge(1)).unwrap().unwrap();
+        assert_eq!(e.domain.k, 1);
+        assert!(!e.loss.is_finite(), "loss {}", e.loss);
+        assert_eq!(e.update, Update::Skipped);
+        assert_eq!(snapshot(&o).rows, rows);
+    });
+}
+
+#[test]
+fn adam_steps_each_row_with_its_own_moments() {
+    // With Adam, the first step of a row moves each value by about lr (bias-corrected m / sqrt v
+    // is sign(g)), whatever another row did before: its moments are its own.
+    let lr = 1e-3;
+    let mut cfg = Config::new(H, W);
+    cfg.optimizer = Optimizer::adam(lr);
+    pooled(|| {
+        let mut o = calibrated(17, cfg);
+        let other: Vec<Vec<f32>> = vec![pair(
+            &clean(300).iter().map(|v| -v).collect::<Vec<_>>(),
+            &clean(301),
+        )];
+        assert_eq!(o.add_domain(&other).unwrap(), 2);
+        for (k, frames) in [
+            (1, [dark(200), dark(201)]),
+            (2, [clean(300).iter().map(|v| -v).collect(), clean(301)]),
+        ] {
+            o.reset();
+            let before = o.dictionary().row(k).to_vec();
+            o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
+            let e = o.push(&frames[1], DT, &imu_for_frame(1)).unwrap().unwrap();
+            assert_eq!((e.domain.k, e.update), (k, Update::Applied));
+            let moved: Vec<f32> = o
+                .dictionary()
+                .row(k)
+                .iter()
+                .zip(&before)
+                .map(|(a, b)| (a - b).abs())
+                .collect();
+            let full = moved.iter().filter(|&&d| (d - lr).abs() < 1e-5).count();
+            assert!(
+                full > moved.len() / 2,
+                "row {k}: {full} of {} values moved by lr",
+                moved.len()
+            );
+            assert!(moved.iter().all(|&d| d <= lr * 1.01));
+        }
+    });
+}
+
+#[test]
+fn construction_checks_its_arguments() {
+    assert!(matches!(
+        Odometry::new(UlVio::new(1, false), Config::new(H, W)),
+        Err(TtaError::Model(_))
+    ));
+    assert!(Odometry::new(model(1), Config::new(32, W)).is_err());
+    let mut c = Config::new(H, W);
+    c.optimizer = Optimizer::sgd(f32::NAN);
+    assert!(matches!(Odometry::new(model(1), c), Err(TtaError::Arg(_))));
+    let mut c = Config::new(H, W);
+    c.open_set = Some(OpenSet {
+        factor: 0.0,
+        max_created: 2,
+    });
+    assert!(matches!(Odometry::new(model(1), c), Err(TtaError::Arg(_))));
+    let mut o = Odometry::new(model(1), Config::new(H, W)).unwrap();
+    assert!(matches!(
+        o.add_domain([pair(&dark(1), &dark(2))]),
+        Err(TtaError::NotCalibrated)
+    ));
+    assert!(matches!(
+        o.calibrate_source(Vec::<Vec<f32>>::new()),
+        Err(TtaError::Arg(_))
+    ));
+    assert!(matches!(
+        o.pair_ddf(&clean(1)),
+        Err(TtaError::FrameSize { .. })
+    ));
+}
+
+use vio_tta::Odometry;
