@@ -131,6 +131,18 @@ impl BnDictionary {
         }
         Ok(())
     }
+
+    /// Replaces rows `1..` by `rest` (whole rows, row 0 kept): for reading a saved dictionary.
+    pub(crate) fn set_rows_after_source(&mut self, rest: &[f32]) {
+        debug_assert_eq!(rest.len() % self.row_len, 0);
+        self.values.truncate(self.row_len);
+        self.values.extend_from_slice(rest);
+    }
+
+    /// Every row, flat.
+    pub(crate) fn values(&self) -> &[f32] {
+        &self.values
+    }
 }
 
 /// 64-bit FNV-1a.

@@ -12,6 +12,7 @@
 //! - [`imu`]: IMU samples at any rate resampled onto the network's 11-sample window.
 //! - [`pose`]: Euler poses as transforms and their chaining (spec section 2).
 //! - [`odometry`]: [`Odometry`], the streaming type an application holds.
+//! - [`store`]: the dictionary and proxies in one safetensors file, written atomically.
 //!
 //! ```no_run
 //! use vio_tta::{Config, ImuSample, Odometry};
@@ -38,6 +39,7 @@ pub mod imu;
 pub mod matching;
 pub mod odometry;
 pub mod pose;
+pub mod store;
 
 pub use adapter::{Adapter, Conv1Out, Optimizer, StepResult, Update};
 pub use ddf::{Ddf, DDF_LEN};

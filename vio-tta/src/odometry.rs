@@ -9,6 +9,7 @@ use crate::imu::{check_samples, flat, ImuHistory, ImuSample, ImuWindow, Seq};
 use crate::matching::{Domains, Match, OpenSet, Proxy};
 use crate::pose::{compose, from_relative, Pose, IDENTITY};
 use crate::TtaError;
+use std::path::Path;
 use std::time::{Duration, Instant};
 use tensor::Shape;
 use vio_model::net::{ALPHA, IMU_CH, IMU_LEN};
@@ -86,7 +87,7 @@ pub struct Estimate {
 ///
 /// Before the first frame, record the source domain's ddf proxy with
 /// [`Odometry::calibrate_source`] (clean frame pairs) and the known corrupted domains with
-/// [`Odometry::add_domain`].
+/// [`Odometry::add_domain`], or load a saved dictionary ([`Odometry::load_dictionary`]).
 ///
 /// Once warm (every row in use stepped once), a frame allocates nothing, except one that
 /// creates an open-set row.
@@ -337,6 +338,23 @@ impl Odometry {
         self.imu.kept.clear();
         self.pose = IDENTITY;
         self.frames = 0;
+    }
+
+    /// Saves the dictionary rows, the proxies and the open-set bookkeeping to `path`
+    /// (safetensors, written atomically; see [`crate::store`]). Needs the source proxy.
+    pub fn save_dictionary(&self, path: &Path) -> Result<(), TtaError> {
+        crate::store::write(path, &self.dict, &self.domains)
+    }
+
+    /// Replaces the dictionary and proxies by those saved in `path`; errors, naming the file and
+    /// leaving the odometry as it was, when it is not a dictionary file or one for another
+    /// model. Every row's optimizer state starts afresh.
+    pub fn load_dictionary(&mut self, path: &Path) -> Result<(), TtaError> {
+        let (dict, domains) = crate::store::read(path, &self.dict)?;
+        self.row_opts = vec![self.cfg.optimizer.clone(); dict.rows()];
+        self.dict = dict;
+        self.domains = domains;
+        Ok(())
     }
 
     /// The model. Its visual BatchNorm gamma/beta hold the row of the latest frame.
