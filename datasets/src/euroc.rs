@@ -27,7 +27,7 @@
 //!   of pair i is `inv(T_W_C(i)) T_W_C(i + 1)` as a 6-vector.
 
 use crate::error::{DataError, Result};
-use crate::geometry::{mat_mul, quat_to_rot, relative_targets, transpose, Pose};
+use crate::geometry::{mat_mul, quat_to_rot, relative_targets, transpose, unit_quat, Pose};
 use crate::image::{read_png, Image};
 use crate::kitti::{
     FrameProvider, KittiSequence, KittiSource, PngFrames, SequenceFiles, SequenceParts,
@@ -215,15 +215,12 @@ pub fn read_imu_csv(path: &Path) -> Result<Vec<ImuSample>> {
 pub fn read_groundtruth_csv(path: &Path) -> Result<Vec<GtSample>> {
     csv_rows(path, (8, 17), |line, stamp, f| {
         let v: [f64; 7] = numbers(path, line, f)?;
-        let q = [v[3], v[4], v[5], v[6]];
-        let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if n < 1e-6 {
-            return Err(DataError::parse(path, Some(line), "zero quaternion"));
-        }
+        let q = unit_quat([v[3], v[4], v[5], v[6]])
+            .ok_or_else(|| DataError::parse(path, Some(line), "zero quaternion"))?;
         Ok(GtSample {
             stamp,
             p: [v[0], v[1], v[2]],
-            q: q.map(|x| x / n),
+            q,
         })
     })
 }

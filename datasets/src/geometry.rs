@@ -39,6 +39,18 @@ pub fn mat_vec(a: &Mat3, v: &[f64; 3]) -> [f64; 3] {
     std::array::from_fn(|i| (0..3).map(|k| a[i][k] * v[k]).sum())
 }
 
+/// `a^-1` by the adjugate, or `None` when `a` is singular (`|det a| <= 1e-12`) or not finite.
+pub fn mat_inverse(a: &Mat3) -> Option<Mat3> {
+    // The signed cofactor of (i, j): with indices taken cyclically the sign comes out right.
+    let c = |i: usize, j: usize| {
+        let (i1, i2, j1, j2) = ((i + 1) % 3, (i + 2) % 3, (j + 1) % 3, (j + 2) % 3);
+        a[i1][j1] * a[i2][j2] - a[i1][j2] * a[i2][j1]
+    };
+    let det = a[0][0] * c(0, 0) + a[0][1] * c(0, 1) + a[0][2] * c(0, 2);
+    // `>` is false for a NaN determinant too.
+    (det.abs() > 1e-12).then(|| std::array::from_fn(|i| std::array::from_fn(|j| c(j, i) / det)))
+}
+
 /// Rotations about the x, y and z axes by `a` radians.
 pub fn rot_x(a: f64) -> Mat3 {
     let (s, c) = a.sin_cos();
@@ -88,6 +100,62 @@ pub fn quat_to_rot(q: [f64; 4]) -> Mat3 {
             1.0 - 2.0 * (x * x + y * y),
         ],
     ]
+}
+
+/// `q / |q|`, or `None` for a quaternion of (almost) zero or non-finite norm, which is no
+/// rotation.
+pub fn unit_quat(q: [f64; 4]) -> Option<[f64; 4]> {
+    let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+    (n.is_finite() && n >= 1e-6).then(|| q.map(|x| x / n))
+}
+
+/// The unit quaternion `[w, x, y, z]` of the rotation `r`, with `w >= 0` (the inverse of
+/// [`quat_to_rot`]). Shepperd's method: the largest of the four diagonal combinations is the
+/// one taken a square root of, so no component is lost to cancellation.
+pub fn rot_to_quat(r: &Mat3) -> [f64; 4] {
+    let tr = r[0][0] + r[1][1] + r[2][2];
+    let q = if tr >= r[0][0].max(r[1][1]).max(r[2][2]) {
+        let w = (1.0 + tr).sqrt() * 0.5;
+        let f = 0.25 / w;
+        [
+            w,
+            (r[2][1] - r[1][2]) * f,
+            (r[0][2] - r[2][0]) * f,
+            (r[1][0] - r[0][1]) * f,
+        ]
+    } else if r[0][0] >= r[1][1] && r[0][0] >= r[2][2] {
+        let x = (1.0 + 2.0 * r[0][0] - tr).sqrt() * 0.5;
+        let f = 0.25 / x;
+        [
+            (r[2][1] - r[1][2]) * f,
+            x,
+            (r[0][1] + r[1][0]) * f,
+            (r[0][2] + r[2][0]) * f,
+        ]
+    } else if r[1][1] >= r[2][2] {
+        let y = (1.0 + 2.0 * r[1][1] - tr).sqrt() * 0.5;
+        let f = 0.25 / y;
+        [
+            (r[0][2] - r[2][0]) * f,
+            (r[0][1] + r[1][0]) * f,
+            y,
+            (r[1][2] + r[2][1]) * f,
+        ]
+    } else {
+        let z = (1.0 + 2.0 * r[2][2] - tr).sqrt() * 0.5;
+        let f = 0.25 / z;
+        [
+            (r[1][0] - r[0][1]) * f,
+            (r[0][2] + r[2][0]) * f,
+            (r[1][2] + r[2][1]) * f,
+            z,
+        ]
+    };
+    if q[0] < 0.0 {
+        q.map(|v| -v)
+    } else {
+        q
+    }
 }
 
 /// The rotation of angle `|w|` about `w` (Rodrigues).
@@ -166,6 +234,19 @@ impl Pose {
             r: rt,
             t: [-t[0], -t[1], -t[2]],
         }
+    }
+
+    /// The exact inverse of the map `x -> r x + t` for any invertible `r`, `None` for a
+    /// singular one. Unlike [`Pose::inverse`] (the transpose) it does not assume `r` is
+    /// orthonormal, which poses read from files are only to their printed digits: KITTI's
+    /// ground truth to about 1e-7.
+    pub fn affine_inverse(&self) -> Option<Pose> {
+        let ri = mat_inverse(&self.r)?;
+        let t = mat_vec(&ri, &self.t);
+        Some(Pose {
+            r: ri,
+            t: [-t[0], -t[1], -t[2]],
+        })
     }
 
     /// `inv(self) * next`: the motion from this frame to `next`, in this frame.
@@ -253,6 +334,69 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn quaternions_round_trip_through_every_branch_of_shepperd() {
+        // Angles near 0 (the trace branch) and near 180 degrees about each axis (the x, y and
+        // z branches), plus a general rotation.
+        let cases = [
+            [0.1, -0.2, 0.3],
+            [3.1, 0.05, -0.02],
+            [0.02, 3.1, 0.01],
+            [0.0, 0.01, -3.1],
+            [1.0, -0.7, 2.5],
+        ];
+        for e in cases {
+            let r = rot_from_axis_angle(e);
+            let q = rot_to_quat(&r);
+            assert!(q[0] >= 0.0);
+            assert!((q.iter().map(|v| v * v).sum::<f64>() - 1.0).abs() < 1e-12);
+            let back = quat_to_rot(q);
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert!((r[i][j] - back[i][j]).abs() < 1e-12, "{e:?}");
+                }
+            }
+        }
+        // A rotation of a about z is cos(a/2) + sin(a/2) k.
+        let q = rot_to_quat(&rot_z(0.6));
+        assert!((q[0] - 0.3f64.cos()).abs() < 1e-15 && (q[3] - 0.3f64.sin()).abs() < 1e-15);
+        assert_eq!(unit_quat([0.0, 0.0, 2.0, 0.0]), Some([0.0, 0.0, 1.0, 0.0]));
+        assert_eq!(unit_quat([0.0; 4]), None);
+        assert_eq!(unit_quat([f64::NAN, 0.0, 0.0, 1.0]), None);
+    }
+
+    #[test]
+    fn the_affine_inverse_undoes_any_invertible_map() {
+        let p = Pose {
+            r: [[2.0, 0.5, 0.0], [0.1, 1.0, -0.3], [0.0, 0.2, 0.5]],
+            t: [1.0, -2.0, 3.0],
+        };
+        let q = p.affine_inverse().unwrap().compose(&p);
+        for i in 0..3 {
+            assert!(q.t[i].abs() < 1e-15);
+            for j in 0..3 {
+                assert!((q.r[i][j] - f64::from(u8::from(i == j))).abs() < 1e-15);
+            }
+        }
+        // For a rotation it is the transpose.
+        let r = Pose {
+            r: rot_from_euler([0.3, -0.2, 1.1]),
+            t: [4.0, 5.0, 6.0],
+        };
+        let (a, b) = (r.affine_inverse().unwrap(), r.inverse());
+        for i in 0..3 {
+            assert!((a.t[i] - b.t[i]).abs() < 1e-14);
+            for j in 0..3 {
+                assert!((a.r[i][j] - b.r[i][j]).abs() < 1e-15);
+            }
+        }
+        let flat = Pose {
+            r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]],
+            t: [0.0; 3],
+        };
+        assert_eq!(flat.affine_inverse(), None);
     }
 
     #[test]
