@@ -1,6 +1,6 @@
 //! UL-VIO data (spec sections 2, 5, 6): loaders for KITTI, EuRoC and a generic folder format,
 //! the synthetic camera world that renders street scenes along real trajectories, the image
-//! corruptions and their schedules, and the odometry metrics.
+//! corruptions and their schedules, pose files (KITTI, TUM) and the odometry metrics.
 
 pub mod corrupt;
 pub mod error;
@@ -14,5 +14,7 @@ pub mod metrics;
 pub mod resize;
 pub mod schedule;
 pub mod synth;
+pub mod trajectory;
+pub mod tum;
 
 pub use error::{DataError, Result};

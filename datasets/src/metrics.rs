@@ -5,8 +5,7 @@
 //! Inputs that do not fit together (different lengths, nothing to average) give `NaN` from the
 //! functions returning `f64` and `None` from [`kitti_rel_errors`]: never a panic.
 
-use crate::geometry::quat_to_rot;
-use crate::geometry::{mat_vec, rot_angle, Mat3, Pose};
+use crate::geometry::{mat_vec, quat_to_rot, relative_targets, rot_angle, Mat3, Pose};
 
 /// Root mean square over `n` of a sum of squares, `NaN` for `n == 0`.
 fn rms(sum_sq: f64, n: usize) -> f64 {
@@ -131,6 +130,20 @@ pub enum Align {
     Se3,
     /// The similarity (Umeyama with scale).
     Sim3,
+}
+
+impl std::str::FromStr for Align {
+    type Err = String;
+
+    /// `none`, `se3` or `sim3`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "none" => Ok(Align::None),
+            "se3" => Ok(Align::Se3),
+            "sim3" => Ok(Align::Sim3),
+            _ => Err(format!("unknown alignment `{s}` (none, se3, sim3)")),
+        }
+    }
 }
 
 /// A similarity `x -> s R x + t`.
@@ -275,6 +288,36 @@ pub fn ape_translation(est: &[Pose], gt: &[Pose], align: Align) -> f64 {
         })
         .sum();
     rms(ss, p.len())
+}
+
+/// The errors of spec section 6 for one estimated trajectory, as `ulvio eval` reports them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OdometryErrors {
+    /// KITTI `t_rel` in %, `None` when no segment of 100 m or more fits.
+    pub t_rel: Option<f64>,
+    /// KITTI `r_rel` in degrees per 100 m, `None` as for `t_rel`.
+    pub r_rel: Option<f64>,
+    /// Pose-wise translation RMSE of the relative poses (m).
+    pub t_rmse: f64,
+    /// Pose-wise rotation RMSE of the relative poses' Euler vectors (degrees).
+    pub r_rmse: f64,
+    /// APE of the translations after `align` (m).
+    pub ate: f64,
+}
+
+/// All the errors of the absolute poses `est` against `gt` (same frames): [`kitti_rel_errors`],
+/// [`t_rmse`] and [`r_rmse`] over consecutive relative poses, [`ape_translation`] after
+/// `align`.
+pub fn odometry_errors(est: &[Pose], gt: &[Pose], align: Align) -> OdometryErrors {
+    let rel = kitti_rel_errors(est, gt);
+    let (e, g) = (relative_targets(est), relative_targets(gt));
+    OdometryErrors {
+        t_rel: rel.map(|r| r.t_rel),
+        r_rel: rel.map(|r| r.r_rel),
+        t_rmse: t_rmse(&e, &g),
+        r_rmse: r_rmse(&e, &g),
+        ate: ape_translation(est, gt, align),
+    }
 }
 
 /// The share of frames whose matched domain `pred[i]` equals the true one. `NaN` for
