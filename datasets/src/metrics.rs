@@ -75,8 +75,10 @@ fn path_lengths(poses: &[Pose]) -> Vec<f64> {
 /// [`KITTI_LENGTHS`], the end frame `b` is the first whose path length exceeds `a`'s by more
 /// than `L`; the segment error is `E = inv(inv(P_a) P_b) inv(G_a) G_b`, its rotation error
 /// `angle(R_E) / L` and its translation error `||t_E|| / L`. Segments running past the end are
-/// skipped. `None` when the lengths differ, a ground-truth position is not finite or no
-/// segment fits.
+/// skipped. The inverses are exact, as the devkit's (Gauss-Jordan) are, not transposes: the
+/// ground truth's rotations are orthonormal only to their printed digits, and with transposes
+/// KITTI 07's ground truth scores 0.006 deg / 100 m against itself. `None` when the lengths
+/// differ, a ground-truth position is not finite, a rotation is singular or no segment fits.
 pub fn kitti_rel_errors(est: &[Pose], gt: &[Pose]) -> Option<RelErrors> {
     if est.len() != gt.len() {
         return None;
@@ -94,9 +96,9 @@ pub fn kitti_rel_errors(est: &[Pose], gt: &[Pose]) -> Option<RelErrors> {
             if b >= gt.len() {
                 continue;
             }
-            let de = est[a].relative_to(&est[b]);
-            let dg = gt[a].relative_to(&gt[b]);
-            let e = de.inverse().compose(&dg);
+            let de = est[a].affine_inverse()?.compose(&est[b]);
+            let dg = gt[a].affine_inverse()?.compose(&gt[b]);
+            let e = de.affine_inverse()?.compose(&dg);
             let t_norm = e.t.iter().map(|v| v * v).sum::<f64>().sqrt();
             st += t_norm / len;
             sr += rot_angle(&e.r) / len;
