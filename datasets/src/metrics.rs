@@ -148,6 +148,16 @@ impl std::str::FromStr for Align {
     }
 }
 
+impl std::fmt::Display for Align {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Align::None => "none",
+            Align::Se3 => "se3",
+            Align::Sim3 => "sim3",
+        })
+    }
+}
+
 /// A similarity `x -> s R x + t`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Similarity {

@@ -1,6 +1,7 @@
 //! `ulvio`: the UL-VIO command-line tool. Each part of the project adds its subcommands here.
 
 mod bench;
+mod eval;
 mod train;
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -112,6 +113,9 @@ enum Cmd {
     },
     /// Print the thread count and the build's SIMD features.
     Env,
+    /// Errors of an estimated trajectory against the ground truth (KITTI or TUM pose files):
+    /// t_rel, r_rel, t_rmse, r_rmse and the ATE.
+    Eval(eval::EvalArgs),
 }
 
 /// The weights commands use when none are given: the release in `../shared`, when present.
@@ -275,6 +279,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             pool.install(|| bench::run(&o, pool.count()))
                 .map_err(|e| e as Box<dyn std::error::Error>)?;
         }
+        Cmd::Eval(args) => eval::run(&args)?,
         Cmd::Env => {
             println!("threads: {}", pool.count());
             println!(
