@@ -2,6 +2,7 @@
 
 mod bench;
 mod eval;
+mod run;
 mod train;
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -113,6 +114,9 @@ enum Cmd {
     },
     /// Print the thread count and the build's SIMD features.
     Env,
+    /// Run a KITTI sequence (its images, or a synthetic world rendered along it) through the
+    /// network: write the fused trajectory, print its errors and the inertial-only ones.
+    Run(run::RunArgs),
     /// Errors of an estimated trajectory against the ground truth (KITTI or TUM pose files):
     /// t_rel, r_rel, t_rmse, r_rmse and the ATE.
     Eval(eval::EvalArgs),
@@ -279,6 +283,9 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             pool.install(|| bench::run(&o, pool.count()))
                 .map_err(|e| e as Box<dyn std::error::Error>)?;
         }
+        Cmd::Run(args) => pool
+            .install(|| run::run(&args))
+            .map_err(|e| e as Box<dyn std::error::Error>)?,
         Cmd::Eval(args) => eval::run(&args)?,
         Cmd::Env => {
             println!("threads: {}", pool.count());

@@ -1,12 +1,18 @@
-//! The `ulvio` binary as a user meets it: help, exit codes, `info` and `convert`.
+//! The `ulvio` binary as a user meets it: help, exit codes, `info`, `convert`, `run` and `eval`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use vio_model::weights::{write_safetensors, StoreAs};
 use vio_model::UlVio;
 
 fn ulvio(args: &[&str]) -> (i32, String, String) {
+    ulvio_in(Path::new("."), args)
+}
+
+/// `ulvio` run in `dir` (the defaults that name `../shared` are relative to it).
+fn ulvio_in(dir: &Path, args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_ulvio"))
+        .current_dir(dir)
         .args(args)
         .output()
         .expect("runs");
@@ -182,4 +188,219 @@ fn synth_writes_a_folder_the_kitti_loader_reads_and_train_checkpoints() {
     ]);
     assert_eq!(code, 1, "a bad drive is reported: {err}");
     assert!(err.contains("nowhere"), "{err}");
+}
+
+/// The JSON object `ulvio eval --json` prints: its keys in order and their values (`None`
+/// for `null`).
+fn eval_json(s: &str) -> Vec<(String, Option<f64>)> {
+    let body = s.trim().strip_prefix('{').and_then(|b| b.strip_suffix('}'));
+    body.unwrap_or_else(|| panic!("not one JSON object: {s}"))
+        .split(',')
+        .map(|kv| {
+            let (k, v) = kv.split_once(':').unwrap();
+            let v = v.trim();
+            let v = (v != "null").then(|| v.parse::<f64>().unwrap());
+            (k.trim().trim_matches('"').to_string(), v)
+        })
+        .collect()
+}
+
+fn ate(s: &str) -> f64 {
+    eval_json(s)[4].1.unwrap()
+}
+
+#[test]
+fn run_writes_a_trajectory_that_eval_reads_and_malformed_files_name_file_and_line() {
+    use datasets::kitti::{read_poses, read_times};
+    let data = tmp("run-data");
+    let d = data.to_str().unwrap();
+    let (code, _, err) = ulvio(&[
+        "synth",
+        "--drive",
+        "procedural:2",
+        "--frames",
+        "8",
+        "--size",
+        "64x128",
+        "--out",
+        d,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (with, without) = (tmp("run-with.safetensors"), tmp("run-without.safetensors"));
+    write_safetensors(&UlVio::new(3, true).to_checkpoint(), StoreAs::F32, &with).unwrap();
+    write_safetensors(
+        &UlVio::new(3, false).to_checkpoint(),
+        StoreAs::F32,
+        &without,
+    )
+    .unwrap();
+    let (est, svg) = (tmp("run-est.txt"), tmp("run.svg"));
+    let run = |weights: &PathBuf, more: &[&str]| {
+        let mut args = vec![
+            "--threads",
+            "2",
+            "run",
+            "--weights",
+            weights.to_str().unwrap(),
+            "--data",
+            d,
+            "--seq",
+            "00",
+            "--size",
+            "64x128",
+        ];
+        args.extend_from_slice(more);
+        ulvio(&args)
+    };
+    // The sequence's own PNG frames, all 8: 7 pairs, 8 poses.
+    let (code, out, err) = run(
+        &with,
+        &[
+            "--out",
+            est.to_str().unwrap(),
+            "--plot",
+            svg.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("fused") && out.contains("inertial-only"),
+        "{out}"
+    );
+    assert!(!out.contains("absent"), "{out}");
+    assert_eq!(read_poses(&est).unwrap().len(), 8);
+    let plot = std::fs::read_to_string(&svg).unwrap();
+    assert!(plot.starts_with("<svg") && plot.contains("x (m)") && plot.contains("z (m)"));
+    assert!(plot.contains("ground truth") && plot.contains("inertial-only"));
+    let (code, out, _) = run(&without, &["--out", est.to_str().unwrap()]);
+    assert_eq!(code, 0);
+    assert!(out.contains("absent"), "{out}");
+
+    // eval on the output: the five keys, and alignments that can only lower the ATE (the
+    // identity is among the rigid motions, the rigid motions among the similarities).
+    let gt = data.join("poses/00.txt");
+    let (gt, e) = (gt.to_str().unwrap(), est.to_str().unwrap());
+    let mut ates = Vec::new();
+    for align in ["none", "se3", "sim3"] {
+        let (code, out, err) = ulvio(&["eval", "--gt", gt, "--est", e, "--align", align, "--json"]);
+        assert_eq!(code, 0, "{err}");
+        let keys: Vec<String> = eval_json(&out).into_iter().map(|(k, _)| k).collect();
+        assert_eq!(keys, ["t_rel", "r_rel", "t_rmse", "r_rmse", "ate"], "{out}");
+        ates.push(ate(&out));
+    }
+    assert!(ates[1] <= ates[0] && ates[2] <= ates[1] + 1e-12, "{ates:?}");
+    let (code, _, _) = ulvio(&["eval", "--gt", gt, "--est", e, "--align", "affine"]);
+    assert_eq!(code, 2, "an unknown alignment is a usage error");
+
+    // Frames 2..6 as TUM, paired by time with the whole ground truth as TUM.
+    let tum = tmp("run-est.tum");
+    let (code, _, err) = run(
+        &without,
+        &[
+            "--frames",
+            "2..6",
+            "--format",
+            "tum",
+            "--out",
+            tum.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, 0, "{err}");
+    let gt_tum = tmp("run-gt.tum");
+    let times = read_times(&data.join("sequences/00/times.txt")).unwrap();
+    datasets::tum::write_tum(
+        &gt_tum,
+        &times,
+        &read_poses(&data.join("poses/00.txt")).unwrap(),
+    )
+    .unwrap();
+    let (code, out, err) = ulvio(&[
+        "eval",
+        "--gt",
+        gt_tum.to_str().unwrap(),
+        "--est",
+        tum.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("4 poses paired"), "{out}");
+    let (code, _, err) = run(&without, &["--frames", "5..6", "--out", e]);
+    assert_eq!(code, 1);
+    assert!(err.contains("5..6") && err.contains("2 frames"), "{err}");
+
+    // A malformed estimate: one line of stderr naming the file and the line.
+    let bad = tmp("run-bad.txt");
+    let mut lines: Vec<String> = std::fs::read_to_string(&est)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    lines[2] = lines[2].replacen(' ', " x ", 1);
+    std::fs::write(&bad, lines.join("\n")).unwrap();
+    let (code, out, err) = ulvio(&["eval", "--gt", gt, "--est", bad.to_str().unwrap()]);
+    assert_eq!(code, 1, "{out}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("run-bad.txt:3:") && err.contains("`x`"),
+        "{err}"
+    );
+}
+
+#[test]
+fn run_renders_kitti_07_and_eval_pairs_it_with_the_ground_truth() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");
+    let weights = root.join("../../weights/ulvio_v1.safetensors");
+    if !root.join("poses/07.txt").is_file() || !weights.is_file() {
+        println!(
+            "skipping: {} or {} is absent",
+            root.display(),
+            weights.display()
+        );
+        return;
+    }
+    let est = tmp("run07.tum");
+    // From the project's root, where the default weights (the release, without an inertial
+    // decoder) are ../shared/weights/ulvio_v1.safetensors.
+    let project = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let (code, out, err) = ulvio_in(
+        &project,
+        &[
+            "--threads",
+            "2",
+            "run",
+            "--data",
+            root.to_str().unwrap(),
+            "--seq",
+            "07",
+            "--world",
+            "street",
+            "--frames",
+            "0..6",
+            "--size",
+            "64x128",
+            "--format",
+            "tum",
+            "--out",
+            est.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("street world") && out.contains("fused"),
+        "{out}"
+    );
+    let gt = tmp("gt07.tum");
+    let poses = datasets::kitti::read_poses(&root.join("poses/07.txt")).unwrap();
+    let times = datasets::kitti::read_times(&root.join("sequences/07/times.txt")).unwrap();
+    datasets::tum::write_tum(&gt, &times, &poses).unwrap();
+    let (code, out, err) = ulvio(&[
+        "eval",
+        "--gt",
+        gt.to_str().unwrap(),
+        "--est",
+        est.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("6 poses paired"), "{out}");
+    // Six frames of KITTI 07 cover about 4 m: no 100 m segment for t_rel.
+    assert!(out.contains("no segment of 100 m"), "{out}");
 }

@@ -1,0 +1,205 @@
+//! `ulvio run`: a sequence through the network frame pair by frame pair; the fused trajectory
+//! (chained from the identity, spec section 2) written as a KITTI or TUM pose file, its errors
+//! and those of the inertial-only poses printed, and on request a plot of the trajectories
+//! from above.
+
+mod plot;
+
+use datasets::geometry::{chain, Pose};
+use datasets::kitti::{write_poses, KittiSequence, KittiSource, SequenceWithFrames};
+use datasets::metrics::{odometry_errors, Align};
+use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};
+use datasets::trajectory::PoseFormat;
+use datasets::tum::write_tum;
+use std::path::PathBuf;
+use tensor::Shape;
+use vio_model::infer::Session;
+use vio_model::train::{DataSource, IMU_VALUES, POSE_VALUES};
+use vio_model::weights::read_checkpoint;
+use vio_model::{InertialDecoderPolicy, UlVio};
+
+/// The options of `ulvio run`.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// The weights (.safetensors or .pth); default: the release in ../shared.
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// KITTI root: poses/NN.txt, sequences/NN/times.txt, imus/NN.mat and, without --world,
+    /// the images sequences/NN/image_2/*.png.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// The sequence, e.g. 07.
+    #[arg(long)]
+    pub seq: String,
+    /// Render this synthetic world (street) along the sequence's poses, with its IMU, instead
+    /// of reading its images.
+    #[arg(long, value_parser = parse_world)]
+    pub world: Option<World>,
+    /// The frames A..B to run (B not included, as a Rust range; A.. runs to the end).
+    #[arg(long, value_parser = parse_frames)]
+    pub frames: Option<Frames>,
+    /// Format of the written trajectory: kitti, or tum (with the sequence's frame times).
+    #[arg(long, default_value = "kitti")]
+    pub format: PoseFormat,
+    /// Where to write the fused trajectory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Draw the trajectories from above (x-z plane) into this SVG file.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Network input size as HxW (frames are resized to it).
+    #[arg(long, default_value = "256x512", value_parser = crate::parse_size)]
+    pub size: (usize, usize),
+}
+
+/// Frames `start..end` (`end` `None`: to the last).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Frames {
+    pub start: usize,
+    pub end: Option<usize>,
+}
+
+/// "10..200" -> 10..200, "10.." -> 10 to the end, "..200" -> 0..200.
+fn parse_frames(s: &str) -> Result<Frames, String> {
+    let (a, b) = s
+        .split_once("..")
+        .ok_or_else(|| format!("`{s}`: expected A..B, e.g. 0..200"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("`{v}` is not a frame number"))
+    };
+    let start = if a.trim().is_empty() { 0 } else { num(a)? };
+    let end = if b.trim().is_empty() {
+        None
+    } else {
+        Some(num(b)?)
+    };
+    Ok(Frames { start, end })
+}
+
+fn parse_world(s: &str) -> Result<World, String> {
+    World::parse(s).map_err(|e| e.to_string())
+}
+
+type Error = Box<dyn std::error::Error + Send + Sync>;
+
+/// The sequence and where its frames come from: rendered in `world`, or its PNG files.
+fn open_sequence(a: &RunArgs, frames: Option<usize>) -> Result<SequenceWithFrames, Error> {
+    Ok(match a.world {
+        Some(world) => {
+            let mut o = SynthOptions::new(world, DriveSpec::Kitti(a.seq.clone()), "unused");
+            o.kitti_root = Some(a.data.clone());
+            (o.height, o.width) = (Some(a.size.0), Some(a.size.1));
+            o.frames = frames;
+            rendered_sequence(&o)?
+        }
+        None => {
+            let s = KittiSequence::open(&a.data, &a.seq)?;
+            let f = s.png_frames()?;
+            (s, Box::new(f))
+        }
+    })
+}
+
+fn to_f64(v: &[f32]) -> [f64; 6] {
+    std::array::from_fn(|k| f64::from(v[k]))
+}
+
+/// Runs the sequence and reports, on the current thread pool.
+pub fn run(a: &RunArgs) -> Result<(), Error> {
+    let weights =
+        a.weights.clone().or_else(crate::default_weights).ok_or(
+            "no weights: give --weights (../shared/weights/ulvio_v1.safetensors is absent)",
+        )?;
+    // Without a decoder in the weights, none: a freshly initialised one would say nothing.
+    let (model, _) =
+        UlVio::from_checkpoint(&read_checkpoint(&weights)?, InertialDecoderPolicy::Absent)?;
+    let range = a.frames.unwrap_or(Frames {
+        start: 0,
+        end: None,
+    });
+    let start = range.start;
+    if let Some(end) = range.end.filter(|&e| start + 2 > e) {
+        return Err(format!("frames {start}..{end}: a run needs 2 frames or more").into());
+    }
+    let seq_frames = open_sequence(a, range.end)?;
+    let seq = &seq_frames.0;
+    let n = seq.len();
+    let end = range.end.unwrap_or(n);
+    if end > n || start + 2 > end {
+        return Err(format!("frames {start}..{end}: sequence {} has {n} frames", a.seq).into());
+    }
+    // The ground truth re-based on the first frame run, as the estimate is.
+    let gt: Vec<Pose> = seq.poses()[start..end]
+        .iter()
+        .map(|p| seq.poses()[start].relative_to(p))
+        .collect();
+    let times = seq.times().map(|t| t[start..end].to_vec());
+    let (h, w) = a.size;
+    let mut src = KittiSource::new(vec![seq_frames], h, w)?;
+    let (mut pair, mut imu, mut target) = (
+        vec![0.0; 6 * h * w],
+        vec![0.0; IMU_VALUES],
+        vec![0.0; POSE_VALUES],
+    );
+    let (mut fused, mut inertial) = (Vec::new(), Vec::new());
+    let mut session = Session::new();
+    let bar = indicatif::ProgressBar::new((end - start - 1) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("running [{bar:30}] {pos}/{len} pairs ({eta})")?
+            .progress_chars("=> "),
+    );
+    for i in start..end - 1 {
+        src.fill(i, &mut pair, &mut imu, &mut target)?;
+        let y = session.run(&model, &pair, Shape::from([1, 6, h, w]), &imu)?;
+        fused.push(to_f64(y.fused));
+        if let Some(yi) = y.inertial {
+            inertial.push(to_f64(yi));
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let est = chain(&fused);
+    match a.format {
+        PoseFormat::Kitti => write_poses(&a.out, &est)?,
+        PoseFormat::Tum => {
+            let times = times.ok_or_else(|| format!("sequence {} has no frame times", a.seq))?;
+            write_tum(&a.out, &times, &est)?
+        }
+    }
+    let source = a.world.map_or("images".into(), |wd| {
+        format!("{} world", format!("{wd:?}").to_lowercase())
+    });
+    println!(
+        "sequence {} frames {start}..{end} ({source}, {h}x{w}), weights {}",
+        a.seq,
+        weights.display()
+    );
+    println!("wrote {} ({})", a.out.display(), a.format);
+    let inertial_est = (!inertial.is_empty()).then(|| chain(&inertial));
+    let inertial_row = match &inertial_est {
+        Some(p) => Ok(odometry_errors(p, &gt, Align::Se3)),
+        None => Err("absent: the weights have no inertial decoder"),
+    };
+    crate::eval::print_table(
+        Align::Se3,
+        &[
+            ("fused", Ok(odometry_errors(&est, &gt, Align::Se3))),
+            ("inertial-only", inertial_row),
+        ],
+    );
+    if let Some(path) = &a.plot {
+        let title = format!(
+            "KITTI {} frames {start}..{end} ({source}), from above",
+            a.seq
+        );
+        let mut series = vec![("ground truth", &gt[..]), ("fused", &est[..])];
+        if let Some(p) = &inertial_est {
+            series.push(("inertial-only", &p[..]));
+        }
+        plot::top_view(path, &title, &series)?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
