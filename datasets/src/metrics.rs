@@ -5,8 +5,7 @@
 //! Inputs that do not fit together (different lengths, nothing to average) give `NaN` from the
 //! functions returning `f64` and `None` from [`kitti_rel_errors`]: never a panic.
 
-use crate::geometry::quat_to_rot;
-use crate::geometry::{mat_vec, rot_angle, Mat3, Pose};
+use crate::geometry::{mat_vec, quat_to_rot, relative_targets, rot_angle, Mat3, Pose};
 
 /// Root mean square over `n` of a sum of squares, `NaN` for `n == 0`.
 fn rms(sum_sq: f64, n: usize) -> f64 {
@@ -76,8 +75,10 @@ fn path_lengths(poses: &[Pose]) -> Vec<f64> {
 /// [`KITTI_LENGTHS`], the end frame `b` is the first whose path length exceeds `a`'s by more
 /// than `L`; the segment error is `E = inv(inv(P_a) P_b) inv(G_a) G_b`, its rotation error
 /// `angle(R_E) / L` and its translation error `||t_E|| / L`. Segments running past the end are
-/// skipped. `None` when the lengths differ, a ground-truth position is not finite or no
-/// segment fits.
+/// skipped. The inverses are exact, as the devkit's (Gauss-Jordan) are, not transposes: the
+/// ground truth's rotations are orthonormal only to their printed digits, and with transposes
+/// KITTI 07's ground truth scores 0.006 deg / 100 m against itself. `None` when the lengths
+/// differ, a ground-truth position is not finite, a rotation is singular or no segment fits.
 pub fn kitti_rel_errors(est: &[Pose], gt: &[Pose]) -> Option<RelErrors> {
     if est.len() != gt.len() {
         return None;
@@ -95,9 +96,9 @@ pub fn kitti_rel_errors(est: &[Pose], gt: &[Pose]) -> Option<RelErrors> {
             if b >= gt.len() {
                 continue;
             }
-            let de = est[a].relative_to(&est[b]);
-            let dg = gt[a].relative_to(&gt[b]);
-            let e = de.inverse().compose(&dg);
+            let de = est[a].affine_inverse()?.compose(&est[b]);
+            let dg = gt[a].affine_inverse()?.compose(&gt[b]);
+            let e = de.affine_inverse()?.compose(&dg);
             let t_norm = e.t.iter().map(|v| v * v).sum::<f64>().sqrt();
             st += t_norm / len;
             sr += rot_angle(&e.r) / len;
@@ -131,6 +132,30 @@ pub enum Align {
     Se3,
     /// The similarity (Umeyama with scale).
     Sim3,
+}
+
+impl std::str::FromStr for Align {
+    type Err = String;
+
+    /// `none`, `se3` or `sim3`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "none" => Ok(Align::None),
+            "se3" => Ok(Align::Se3),
+            "sim3" => Ok(Align::Sim3),
+            _ => Err(format!("unknown alignment `{s}` (none, se3, sim3)")),
+        }
+    }
+}
+
+impl std::fmt::Display for Align {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Align::None => "none",
+            Align::Se3 => "se3",
+            Align::Sim3 => "sim3",
+        })
+    }
 }
 
 /// A similarity `x -> s R x + t`.
@@ -275,6 +300,36 @@ pub fn ape_translation(est: &[Pose], gt: &[Pose], align: Align) -> f64 {
         })
         .sum();
     rms(ss, p.len())
+}
+
+/// The errors of spec section 6 for one estimated trajectory, as `ulvio eval` reports them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OdometryErrors {
+    /// KITTI `t_rel` in %, `None` when no segment of 100 m or more fits.
+    pub t_rel: Option<f64>,
+    /// KITTI `r_rel` in degrees per 100 m, `None` as for `t_rel`.
+    pub r_rel: Option<f64>,
+    /// Pose-wise translation RMSE of the relative poses (m).
+    pub t_rmse: f64,
+    /// Pose-wise rotation RMSE of the relative poses' Euler vectors (degrees).
+    pub r_rmse: f64,
+    /// APE of the translations after `align` (m).
+    pub ate: f64,
+}
+
+/// All the errors of the absolute poses `est` against `gt` (same frames): [`kitti_rel_errors`],
+/// [`t_rmse`] and [`r_rmse`] over consecutive relative poses, [`ape_translation`] after
+/// `align`.
+pub fn odometry_errors(est: &[Pose], gt: &[Pose], align: Align) -> OdometryErrors {
+    let rel = kitti_rel_errors(est, gt);
+    let (e, g) = (relative_targets(est), relative_targets(gt));
+    OdometryErrors {
+        t_rel: rel.map(|r| r.t_rel),
+        r_rel: rel.map(|r| r.r_rel),
+        t_rmse: t_rmse(&e, &g),
+        r_rmse: r_rmse(&e, &g),
+        ate: ape_translation(est, gt, align),
+    }
 }
 
 /// The share of frames whose matched domain `pred[i]` equals the true one. `NaN` for
