@@ -25,6 +25,7 @@ pub mod linear;
 pub mod reduce;
 pub mod scratch;
 mod shape;
+mod team;
 #[allow(clippy::module_inception)]
 mod tensor;
 mod thin;
@@ -33,5 +34,6 @@ mod threads;
 pub use error::{Result, TensorError};
 pub use scratch::Scratch;
 pub use shape::{Shape, MAX_RANK};
+pub use team::with_team;
 pub use tensor::Tensor;
 pub use threads::{current_threads, flushed, FloatMode, Threads};

@@ -125,10 +125,34 @@ impl Scratch {
         };
         if workers == 1 {
             body((0, &mut bufs[0]));
+        } else if let (Split::Dynamic, Some(team), true) = (
+            split,
+            crate::team::leading(),
+            ntasks <= crate::team::MAX_TASKS,
+        ) {
+            // Inside a frame's team: its threads are already running; no fork.
+            let bp = BufPtr(bufs.as_mut_ptr());
+            team.run(ntasks, workers.min(team.threads()), &|t, wi| {
+                // SAFETY: participant `wi` (< workers) is the only one using buffer `wi`.
+                f(t, unsafe { &mut *bp.get().add(wi) })
+            });
         } else {
             bufs.par_iter_mut().enumerate().for_each(body);
         }
         &self.workers[..workers]
+    }
+}
+
+/// The workers' buffers, shared with a team whose participants each use their own.
+#[derive(Clone, Copy)]
+struct BufPtr(*mut WorkerBuf);
+// SAFETY: each participant dereferences only its own index.
+unsafe impl Send for BufPtr {}
+unsafe impl Sync for BufPtr {}
+
+impl BufPtr {
+    fn get(self) -> *mut WorkerBuf {
+        self.0
     }
 }
 

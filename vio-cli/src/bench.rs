@@ -7,8 +7,7 @@ use std::time::Instant;
 use tensor::Shape;
 use vio_model::infer::Session;
 use vio_model::train::{DataSource, InMemorySource, TrainConfig, Trainer};
-use vio_model::weights::read_checkpoint;
-use vio_model::{InertialDecoderPolicy, UlVio};
+use vio_model::InertialDecoderPolicy;
 use vio_tta::{Adapter, Optimizer};
 
 /// What to measure.
@@ -20,8 +19,8 @@ pub struct BenchOpts {
     /// Training steps at batch 16 to time (0 skips training).
     pub train_steps: usize,
     pub json: bool,
-    /// The weights to time (`None`: a fresh initialisation).
-    pub weights: Option<std::path::PathBuf>,
+    /// The weights to time.
+    pub weights: crate::weights_arg::Weights,
 }
 
 /// Samples of a rendered street drive (procedural seed 1) at `h x w`: real frames, synthesised
@@ -69,19 +68,12 @@ fn reset_peak_rss() {
 }
 
 fn weights_name(o: &BenchOpts) -> String {
-    o.weights
-        .as_ref()
-        .map_or("fresh".into(), |p| p.display().to_string())
+    o.weights.name()
 }
 
 /// Runs the measurements on the current thread pool and prints them.
 pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Error> {
-    let load = |decoder: InertialDecoderPolicy| -> Result<UlVio, Error> {
-        Ok(match &o.weights {
-            Some(p) => UlVio::from_checkpoint(&read_checkpoint(p)?, decoder)?.0,
-            None => UlVio::new(0, decoder != InertialDecoderPolicy::Absent),
-        })
-    };
+    let load = |decoder: InertialDecoderPolicy| o.weights.load(decoder);
     let mut m = load(InertialDecoderPolicy::Fresh(0))?;
     let shape = Shape::from([1, 6, o.h, o.w]);
     let data = street_samples(o.h, o.w, 4)?;

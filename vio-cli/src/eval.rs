@@ -39,7 +39,7 @@ fn json_number(v: Option<f64>) -> String {
 }
 
 /// The errors as one JSON object, full precision.
-fn to_json(e: &OdometryErrors) -> String {
+pub fn to_json(e: &OdometryErrors) -> String {
     format!(
         "{{\"t_rel\": {}, \"r_rel\": {}, \"t_rmse\": {}, \"r_rmse\": {}, \"ate\": {}}}",
         json_number(e.t_rel),

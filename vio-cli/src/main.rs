@@ -4,6 +4,7 @@ mod bench;
 mod eval;
 mod run;
 mod train;
+mod weights_arg;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
@@ -37,8 +38,8 @@ enum Dtype {
 enum Cmd {
     /// Print each module's parameter count and bytes of a weights file (.safetensors or .pth).
     Info {
-        /// The weights file.
-        weights: PathBuf,
+        /// The weights file (default: the embedded weights, with their metadata record).
+        weights: Option<PathBuf>,
     },
     /// Convert a PyTorch .pth checkpoint (or a safetensors file) to safetensors, no Python needed.
     Convert {
@@ -110,8 +111,8 @@ enum Cmd {
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
-        /// The weights to time (default: the released ones in ../shared if present); `fresh`
-        /// times a fresh initialisation.
+        /// The weights to time (default: the embedded ones); `fresh` times a fresh
+        /// initialisation.
         #[arg(long)]
         weights: Option<PathBuf>,
     },
@@ -123,12 +124,6 @@ enum Cmd {
     /// Errors of an estimated trajectory against the ground truth (KITTI or TUM pose files):
     /// t_rel, r_rel, t_rmse, r_rmse and the ATE.
     Eval(eval::EvalArgs),
-}
-
-/// The weights commands use when none are given: the release in `../shared`, when present.
-fn default_weights() -> Option<PathBuf> {
-    let p = PathBuf::from("../shared/weights/ulvio_v1.safetensors");
-    p.exists().then_some(p)
 }
 
 /// "key=value" -> (key, value).
@@ -156,9 +151,19 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     let pool = tensor::Threads::new(cli.threads)?;
     match cli.cmd {
         Cmd::Info { weights } => {
-            let ck = read_checkpoint(&weights)?;
+            use vio_model::embedded::{EMBEDDED_NAME, EMBEDDED_WEIGHTS};
+            let (ck, name) = match &weights {
+                Some(p) => (read_checkpoint(p)?, p.display().to_string()),
+                None => (
+                    vio_model::weights::parse_safetensors(
+                        EMBEDDED_WEIGHTS,
+                        std::path::Path::new(EMBEDDED_NAME),
+                    )?,
+                    EMBEDDED_NAME.to_string(),
+                ),
+            };
             let (m, report) = UlVio::from_checkpoint(&ck, InertialDecoderPolicy::Absent)?;
-            println!("{}", weights.display());
+            println!("{name}");
             println!("{:<18} {:>12} {:>14}", "module", "parameters", "bytes");
             let (mut total, mut total_bytes) = (0, 0);
             for module in MODULES {
@@ -195,6 +200,11 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 "subnormal floats flushed to zero on loading: {}",
                 thousands(report.subnormals_flushed)
             );
+            let mut meta: Vec<_> = ck.metadata.iter().collect();
+            meta.sort();
+            for (k, v) in meta {
+                println!("{k}: {v}");
+            }
             if report.inertial_decoder_missing {
                 println!("note: no inertial decoder in this file (the release has none); train one with stage 2");
             }
@@ -280,11 +290,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             json,
             weights,
         } => {
-            let weights = match weights {
-                Some(p) if p.as_os_str() == "fresh" => None,
-                Some(p) => Some(p),
-                None => default_weights(),
-            };
+            let weights = weights_arg::Weights::from_arg(weights);
             let o = bench::BenchOpts {
                 h: size.0,
                 w: size.1,

@@ -8,6 +8,7 @@ mod plot;
 use datasets::geometry::{chain, Pose};
 use datasets::kitti::{write_poses, KittiSequence, KittiSource, SequenceWithFrames};
 use datasets::metrics::{odometry_errors, Align};
+use datasets::schedule::{Schedule, ScheduledFrames};
 use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};
 use datasets::trajectory::PoseFormat;
 use datasets::tum::write_tum;
@@ -15,13 +16,12 @@ use std::path::PathBuf;
 use tensor::Shape;
 use vio_model::infer::Session;
 use vio_model::train::{DataSource, IMU_VALUES, POSE_VALUES};
-use vio_model::weights::read_checkpoint;
-use vio_model::{InertialDecoderPolicy, UlVio};
+use vio_model::InertialDecoderPolicy;
 
 /// The options of `ulvio run`.
 #[derive(clap::Args)]
 pub struct RunArgs {
-    /// The weights (.safetensors or .pth); default: the release in ../shared.
+    /// The weights (.safetensors or .pth); default: the embedded ones.
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// KITTI root: poses/NN.txt, sequences/NN/times.txt, imus/NN.mat and, without --world,
@@ -47,6 +47,17 @@ pub struct RunArgs {
     /// Draw the trajectories from above (x-z plane) into this SVG file.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Corrupt the frames as this schedule says, e.g. `stationary:blur:3` or
+    /// `shift:blur:3:22:88` (see `datasets::schedule::Schedule::parse`).
+    #[arg(long, default_value = "clean")]
+    pub schedule: String,
+    /// Seed of the schedule's random corruptions.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print the errors as one JSON object (`fused`, `inertial`, and `corr_t_err`, the
+    /// correlation of the two poses' per-pair translation errors) instead of a table.
+    #[arg(long)]
+    pub json: bool,
     /// Network input size as HxW (frames are resized to it).
     #[arg(long, default_value = "256x512", value_parser = crate::parse_size)]
     pub size: (usize, usize),
@@ -108,13 +119,9 @@ fn to_f64(v: &[f32]) -> [f64; 6] {
 
 /// Runs the sequence and reports, on the current thread pool.
 pub fn run(a: &RunArgs) -> Result<(), Error> {
-    let weights =
-        a.weights.clone().or_else(crate::default_weights).ok_or(
-            "no weights: give --weights (../shared/weights/ulvio_v1.safetensors is absent)",
-        )?;
     // Without a decoder in the weights, none: a freshly initialised one would say nothing.
-    let (model, _) =
-        UlVio::from_checkpoint(&read_checkpoint(&weights)?, InertialDecoderPolicy::Absent)?;
+    let weights = crate::weights_arg::Weights::from_arg(a.weights.clone());
+    let model = weights.load(InertialDecoderPolicy::Absent)?;
     let range = a.frames.unwrap_or(Frames {
         start: 0,
         end: None,
@@ -123,7 +130,20 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
     if let Some(end) = range.end.filter(|&e| start + 2 > e) {
         return Err(format!("frames {start}..{end}: a run needs 2 frames or more").into());
     }
-    let seq_frames = open_sequence(a, range.end)?;
+    let schedule = Schedule::parse(&a.schedule, a.seed, false)?;
+    let (seq, frames) = open_sequence(a, range.end)?;
+    let seq_frames: SequenceWithFrames = match schedule {
+        Schedule::Clean => (seq, frames),
+        schedule => {
+            let times = seq.times().map_or_else(Vec::new, <[f64]>::to_vec);
+            let inner = ScheduledFrames {
+                inner: frames,
+                schedule,
+                times,
+            };
+            (seq, Box::new(inner))
+        }
+    };
     let seq = &seq_frames.0;
     let n = seq.len();
     let end = range.end.unwrap_or(n);
@@ -143,7 +163,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
         vec![0.0; IMU_VALUES],
         vec![0.0; POSE_VALUES],
     );
-    let (mut fused, mut inertial) = (Vec::new(), Vec::new());
+    let (mut fused, mut inertial, mut targets) = (Vec::new(), Vec::new(), Vec::new());
     let mut session = Session::new();
     let bar = indicatif::ProgressBar::new((end - start - 1) as u64);
     bar.set_style(
@@ -154,6 +174,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
         src.fill(i, &mut pair, &mut imu, &mut target)?;
         let y = session.run(&model, &pair, Shape::from([1, 6, h, w]), &imu)?;
         fused.push(to_f64(y.fused));
+        targets.push(to_f64(&target));
         if let Some(yi) = y.inertial {
             inertial.push(to_f64(yi));
         }
@@ -171,24 +192,41 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
     let source = a.world.map_or("images".into(), |wd| {
         format!("{} world", format!("{wd:?}").to_lowercase())
     });
-    println!(
-        "sequence {} frames {start}..{end} ({source}, {h}x{w}), weights {}",
-        a.seq,
-        weights.display()
-    );
-    println!("wrote {} ({})", a.out.display(), a.format);
     let inertial_est = (!inertial.is_empty()).then(|| chain(&inertial));
     let inertial_row = match &inertial_est {
         Some(p) => Ok(odometry_errors(p, &gt, Align::Se3)),
         None => Err("absent: the weights have no inertial decoder"),
     };
-    crate::eval::print_table(
-        Align::Se3,
-        &[
-            ("fused", Ok(odometry_errors(&est, &gt, Align::Se3))),
-            ("inertial-only", inertial_row),
-        ],
-    );
+    let fused_row = odometry_errors(&est, &gt, Align::Se3);
+    let corr = (!inertial.is_empty()).then(|| {
+        let err = |y: &[[f64; 6]]| -> Vec<f64> {
+            y.iter()
+                .zip(&targets)
+                .map(|(p, t)| (3..6).map(|c| (p[c] - t[c]).powi(2)).sum::<f64>().sqrt())
+                .collect()
+        };
+        pearson(&err(&fused), &err(&inertial))
+    });
+    if a.json {
+        let row = |e: &datasets::metrics::OdometryErrors| crate::eval::to_json(e);
+        println!(
+            "{{\"seq\": \"{}\", \"frames\": [{start}, {end}], \"schedule\": \"{}\", \"fused\": {}, \"inertial\": {}, \"corr_t_err\": {}}}",
+            a.seq,
+            a.schedule,
+            row(&fused_row),
+            inertial_row.as_ref().map_or("null".into(), row),
+            corr.map_or("null".into(), |r| format!("{r:.4}"))
+        );
+    } else {
+        println!(
+            "sequence {} frames {start}..{end} ({source}, {h}x{w}, {}), weights {}",
+            a.seq,
+            a.schedule,
+            weights.name()
+        );
+        println!("wrote {} ({})", a.out.display(), a.format);
+        print_errors(&fused_row, inertial_row, corr);
+    }
     if let Some(path) = &a.plot {
         let title = format!(
             "KITTI {} frames {start}..{end} ({source}), from above",
@@ -199,7 +237,36 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
             series.push(("inertial-only", &p[..]));
         }
         plot::top_view(path, &title, &series)?;
-        println!("wrote {}", path.display());
+        if !a.json {
+            println!("wrote {}", path.display());
+        }
     }
     Ok(())
+}
+
+fn print_errors(
+    fused: &datasets::metrics::OdometryErrors,
+    inertial: Result<datasets::metrics::OdometryErrors, &str>,
+    corr: Option<f64>,
+) {
+    crate::eval::print_table(
+        Align::Se3,
+        &[("fused", Ok(*fused)), ("inertial-only", inertial)],
+    );
+    if let Some(r) = corr {
+        println!("correlation of the per-pair translation errors, fused and inertial: {r:.3}");
+    }
+}
+
+/// Pearson's correlation of `x` and `y`.
+fn pearson(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len().min(y.len()) as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx).powi(2);
+        syy += (b - my).powi(2);
+    }
+    sxy / (sxx * syy).sqrt()
 }

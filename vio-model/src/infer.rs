@@ -121,7 +121,8 @@ impl Session {
     }
 
     /// Runs `pair [N, 6, H, W]` (pixels `value/255 - 0.5`, frame t first) and `imu [N, 11, 6]`
-    /// through `m` in eval mode, on threads that flush subnormals ([`tensor::flushed`]).
+    /// through `m` in eval mode, on threads that flush subnormals ([`tensor::flushed`]), held
+    /// as one team for the whole frame ([`tensor::with_team`]).
     pub fn run<'a>(
         &'a mut self,
         m: &UlVio,
@@ -129,7 +130,7 @@ impl Session {
         pair_shape: Shape,
         imu: &[f32],
     ) -> Result<Poses<'a>, ModelError> {
-        tensor::flushed(|| self.run_here(m, pair, pair_shape, imu))
+        tensor::flushed(|| tensor::with_team(|| self.run_here(m, pair, pair_shape, imu)))
     }
 
     fn run_here<'a>(

@@ -7,7 +7,11 @@
 //! - [`pth`]: reading PyTorch `.pth` checkpoints (zip + pickle) without Python.
 //! - [`train`]: the loss, stage 1 and 2, checkpoints and resumption, over a [`train::DataSource`].
 //! - [`weights`]: safetensors (f32 or f16) load and save.
+//! - `embedded` (feature `embedded-weights`, default): the default weights compiled in,
+//!   [`UlVio::embedded`].
 
+#[cfg(feature = "embedded-weights")]
+pub mod embedded;
 mod error;
 pub mod infer;
 pub mod net;

@@ -127,7 +127,7 @@ impl Adapter {
     /// One online step on a batch-1 pair `[1, 6, H, W]` and IMU window `11 x 6`: forward with
     /// BatchNorm in eval mode, `L_TTA = ||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2` with the
     /// inertial pose detached, the BN-only backward, one optimizer step. Runs on threads that
-    /// flush subnormals ([`tensor::flushed`]).
+    /// flush subnormals ([`tensor::flushed`]), held as one team ([`tensor::with_team`]).
     pub fn step(
         &mut self,
         model: &mut UlVio,
@@ -136,8 +136,10 @@ impl Adapter {
         imu: &[f32],
     ) -> Result<StepResult, ModelError> {
         tensor::flushed(|| {
-            self.conv1(model, pair, pair_shape)?;
-            self.finish(model, imu, true)
+            tensor::with_team(|| {
+                self.conv1(model, pair, pair_shape)?;
+                self.finish(model, imu, true)
+            })
         })
     }
 

@@ -234,7 +234,7 @@ impl Odometry {
         // Checked: from here on only an internal model error can fail.
         self.next[..n3].copy_from_slice(&self.pair[n3..]);
         self.next[n3..].copy_from_slice(frame);
-        let (m, ddf, r) = tensor::flushed(|| self.adapt(&window))?;
+        let (m, ddf, r) = tensor::flushed(|| tensor::with_team(|| self.adapt(&window)))?;
         std::mem::swap(&mut self.pair, &mut self.next);
         self.imu.advance(imu, time);
         self.prev_time = Some(time);
