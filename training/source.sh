@@ -19,10 +19,14 @@ mkdir -p training/logs "$OUT"
 
 resume() { [ -f "$1/trainer.safetensors" ] && echo --resume || true; }
 
+# Epochs 0-2 as the spec's stage 1; epochs 3-5 add the inertial decoder's loss ([ours]: over
+# an inertial encoder trained for the fused pose alone, a stage-2 decoder cannot tell speed).
 stage1() {
-  "$BIN" --threads "$THREADS" train --stage 1 --drives "$DRIVES" --val "$VAL" \
-    --init ../shared/weights/ulvio_v1.safetensors --epochs 6 --lr 1e-4 --lr-steps 2:3e-5,4:1e-5 \
-    --keep-frames-gb 9 --out "$OUT/stage1" $(resume "$OUT/stage1") | tee -a training/logs/stage1.log
+  local common=(--threads "$THREADS" train --stage 1 --drives "$DRIVES" --val "$VAL"
+    --init ../shared/weights/ulvio_v1.safetensors --lr 1e-4 --lr-steps 2:3e-5,4:1e-5
+    --keep-frames-gb 9 --out "$OUT/stage1")
+  "$BIN" "${common[@]}" --epochs 3 $(resume "$OUT/stage1") | tee -a training/logs/stage1.log
+  "$BIN" "${common[@]}" --epochs 6 --inertial-weight 1 --resume | tee -a training/logs/stage1.log
 }
 
 stage2() {

@@ -38,6 +38,10 @@ pub struct TrainArgs {
     /// epoch on, counting from 0).
     #[arg(long, default_value = "", value_parser = parse_lr_steps)]
     pub lr_steps: LrSteps,
+    /// Stage 1 only, [ours]: also train the inertial decoder, adding this weight times the
+    /// loss of its pose (0: the spec's stage 1, which leaves it out).
+    #[arg(long, default_value_t = 0.0)]
+    pub inertial_weight: f32,
     /// Stop after this many steps in all.
     #[arg(long)]
     pub max_steps: Option<usize>,
@@ -138,6 +142,7 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
     }
     cfg.lr = a.lr;
     cfg.lr_steps = a.lr_steps.0.clone();
+    cfg.inertial_weight = a.inertial_weight;
     cfg.max_steps = a.max_steps;
     cfg.seed = a.seed;
     cfg.progress = true;

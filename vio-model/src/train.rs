@@ -153,6 +153,11 @@ pub struct TrainConfig {
     pub lr_steps: Vec<(usize, f32)>,
     pub weight_decay: f32,
     pub alpha: f32,
+    /// **[ours]** Stage 1 only: also train the inertial decoder on `y_i`, adding this weight
+    /// times its loss, so that the inertial encoder learns what an inertial-only pose needs
+    /// (over the encoder stage 1 trains for the fused pose alone, a stage-2 decoder cannot
+    /// tell speed: see training/README). 0 (the spec's stage 1) leaves `D_i` out.
+    pub inertial_weight: f32,
     pub dropout: bool,
     pub flip: bool,
     pub seed: u64,
@@ -175,6 +180,7 @@ impl TrainConfig {
             lr_steps: vec![],
             weight_decay: 5e-6,
             alpha: ALPHA,
+            inertial_weight: 0.0,
             dropout: true,
             flip: true,
             seed: 0,
@@ -250,13 +256,22 @@ impl Trainer {
                 "stage 2 trains the inertial decoder, and this model has none".into(),
             ));
         }
-        let stage = cfg.stage;
-        model.params_mut().set_requires_grad_where(true, |n| {
-            (stage == Stage::Two) == n.starts_with("inertial_decoder.")
-        });
-        model.params_mut().set_requires_grad_where(false, |n| {
-            (stage == Stage::Two) != n.starts_with("inertial_decoder.")
-        });
+        if cfg.inertial_weight > 0.0 && (cfg.stage == Stage::Two || model.inertial_decoder.is_none())
+        {
+            return Err(ModelError::Arg(
+                "an inertial loss weight is for stage 1 of a model with an inertial decoder".into(),
+            ));
+        }
+        // Stage 1: everything but D_i (and D_i too with the joint inertial loss); stage 2: D_i.
+        let (stage, joint) = (cfg.stage, cfg.inertial_weight > 0.0);
+        let trains = move |n: &str| match stage {
+            Stage::One => joint || !n.starts_with("inertial_decoder."),
+            Stage::Two => n.starts_with("inertial_decoder."),
+        };
+        model.params_mut().set_requires_grad_where(true, trains);
+        model
+            .params_mut()
+            .set_requires_grad_where(false, move |n| !trains(n));
         let opt = Adam::new(cfg.lr, cfg.weight_decay);
         Ok(Trainer {
             cfg,
@@ -323,22 +338,27 @@ impl Trainer {
             d.copy_from_slice(target)
         })?;
         let seed = self.cfg.dropout.then(|| rng.next_u64());
-        let pred = match self.cfg.stage {
+        let (pred, inertial) = match self.cfg.stage {
             Stage::One => {
                 let pair_v = g.input_with(Shape::from([n, 6, h, w]), false, |d| {
                     d.copy_from_slice(pair)
                 })?;
-                model
-                    .forward(pair_v, imu_v, ForwardOpts::train(seed))?
-                    .pose_fused
+                let out = model.forward(pair_v, imu_v, ForwardOpts::train(seed))?;
+                let joint = self.cfg.inertial_weight > 0.0;
+                (out.pose_fused, out.pose_inertial.filter(|_| joint))
             }
             Stage::Two => {
                 let f = model.inertial_feature(imu_v, BnMode::Eval)?;
                 let dec = model.inertial_decoder.expect("checked in new");
-                model.decode(dec, f, seed)?
+                (model.decode(dec, f, seed)?, None)
             }
         };
-        let loss = pose_loss(&mut model.graph, pred, tgt, self.cfg.alpha)?;
+        let mut loss = pose_loss(&mut model.graph, pred, tgt, self.cfg.alpha)?;
+        if let Some(yi) = inertial {
+            let li = pose_loss(&mut model.graph, yi, tgt, self.cfg.alpha)?;
+            let li = model.graph.scale(li, self.cfg.inertial_weight)?;
+            loss = model.graph.add(loss, li)?;
+        }
         model.graph.params.zero_grad();
         model.graph.backward(loss)?;
         self.opt.lr = self.cfg.lr_at(self.epoch);

@@ -136,3 +136,38 @@ fn a_source_rejects_buffers_of_the_wrong_size() {
     assert!(s.fill(1, &mut pair, &mut imu, &mut t[..5]).is_err());
     assert!(s.fill(2, &mut pair, &mut imu, &mut t).is_err());
 }
+
+#[test]
+fn the_joint_inertial_loss_adds_the_decoders_loss_and_trains_it() {
+    let mut data = source(4, 64, 64, 9);
+    let idx = [0, 1, 2, 3];
+    // The same step with and without the inertial term, from the same model: the joint loss
+    // is the fused loss plus w times the inertial one, and only then does D_i move.
+    let mut run = |w: f32| {
+        let mut m = UlVio::new(6, true);
+        let mut c = cfg(Stage::One, 1);
+        (c.dropout, c.flip, c.inertial_weight) = (false, false, w);
+        let before = m.params().clone();
+        let mut t = Trainer::new(c, &mut m).unwrap();
+        let loss = t.step_on(&mut m, &mut data, &idx).unwrap();
+        let moved = |pre: &str| {
+            before
+                .iter()
+                .zip(m.params().iter())
+                .filter(|((_, p), _)| p.name.starts_with(pre))
+                .any(|((_, p), (_, q))| p.value.data() != q.value.data())
+        };
+        (loss, moved("inertial_decoder."), moved("pose_net."))
+    };
+    let (l0, d0, f0) = run(0.0);
+    let (l1, d1, f1) = run(1.0);
+    let (l2, _, _) = run(2.0);
+    assert!(!d0 && f0 && d1 && f1, "{d0} {f0} {d1} {f1}");
+    // l_w = l_f + w l_i: the inertial loss read two ways agrees.
+    let (li_a, li_b) = (l1 - l0, (l2 - l0) / 2.0);
+    assert!(li_a > 0.0 && (li_a - li_b).abs() <= 1e-4 * li_a, "{l0} {l1} {l2}");
+    let mut m = UlVio::new(6, true);
+    let mut c = cfg(Stage::Two, 1);
+    c.inertial_weight = 1.0;
+    assert!(Trainer::new(c, &mut m).is_err());
+}
