@@ -256,7 +256,8 @@ impl Trainer {
                 "stage 2 trains the inertial decoder, and this model has none".into(),
             ));
         }
-        if cfg.inertial_weight > 0.0 && (cfg.stage == Stage::Two || model.inertial_decoder.is_none())
+        if cfg.inertial_weight > 0.0
+            && (cfg.stage == Stage::Two || model.inertial_decoder.is_none())
         {
             return Err(ModelError::Arg(
                 "an inertial loss weight is for stage 1 of a model with an inertial decoder".into(),

@@ -165,7 +165,10 @@ fn the_joint_inertial_loss_adds_the_decoders_loss_and_trains_it() {
     assert!(!d0 && f0 && d1 && f1, "{d0} {f0} {d1} {f1}");
     // l_w = l_f + w l_i: the inertial loss read two ways agrees.
     let (li_a, li_b) = (l1 - l0, (l2 - l0) / 2.0);
-    assert!(li_a > 0.0 && (li_a - li_b).abs() <= 1e-4 * li_a, "{l0} {l1} {l2}");
+    assert!(
+        li_a > 0.0 && (li_a - li_b).abs() <= 1e-4 * li_a,
+        "{l0} {l1} {l2}"
+    );
     let mut m = UlVio::new(6, true);
     let mut c = cfg(Stage::Two, 1);
     c.inertial_weight = 1.0;
