@@ -20,18 +20,26 @@ mkdir -p training/logs "$OUT"
 resume() { [ -f "$1/trainer.safetensors" ] && echo --resume || true; }
 
 # Epochs 0-2 as the spec's stage 1; epochs 3-5 add the inertial decoder's loss ([ours]: over
-# an inertial encoder trained for the fused pose alone, a stage-2 decoder cannot tell speed).
+# an inertial encoder trained for the fused pose alone, a stage-2 decoder cannot tell speed);
+# then the mean of the weights after epochs 3, 4 and 5.
 stage1() {
   local common=(--threads "$THREADS" train --stage 1 --drives "$DRIVES" --val "$VAL"
     --init ../shared/weights/ulvio_v1.safetensors --lr 1e-4 --lr-steps 2:3e-5,4:1e-5
     --keep-frames-gb 9 --out "$OUT/stage1")
   "$BIN" "${common[@]}" --epochs 3 $(resume "$OUT/stage1") | tee -a training/logs/stage1.log
-  "$BIN" "${common[@]}" --epochs 6 --inertial-weight 1 --resume | tee -a training/logs/stage1.log
+  # Epochs 3, 4, 5 one at a time (an exact resume each), keeping each one's weights, and their
+  # mean: the model stage 2 starts from (held-out drift swings from epoch to epoch; the mean
+  # of the three smooths it).
+  for e in 4 5 6; do
+    "$BIN" "${common[@]}" --epochs $e --inertial-weight 1 --resume | tee -a training/logs/stage1.log
+    cp "$OUT/stage1/model.safetensors" "$OUT/stage1/epoch$e.safetensors"
+  done
+  "$BIN" average "$OUT"/stage1/epoch{4,5,6}.safetensors --out "$OUT/stage1/average.safetensors"
 }
 
 stage2() {
   "$BIN" --threads "$THREADS" train --stage 2 --drives "$DRIVES" --val "$VAL" \
-    --init "$OUT/stage1/model.safetensors" --epochs 20 --lr 1e-3 --lr-steps 10:3e-4,16:1e-4 \
+    --init "$OUT/stage1/average.safetensors" --epochs 20 --lr 1e-3 --lr-steps 10:3e-4,16:1e-4 \
     --keep-frames-gb 9 --out "$OUT/stage2" $(resume "$OUT/stage2") | tee -a training/logs/stage2.log
 }
 

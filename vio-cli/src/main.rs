@@ -54,6 +54,16 @@ enum Cmd {
         #[arg(long = "meta", value_parser = parse_meta)]
         meta: Vec<(String, String)>,
     },
+    /// Average the weights of checkpoints of one run (e.g. its last epochs): every float
+    /// tensor the mean of theirs, integer ones (BatchNorm counters) from the last.
+    Average {
+        /// The checkpoints (.safetensors or .pth), all with the same tensors.
+        #[arg(required = true, num_args = 2..)]
+        inputs: Vec<PathBuf>,
+        /// The safetensors file to write (f32, atomically).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Train on synthetic street sequences rendered along drives (stage 1: the visual and
     /// inertial encoders and the fused decoder; stage 2: the inertial decoder alone).
     Train(train::TrainArgs),
@@ -208,6 +218,19 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             if report.inertial_decoder_missing {
                 println!("note: no inertial decoder in this file (the release has none); train one with stage 2");
             }
+        }
+        Cmd::Average { inputs, out } => {
+            let cks = inputs
+                .iter()
+                .map(|p| read_checkpoint(p))
+                .collect::<Result<Vec<_>, _>>()?;
+            let avg = vio_model::weights::average(&cks)?;
+            write_safetensors(&avg, StoreAs::F32, &out)?;
+            println!(
+                "wrote {} (the mean of {} checkpoints)",
+                out.display(),
+                cks.len()
+            );
         }
         Cmd::Convert {
             input,

@@ -87,6 +87,54 @@ pub fn parse_safetensors(bytes: &[u8], path: &Path) -> Result<Checkpoint, ModelE
     })
 }
 
+/// The mean of checkpoints with the same tensors (names, kinds and shapes, in any order):
+/// every float tensor averaged element by element in f64, integer tensors taken from the
+/// last. Weight averaging of a run's last epochs smooths their epoch-to-epoch swings.
+pub fn average(cks: &[Checkpoint]) -> Result<Checkpoint, ModelError> {
+    let last = cks
+        .last()
+        .ok_or_else(|| ModelError::Arg("nothing to average".into()))?;
+    let mut out = Checkpoint {
+        metadata: last.metadata.clone(),
+        ..Default::default()
+    };
+    for (name, v) in &last.tensors {
+        let value = match v {
+            Value::F32(t) => {
+                let mut sum = vec![0f64; t.numel()];
+                for ck in cks {
+                    match ck.get(name) {
+                        Some(Value::F32(u)) if u.dims() == t.dims() => sum
+                            .iter_mut()
+                            .zip(u.data())
+                            .for_each(|(s, &x)| *s += x as f64),
+                        _ => return Err(ModelError::BadTensor {
+                            name: name.clone(),
+                            msg: "missing, or of another kind or shape, in a checkpoint to average"
+                                .into(),
+                        }),
+                    }
+                }
+                let n = cks.len() as f64;
+                Value::F32(Tensor::from_vec(
+                    t.shape(),
+                    sum.into_iter().map(|s| (s / n) as f32).collect(),
+                )?)
+            }
+            other => other.clone(),
+        };
+        out.tensors.push((name.clone(), value));
+    }
+    if let Some(ck) = cks.iter().find(|c| c.tensors.len() != last.tensors.len()) {
+        let extra = ck.tensors.iter().find(|(n, _)| last.get(n).is_none());
+        return Err(ModelError::Arg(format!(
+            "checkpoints to average hold different tensors{}",
+            extra.map_or(String::new(), |(n, _)| format!(" (`{n}`)"))
+        )));
+    }
+    Ok(out)
+}
+
 /// Every tensor's data must end within the file. Checked before the `safetensors` crate sees
 /// the header: its 0.8 validation adds the largest end offset to the header length unchecked,
 /// which overflows (a panic in debug builds) for offsets near 2^64.

@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use tensor::Tensor;
 use vio_model::infer::Session;
 use vio_model::weights::{
-    parse_safetensors, read_checkpoint, to_safetensors_bytes, write_safetensors, StoreAs, Value,
+    average, parse_safetensors, read_checkpoint, to_safetensors_bytes, write_safetensors,
+    Checkpoint, StoreAs, Value,
 };
 use vio_model::{InertialDecoderPolicy, ModelError, UlVio};
 
@@ -159,4 +160,42 @@ fn offsets_near_u64_max_are_an_error_not_an_overflow() {
     f.extend(b"{}");
     let e = parse_safetensors(&f, Path::new("short.safetensors")).unwrap_err();
     assert!(e.to_string().contains("short.safetensors"), "{e}");
+}
+
+#[test]
+fn average_is_the_elementwise_mean_and_refuses_mismatches() {
+    let ck = |vals: [f32; 3], count: i64| Checkpoint {
+        tensors: vec![
+            (
+                "a".into(),
+                Value::F32(Tensor::from_vec(tensor::Shape::from([3]), vals.to_vec()).unwrap()),
+            ),
+            (
+                "n".into(),
+                Value::I64 {
+                    shape: vec![],
+                    data: vec![count],
+                },
+            ),
+        ],
+        ..Default::default()
+    };
+    let avg = average(&[
+        ck([1.0, 2.0, -4.0], 1),
+        ck([2.0, 2.0, 0.5], 7),
+        ck([0.0, 5.0, 0.5], 9),
+    ])
+    .unwrap();
+    match (avg.get("a"), avg.get("n")) {
+        (Some(Value::F32(t)), Some(Value::I64 { data, .. })) => {
+            assert_eq!(t.data(), [1.0, 3.0, -1.0]);
+            assert_eq!(data, &[9]);
+        }
+        other => panic!("{other:?}"),
+    }
+    let mut other = ck([0.0; 3], 1);
+    other.tensors[0].0 = "b".into();
+    let e = average(&[ck([0.0; 3], 1), other]).unwrap_err().to_string();
+    assert!(e.contains("`a`") || e.contains("`b`"), "{e}");
+    assert!(average(&[]).is_err());
 }
