@@ -38,7 +38,7 @@ pub struct TrainArgs {
     /// epoch on, counting from 0).
     #[arg(long, default_value = "", value_parser = parse_lr_steps)]
     pub lr_steps: LrSteps,
-    /// Stage 1 only, [ours]: also train the inertial decoder, adding this weight times the
+    /// Stage 1 only (beyond the spec): also train the inertial decoder, adding this weight times the
     /// loss of its pose (0: the spec's stage 1, which leaves it out).
     #[arg(long, default_value_t = 0.0)]
     pub inertial_weight: f32,

@@ -153,7 +153,7 @@ pub struct TrainConfig {
     pub lr_steps: Vec<(usize, f32)>,
     pub weight_decay: f32,
     pub alpha: f32,
-    /// **[ours]** Stage 1 only: also train the inertial decoder on `y_i`, adding this weight
+    /// **\[ours\]** Stage 1 only: also train the inertial decoder on `y_i`, adding this weight
     /// times its loss, so that the inertial encoder learns what an inertial-only pose needs
     /// (over the encoder stage 1 trains for the fused pose alone, a stage-2 decoder cannot
     /// tell speed: see training/README). 0 (the spec's stage 1) leaves `D_i` out.
