@@ -1,5 +1,5 @@
 //! conv2d forward, input-gradient and weight-gradient for the eight UL-VIO visual-encoder
-//! layers (trained weights: `ULVIO_WEIGHTS`, default the release in `../shared`) at 256 x 512,
+//! layers (trained weights: `ULVIO_WEIGHTS`, default the embedded ones) at 256 x 512,
 //! batch 1, on 2 threads (`ULVIO_THREADS` to change), in GFLOP/s; and the
 //! whole encoder's conv + BatchNorm + LeakyReLU chain.
 //!
@@ -24,15 +24,11 @@ struct Layer {
     dw: Vec<f32>,
 }
 
-/// The eight layers at `h x w`: the trained weights of [`benches::bench_weights`] when there
-/// are some (else uniform noise), and uniform inputs and gradients.
+/// The eight layers at `h x w`: the trained weights of [`benches::bench_checkpoint`], and
+/// uniform inputs and gradients.
 fn layers(h: usize, w: usize) -> Vec<Layer> {
-    let ck = benches::bench_weights()
-        .map(|p| vio_model::weights::read_checkpoint(&p).expect("readable weights"));
-    let trained = |name: &str| match ck
-        .as_ref()?
-        .get(&format!("visual_encoder.{name}.conv.weight"))
-    {
+    let ck = benches::bench_checkpoint();
+    let trained = |name: &str| match ck.get(&format!("visual_encoder.{name}.conv.weight")) {
         Some(vio_model::weights::Value::F32(t)) => Some(t.data().to_vec()),
         _ => None,
     };

@@ -2,7 +2,7 @@
 //! pair at 256 x 512 (and 128 x 256, 376 x 1241), one adaptation step (eval-mode forward, the
 //! BN-only backward, SGD on the visual gamma/beta), and a training step at batch 16 (train-mode
 //! BatchNorm, dropout, Adam on everything). Trained weights (`ULVIO_WEIGHTS`, default the
-//! release in `../shared`) on rendered street frames, as users run it.
+//! embedded ones) on rendered street frames, as users run it.
 //!
 //! `cargo bench -p benches --bench model`. Compare with `../shared/peers/bench_torch.py` and
 //! `bench_torch_train.py` run in the same minute.

@@ -17,25 +17,25 @@ pub fn rand_tensor(shape: &[usize], rng: &mut SplitMix64) -> Tensor {
     Tensor::from_vec(s, (0..s.numel()).map(|_| rng.uniform() - 0.5).collect()).expect("sized")
 }
 
-/// The weights the benches time: `ULVIO_WEIGHTS`, else the released ones in `../shared`, else
-/// none (a fresh initialisation; printed, since trained weights are what users run).
-pub fn bench_weights() -> Option<std::path::PathBuf> {
-    let p = std::env::var_os("ULVIO_WEIGHTS")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| {
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("../../shared/weights/ulvio_v1.safetensors")
-        });
-    if p.exists() {
-        println!("weights: {}", p.display());
-        Some(p)
-    } else {
-        println!("weights: fresh initialisation ({} is absent)", p.display());
-        None
+/// The weights the benches time, as a checkpoint: the file `ULVIO_WEIGHTS` names, else the
+/// embedded default weights (trained, as users run them; printed either way).
+pub fn bench_checkpoint() -> vio_model::weights::Checkpoint {
+    use vio_model::embedded::{EMBEDDED_NAME, EMBEDDED_WEIGHTS};
+    match std::env::var_os("ULVIO_WEIGHTS") {
+        Some(p) => {
+            let p = std::path::PathBuf::from(p);
+            println!("weights: {}", p.display());
+            vio_model::weights::read_checkpoint(&p).expect("readable ULVIO_WEIGHTS")
+        }
+        None => {
+            println!("weights: {EMBEDDED_NAME}");
+            let at = std::path::Path::new(EMBEDDED_NAME);
+            vio_model::weights::parse_safetensors(EMBEDDED_WEIGHTS, at).expect("embedded weights")
+        }
     }
 }
 
-/// The model the benches time, from [`bench_weights`], with an inertial decoder when asked
+/// The model the benches time, from [`bench_checkpoint`], with an inertial decoder when asked
 /// (freshly initialised if the file has none).
 pub fn bench_model(inertial_decoder: bool) -> vio_model::UlVio {
     use vio_model::InertialDecoderPolicy as P;
@@ -44,15 +44,13 @@ pub fn bench_model(inertial_decoder: bool) -> vio_model::UlVio {
     } else {
         P::Absent
     };
-    match bench_weights() {
-        Some(p) => {
-            let ck = vio_model::weights::read_checkpoint(&p).expect("readable weights");
-            vio_model::UlVio::from_checkpoint(&ck, policy)
-                .expect("UL-VIO weights")
-                .0
-        }
-        None => vio_model::UlVio::new(0, inertial_decoder),
+    let mut m = vio_model::UlVio::from_checkpoint(&bench_checkpoint(), policy)
+        .expect("UL-VIO weights")
+        .0;
+    if !inertial_decoder {
+        m.inertial_decoder = None;
     }
+    m
 }
 
 /// `n` samples of a rendered street drive (procedural seed 1) at `h x w`.
