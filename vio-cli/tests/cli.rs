@@ -404,3 +404,34 @@ fn run_renders_kitti_07_and_eval_pairs_it_with_the_ground_truth() {
     // Six frames of KITTI 07 cover about 4 m: no 100 m segment for t_rel.
     assert!(out.contains("no segment of 100 m"), "{out}");
 }
+
+#[test]
+fn the_embedded_weights_info_and_average_as_a_user_meets_them() {
+    // No file: the embedded weights, their parameter count and their metadata record.
+    let (code, out, err) = ulvio(&["info"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("944,286") && out.contains("command:"), "{out}");
+    // The mean of two copies of one model is that model (f32 round trip).
+    let a = tmp("avg-a.safetensors");
+    write_safetensors(&UlVio::new(3, true).to_checkpoint(), StoreAs::F32, &a).unwrap();
+    let out_path = tmp("avg-out.safetensors");
+    let (a_s, o_s) = (a.to_str().unwrap(), out_path.to_str().unwrap());
+    let (code, _, err) = ulvio(&["average", a_s, a_s, "--out", o_s]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(
+        std::fs::read(&out_path).map(|b| b.len()).unwrap(),
+        std::fs::read(&a).map(|b| b.len()).unwrap()
+    );
+    // Checkpoints of different models: a one-line error, exit 1, no panic.
+    let b = tmp("avg-b.safetensors");
+    write_safetensors(&UlVio::new(3, false).to_checkpoint(), StoreAs::F32, &b).unwrap();
+    let (code, _, err) = ulvio(&["average", a_s, b.to_str().unwrap(), "--out", o_s]);
+    assert_eq!(code, 1, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    // A file that is not weights at all.
+    let junk = tmp("junk.safetensors");
+    std::fs::write(&junk, b"not weights").unwrap();
+    let (code, _, err) = ulvio(&["info", junk.to_str().unwrap()]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("junk.safetensors"), "{err}");
+}
