@@ -435,3 +435,47 @@ fn the_embedded_weights_info_and_average_as_a_user_meets_them() {
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("junk.safetensors"), "{err}");
 }
+
+#[test]
+fn a_writer_killed_mid_save_leaves_the_previous_file_whole() {
+    let dir = tmp("kill");
+    std::fs::create_dir_all(&dir).unwrap();
+    let (src, target, want_new) = (
+        dir.join("src.safetensors"),
+        dir.join("target.safetensors"),
+        dir.join("new.safetensors"),
+    );
+    write_safetensors(&UlVio::new(2, true).to_checkpoint(), StoreAs::F32, &src).unwrap();
+    let s = src.to_str().unwrap();
+    // What a finished save writes, and the file it replaces.
+    assert_eq!(ulvio(&["convert", s, want_new.to_str().unwrap()]).0, 0);
+    let new = std::fs::read(&want_new).unwrap();
+    write_safetensors(&UlVio::new(1, true).to_checkpoint(), StoreAs::F32, &target).unwrap();
+    let old = std::fs::read(&target).unwrap();
+    assert_ne!(old, new);
+    // Kill the writer at spread-out moments (a fixed sequence, 0 to 60 ms).
+    let (mut kept, mut replaced) = (0, 0);
+    for k in 0..16u64 {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_ulvio"))
+            .args(["convert", s, target.to_str().unwrap()])
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(k * 37 % 61));
+        let _ = child.kill();
+        let _ = child.wait();
+        let now = std::fs::read(&target).unwrap();
+        if now == old {
+            kept += 1;
+        } else {
+            assert_eq!(
+                now, new,
+                "kill {k}: the target is neither the old file nor the new one"
+            );
+            replaced += 1;
+            std::fs::write(&target, &old).unwrap();
+        }
+    }
+    println!("{kept} kills left the old file, {replaced} came after the rename");
+    std::fs::remove_dir_all(&dir).ok();
+}

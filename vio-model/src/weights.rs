@@ -278,7 +278,8 @@ pub fn write_safetensors(ck: &Checkpoint, store: StoreAs, path: &Path) -> Result
     write_atomic(path, &bytes)
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
+/// Writes `bytes` to `path` through a temporary file in the same folder, synced, and a rename:
+/// a process killed at any point leaves `path` as it was or wholly new.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     let dir = path
         .parent()
@@ -297,7 +298,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     f.write_all(bytes).map_err(io)?;
     f.sync_all().map_err(io)?;
     drop(f);
-    std::fs::rename(&tmp, path).map_err(|e| ModelError::io(path, e))
+    std::fs::rename(&tmp, path).map_err(|e| ModelError::io(path, e))?;
+    // The rename itself reaches the disk only with the folder (on Linux; elsewhere a folder
+    // cannot be opened to sync, and the rename is as durable as the platform makes it).
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
 }
 
 /// Reads a checkpoint in either format: PyTorch `.pth` (by extension) or safetensors.
