@@ -13,7 +13,7 @@ fn assert_send<T: Send>() {}
 fn drive(o: &mut Odometry, look: u64) -> (Vec<[u32; 6]>, Snapshot) {
     let mut poses = Vec::new();
     for f in 0..6usize {
-        let frame = if (f as u64 + look) % 2 == 0 {
+        let frame = if (f as u64 + look).is_multiple_of(2) {
             clean(300 + f as u64)
         } else {
             dark(400 + f as u64)
