@@ -55,8 +55,6 @@ pub fn bench_model(inertial_decoder: bool) -> vio_model::UlVio {
 
 /// `n` samples of a rendered street drive (procedural seed 1) at `h x w`.
 pub fn street_samples(h: usize, w: usize, n: usize) -> vio_model::train::InMemorySource {
-    use datasets::synth::{rendered_samples, DriveSpec, SynthOptions, World};
-    let mut o = SynthOptions::new(World::Street, DriveSpec::Procedural(1), "unused");
-    (o.height, o.width) = (Some(h), Some(w));
-    rendered_samples(&o, n).expect("the street world renders")
+    use datasets::synth::{street_samples, DriveSpec};
+    street_samples(DriveSpec::Procedural(1), None, (h, w), n).expect("the street world renders")
 }

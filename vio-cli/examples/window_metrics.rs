@@ -6,21 +6,11 @@
 //! (default `kitti:07`, 64 pairs; needs `../shared`). Prints `KEY=VALUE` lines, the form
 //! `ulvio convert --meta` takes.
 
-use datasets::synth::{rendered_samples, DriveSpec, SynthOptions, World};
+use datasets::synth::{street_samples, DriveSpec};
 use std::path::PathBuf;
 use vio_model::train::{evaluate, Stage};
 use vio_model::weights::read_checkpoint;
 use vio_model::{InertialDecoderPolicy, UlVio};
-
-/// The first `n` pairs of `drive` rendered in the street world.
-fn window(
-    drive: &str,
-    n: usize,
-) -> Result<vio_model::train::InMemorySource, Box<dyn std::error::Error>> {
-    let mut o = SynthOptions::new(World::Street, DriveSpec::parse(drive)?, "unused");
-    o.kitti_root = Some(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti"));
-    Ok(rendered_samples(&o, n)?)
-}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -31,7 +21,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let n: usize = args.get(2).map_or(Ok(64), |s| s.parse())?;
     let ck = read_checkpoint(std::path::Path::new(weights))?;
     let (mut m, _) = UlVio::from_checkpoint(&ck, InertialDecoderPolicy::Absent)?;
-    let mut data = window(drive, n)?;
+    let kitti = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");
+    let mut data = street_samples(DriveSpec::parse(drive)?, Some(&kitti), (256, 512), n)?;
     let key = format!("check.{}.{n}", drive.replace(':', "_"));
     let (t, r) = evaluate(&mut m, &mut data, Stage::One)?;
     println!("{key}.fused_t_rmse={t}");

@@ -2,7 +2,7 @@
 //! table or one JSON object (`infer_ms`, `tta_step_ms`, `train_samples_per_s`, `peak_rss_mb`).
 
 use autograd_lite::{Adam, Sgd};
-use datasets::synth::{rendered_samples, DriveSpec, SynthOptions, World};
+use datasets::synth::DriveSpec;
 use std::time::Instant;
 use tensor::Shape;
 use vio_model::infer::Session;
@@ -26,9 +26,12 @@ pub struct BenchOpts {
 /// Samples of a rendered street drive (procedural seed 1) at `h x w`: real frames, synthesised
 /// IMU and targets, as the network sees them in use.
 fn street_samples(h: usize, w: usize, n: usize) -> Result<InMemorySource, Error> {
-    let mut o = SynthOptions::new(World::Street, DriveSpec::Procedural(1), "unused");
-    (o.height, o.width) = (Some(h), Some(w));
-    Ok(rendered_samples(&o, n)?)
+    Ok(datasets::synth::street_samples(
+        DriveSpec::Procedural(1),
+        None,
+        (h, w),
+        n,
+    )?)
 }
 
 type Error = Box<dyn std::error::Error + Send + Sync>;

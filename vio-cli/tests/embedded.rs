@@ -1,7 +1,7 @@
 //! The embedded default weights: they load with the inertial decoder, and reproduce the check
 //! numbers their metadata records (written by `examples/window_metrics.rs` when they were made).
 
-use datasets::synth::{rendered_samples, DriveSpec, SynthOptions, World};
+use datasets::synth::{street_samples, DriveSpec};
 use std::path::PathBuf;
 use vio_model::embedded::embedded_metadata;
 use vio_model::train::{evaluate, Stage};
@@ -31,9 +31,8 @@ fn embedded_weights_reproduce_their_recorded_check_numbers() {
         .map(|(k, v)| (k, v.parse().expect("a number")))
         .collect();
     assert_eq!(checks.len(), 4, "{meta:?}");
-    let mut o = SynthOptions::new(World::Street, DriveSpec::Kitti("07".into()), "unused");
-    o.kitti_root = Some(kitti);
-    let mut data = rendered_samples(&o, 64).unwrap();
+    let mut data =
+        street_samples(DriveSpec::Kitti("07".into()), Some(&kitti), (256, 512), 64).unwrap();
     let mut m = m;
     let fused = evaluate(&mut m, &mut data, Stage::One).unwrap();
     let inertial = evaluate(&mut m, &mut data, Stage::Two).unwrap();

@@ -419,6 +419,20 @@ pub fn rendered_sequence(opts: &SynthOptions) -> Result<crate::kitti::SequenceWi
     Ok((seq, Box::new(renderer)))
 }
 
+/// [`rendered_samples`] of the street world along `drive` at `(h, w)` (a KITTI drive reads its
+/// poses, times and IMU under `kitti_root`), scene seed 0.
+pub fn street_samples(
+    drive: DriveSpec,
+    kitti_root: Option<&Path>,
+    (h, w): (usize, usize),
+    n: usize,
+) -> Result<vio_model::train::InMemorySource> {
+    let mut o = SynthOptions::new(World::Street, drive, "");
+    o.kitti_root = kitti_root.map(Path::to_path_buf);
+    (o.height, o.width) = (Some(h), Some(w));
+    rendered_samples(&o, n)
+}
+
 /// The first `n` samples of the sequence `opts` describes, rendered and held in memory: frame
 /// pairs as the network takes them, IMU windows and relative-pose targets (benchmarks and
 /// tests that want real frames, not noise).
