@@ -36,7 +36,7 @@ pub fn bench_checkpoint() -> vio_model::weights::Checkpoint {
 }
 
 /// The model the benches time, from [`bench_checkpoint`], with an inertial decoder when asked
-/// (freshly initialised if the file has none).
+/// (freshly initialised if the file has none) and without one otherwise.
 pub fn bench_model(inertial_decoder: bool) -> vio_model::UlVio {
     use vio_model::InertialDecoderPolicy as P;
     let policy = if inertial_decoder {
@@ -44,13 +44,14 @@ pub fn bench_model(inertial_decoder: bool) -> vio_model::UlVio {
     } else {
         P::Absent
     };
-    let mut m = vio_model::UlVio::from_checkpoint(&bench_checkpoint(), policy)
-        .expect("UL-VIO weights")
-        .0;
+    let mut ck = bench_checkpoint();
     if !inertial_decoder {
-        m.inertial_decoder = None;
+        ck.tensors
+            .retain(|(n, _)| !n.starts_with("inertial_decoder."));
     }
-    m
+    vio_model::UlVio::from_checkpoint(&ck, policy)
+        .expect("UL-VIO weights")
+        .0
 }
 
 /// `n` samples of a rendered street drive (procedural seed 1) at `h x w`.

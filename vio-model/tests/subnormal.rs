@@ -1,5 +1,6 @@
 //! Trained weights hold subnormal floats: loading flushes them, the kernels run on threads that
-//! flush them, the poses do not change, and the caller's floating-point mode is left alone.
+//! flush them, the poses do not change, and the caller's floating-point mode is left alone (the
+//! adaptation step's check is in vio-tta's tests).
 
 use tensor::{FloatMode, Shape};
 use vio_model::infer::Session;
@@ -77,7 +78,7 @@ fn subnormal_weights_give_the_flushed_poses_and_leave_the_caller_alone() {
 }
 
 #[test]
-fn training_and_adaptation_leave_the_caller_mode_alone() {
+fn a_training_step_and_inference_leave_the_caller_mode_alone() {
     let mode = FloatMode::current();
     let mut m = UlVio::new(3, true);
     let (h, w) = (64, 64);
