@@ -183,6 +183,11 @@ unsafe fn band(
                 let xs = &slab[row0 + ox0..];
                 // Every tap reads `width` floats at a column below ow + (kw - 1) / sw = wq,
                 // and the features were detected.
+                if wide && rest >= 2 * COLS && nco == LANES {
+                    block_32_store(offs, xs, wb, at(0, ox0), dst.cstride, ep, co0);
+                    ox0 += 2 * COLS;
+                    continue;
+                }
                 if width == COLS && nco == LANES {
                     block_16_store(offs, xs, wb, at(0, ox0), dst.cstride, ep, co0);
                     ox0 += width;
@@ -457,6 +462,65 @@ unsafe fn block_16_store(
         }
         _mm512_storeu_ps(dst.add(c * stride), v);
     }
+}
+
+/// [`block_16_store`] for 32 columns: two column vectors share each tap's 8 weight
+/// broadcasts, so a tap costs 10 loads for 16 FMAs (the FMAs, not the loads, set the pace).
+///
+/// # Safety
+/// As [`block_16_store`], with 32 floats at every offset and at `dst + c * stride`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn block_32_store(
+    offs: &[usize],
+    x: &[f32],
+    w: &[f32],
+    dst: *mut f32,
+    stride: usize,
+    ep: Option<&Epilogue>,
+    co0: usize,
+) {
+    use std::arch::x86_64::*;
+    let (xp, wp) = (x.as_ptr(), w.as_ptr());
+    let mut lo = [_mm512_setzero_ps(); LANES];
+    let mut hi = [_mm512_setzero_ps(); LANES];
+    for (t, &off) in offs.iter().enumerate() {
+        let (x0, x1) = (_mm512_loadu_ps(xp.add(off)), _mm512_loadu_ps(xp.add(off + COLS)));
+        let wt = wp.add(t * LANES);
+        for c in 0..LANES {
+            let wc = _mm512_set1_ps(*wt.add(c));
+            lo[c] = _mm512_fmadd_ps(wc, x0, lo[c]);
+            hi[c] = _mm512_fmadd_ps(wc, x1, hi[c]);
+        }
+    }
+    for c in 0..LANES {
+        for (half, mut v) in [lo[c], hi[c]].into_iter().enumerate() {
+            if let Some(ep) = ep {
+                let k = _mm512_set1_ps(ep.scale[co0 + c]);
+                v = _mm512_add_ps(_mm512_mul_ps(v, k), _mm512_set1_ps(ep.shift[co0 + c]));
+                if let Some(a) = ep.slope {
+                    let pos = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(v, _mm512_setzero_ps());
+                    v = _mm512_mask_blend_ps(pos, _mm512_mul_ps(v, _mm512_set1_ps(a)), v);
+                }
+            }
+            _mm512_storeu_ps(dst.add(c * stride + half * COLS), v);
+        }
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+#[allow(clippy::too_many_arguments)]
+unsafe fn block_32_store(
+    offs: &[usize],
+    x: &[f32],
+    w: &[f32],
+    dst: *mut f32,
+    stride: usize,
+    ep: Option<&Epilogue>,
+    co0: usize,
+) {
+    block_16_store(offs, x, w, dst, stride, ep, co0);
+    block_16_store(offs, &x[COLS..], w, dst.add(COLS), stride, ep, co0);
 }
 
 #[cfg(not(target_arch = "x86_64"))]
