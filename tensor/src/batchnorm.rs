@@ -41,11 +41,11 @@ where
     }
 }
 
+crate::multiversion! {
 /// `y = act(x * k + b)` over a slice, `act` LeakyReLU of slope `slope` when given, else the
 /// identity; `x` is `y` itself when `None`. The match on `slope` sits outside the loops, so each
 /// is a branch-free select that vectorises: a branch per value on the sign of the data would
 /// mispredict half the time.
-#[inline(always)]
 pub(crate) fn affine_act(x: Option<&[f32]>, y: &mut [f32], k: f32, b: f32, slope: Option<f32>) {
     #[inline(always)]
     fn run(x: Option<&[f32]>, y: &mut [f32], f: impl Fn(f32) -> f32) {
@@ -65,6 +65,7 @@ pub(crate) fn affine_act(x: Option<&[f32]>, y: &mut [f32], k: f32, b: f32, slope
         }),
         None => run(x, y, |v| v * k + b),
     }
+}
 }
 
 /// `y = act(x * k[c] + b[c])` per channel, in one pass; in place when `x` is `None`.
@@ -346,9 +347,9 @@ fn chunked_sum(x: &[f32], f: impl Fn(f32) -> f32) -> f64 {
         .sum()
 }
 
+crate::multiversion! {
 /// `(sum g, sum g * (x - mu) * is)` with 16 independent lanes, so the reduction vectorises
 /// (a single running sum would serialise on the add latency).
-#[inline(always)]
 fn lane_sums(g: &[f32], x: &[f32], mu: f32, is: f32) -> (f32, f32) {
     const L: usize = 16;
     let (mut a, mut b) = ([0f32; L], [0f32; L]);
@@ -366,6 +367,7 @@ fn lane_sums(g: &[f32], x: &[f32], mu: f32, is: f32) -> (f32, f32) {
         sb += gv * ((v - mu) * is);
     }
     (sa, sb)
+}
 }
 
 /// Gradients of either mode. `mean` and `invstd` are the ones the forward normalised with (the

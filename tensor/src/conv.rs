@@ -194,6 +194,7 @@ pub(crate) fn balanced_rows(total: usize, want: usize, min: usize) -> usize {
     (lo..=hi).rev().min_by_key(|&r| busiest(r)).unwrap_or(hi)
 }
 
+crate::multiversion! {
 /// Unfolds output rows `oy0..oy1` of one image `x [Cin, H, W]` into `col [K, P]`: row
 /// `(ci, ky, kx)` holds, for each output pixel, the input value it multiplies. Copies row
 /// segments; nothing is divided per element.
@@ -220,7 +221,9 @@ fn im2col(g: &Conv2dGeom, x: &[f32], oy0: usize, oy1: usize, col: &mut [f32]) {
         }
     }
 }
+}
 
+crate::multiversion! {
 /// [`im2col`] for strides above 1: the band's input rows are first split by column phase
 /// into `slab` (zero-padded, as the thin forward's), where every column row is a contiguous
 /// run, so each input value is deinterleaved once instead of once per kernel column.
@@ -250,7 +253,9 @@ fn im2col_phased(
         }
     }
 }
+}
 
+crate::multiversion! {
 /// `dst[j] = src[j * stride]`. The common strides get loops of their own, with the stride a
 /// constant, so that LLVM turns them into vector shuffles.
 #[inline]
@@ -279,7 +284,9 @@ fn gather(dst: &mut [f32], src: &[f32], stride: usize) {
             .for_each(|(o, &v)| *o = v),
     }
 }
+}
 
+crate::multiversion! {
 /// The adjoint of [`im2col`] for stride 1: adds `col [K, P]` back into the image at
 /// `dx [Cin, H, W]` (strided convolutions take [`col2im_add_phased`]).
 ///
@@ -311,7 +318,9 @@ unsafe fn col2im_add(g: &Conv2dGeom, col: &[f32], oy0: usize, oy1: usize, dx: *m
         }
     }
 }
+}
 
+crate::multiversion! {
 /// [`col2im_add`] for strides above 1: the taps' contiguous rows are first summed into a
 /// zero-padded slab split by column phase (`ix mod sw`, as the thin forward's slab), where
 /// every add is unit-stride, and each slab row is then merged into `dx` once.
@@ -357,12 +366,14 @@ unsafe fn col2im_add_phased(
         }
     }
 }
+}
 
 /// The slab floats [`col2im_add_phased`] needs for the tallest band.
 fn phased_slab_len(g: &Conv2dGeom) -> usize {
     g.cin * ((g.band_rows() - 1) * g.sh + g.kh) * g.sw * (g.ow + (g.kw - 1) / g.sw)
 }
 
+crate::multiversion! {
 /// `dst[j * sw + q - pw] += src[q * wq + j]` where inside `dst`: one slab row merged back,
 /// the adjoint of the thin forward's row split.
 fn merge_row_add(src: &[f32], sw: usize, pw: usize, wq: usize, dst: &mut [f32]) {
@@ -393,6 +404,7 @@ fn merge_row_add(src: &[f32], sw: usize, pw: usize, wq: usize, dst: &mut [f32]) 
             }
         }
     }
+}
 }
 
 fn check_len(op: &'static str, what: &str, got: usize, want: usize) -> Result<()> {

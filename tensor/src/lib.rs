@@ -25,6 +25,7 @@ pub mod linear;
 pub mod reduce;
 pub mod scratch;
 mod shape;
+pub mod simd;
 mod team;
 #[allow(clippy::module_inception)]
 mod tensor;

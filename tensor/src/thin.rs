@@ -47,6 +47,7 @@ impl Layout {
     }
 }
 
+crate::multiversion! {
 /// Copies input rows `iy0 ..` (padded coordinates) of `x [Cin, H, W]` into
 /// `slab[ci][r][phase][j] = x[ci][iy0 + r - ph][j * sw + phase - pw]` (zero outside).
 pub(crate) fn fill_slab(
@@ -68,7 +69,9 @@ pub(crate) fn fill_slab(
         }
     }
 }
+}
 
+crate::multiversion! {
 /// `dst[q * wq + j] = src[j * sw + q - pw]` (zero outside `src`): one input row, zero-padded
 /// and split into its `sw` column phases.
 fn split_row(src: &[f32], sw: usize, pw: usize, wq: usize, dst: &mut [f32]) {
@@ -103,6 +106,7 @@ fn split_row(src: &[f32], sw: usize, pw: usize, wq: usize, dst: &mut [f32]) {
             }
         }
     }
+}
 }
 
 /// Weights as `[block][tap][8 channels]`, zero past Cout: one contiguous row per tap.
@@ -355,16 +359,9 @@ pub(crate) fn thin_chain_forward(
     scratch.shared = wt;
 }
 
-/// Whether the 16-column AVX-512 block can run here.
+/// Whether the 16- and 32-column AVX-512 blocks can run here.
 fn wide() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx512f")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    crate::simd::level() >= crate::simd::Level::Avx512
 }
 
 /// The sums of one 8-channel x 16-column block over every tap,
@@ -485,7 +482,10 @@ unsafe fn block_32_store(
     let mut lo = [_mm512_setzero_ps(); LANES];
     let mut hi = [_mm512_setzero_ps(); LANES];
     for (t, &off) in offs.iter().enumerate() {
-        let (x0, x1) = (_mm512_loadu_ps(xp.add(off)), _mm512_loadu_ps(xp.add(off + COLS)));
+        let (x0, x1) = (
+            _mm512_loadu_ps(xp.add(off)),
+            _mm512_loadu_ps(xp.add(off + COLS)),
+        );
         let wt = wp.add(t * LANES);
         for c in 0..LANES {
             let wc = _mm512_set1_ps(*wt.add(c));
@@ -555,40 +555,43 @@ unsafe fn block_16(
     block_scalar(offs, x, w, width, acc)
 }
 
-/// The 8-column block in AVX2 registers (where AVX-512 is missing).
+/// The 8-column block in AVX2 registers where the CPU has them (and AVX-512 is missing),
+/// else [`block_scalar`].
 ///
 /// # Safety
 /// `x` must hold 8 floats at every offset in `offs`, and `w` 8 per tap.
-#[inline(always)]
+#[inline]
 unsafe fn block_8(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx2",
-        target_feature = "fma"
-    ))]
-    {
-        use std::arch::x86_64::*;
-        let (xp, wp) = (x.as_ptr(), w.as_ptr());
-        let mut a = [_mm256_setzero_ps(); LANES];
-        for (t, &off) in offs.iter().enumerate() {
-            let xv = _mm256_loadu_ps(xp.add(off));
-            let wt = wp.add(t * LANES);
-            for (c, ac) in a.iter_mut().enumerate() {
-                *ac = _mm256_fmadd_ps(_mm256_broadcast_ss(&*wt.add(c)), xv, *ac);
-            }
-        }
-        for (c, ac) in a.iter().enumerate() {
-            _mm256_storeu_ps(acc[c].as_mut_ptr(), *ac);
-        }
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::level() >= crate::simd::Level::Avx2 {
+        return block_8_avx2(offs, x, w, acc);
     }
-    #[cfg(not(all(
-        target_arch = "x86_64",
-        target_feature = "avx2",
-        target_feature = "fma"
-    )))]
     block_scalar(offs, x, w, LANES, acc);
 }
 
+/// [`block_8`] in AVX2 registers: one load feeds 8 FMAs of 8 lanes.
+///
+/// # Safety
+/// AVX2 and FMA must be available; as [`block_8`] otherwise.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn block_8_avx2(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
+    use std::arch::x86_64::*;
+    let (xp, wp) = (x.as_ptr(), w.as_ptr());
+    let mut a = [_mm256_setzero_ps(); LANES];
+    for (t, &off) in offs.iter().enumerate() {
+        let xv = _mm256_loadu_ps(xp.add(off));
+        let wt = wp.add(t * LANES);
+        for (c, ac) in a.iter_mut().enumerate() {
+            *ac = _mm256_fmadd_ps(_mm256_broadcast_ss(&*wt.add(c)), xv, *ac);
+        }
+    }
+    for (c, ac) in a.iter().enumerate() {
+        _mm256_storeu_ps(acc[c].as_mut_ptr(), *ac);
+    }
+}
+
+crate::multiversion! {
 /// The same block for any width up to 16, in plain Rust (the last columns of a row, and
 /// targets without AVX2).
 fn block_scalar(
@@ -606,4 +609,5 @@ fn block_scalar(
             }
         }
     }
+}
 }

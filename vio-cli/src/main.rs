@@ -126,7 +126,7 @@ enum Cmd {
         #[arg(long)]
         weights: Option<PathBuf>,
     },
-    /// Print the thread count and the build's SIMD features.
+    /// Print the thread count and the SIMD level the kernels use.
     Env,
     /// Run a KITTI sequence (its images, or a synthetic world rendered along it) through the
     /// network: write the fused trajectory, print its errors and the inertial-only ones.
@@ -332,9 +332,9 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         Cmd::Env => {
             println!("threads: {}", pool.count());
             println!(
-                "avx2: {}, fma: {}",
-                cfg!(target_feature = "avx2"),
-                cfg!(target_feature = "fma")
+                "kernels: {:?} (chosen at run time; the build targets {})",
+                tensor::simd::level(),
+                std::env::consts::ARCH
             );
         }
     }

@@ -47,6 +47,7 @@ pub(crate) fn give(v: Vec<f32>) {
 /// hide the multiply-add latency.
 const BLOCK: usize = 64;
 
+tensor::multiversion! {
 /// `out[i] = sum_k w_k src_k[i]` (fused multiply-adds), blockwise so the partial sums stay in
 /// registers.
 fn weighted_sum(out: &mut [f32], srcs: &[(&[f32], f32)]) {
@@ -64,6 +65,7 @@ fn weighted_sum(out: &mut [f32], srcs: &[(&[f32], f32)]) {
     for (i, o) in out.iter_mut().enumerate().skip(start) {
         *o = srcs.iter().fold(0.0, |a, &(s, w)| w.mul_add(s[i], a));
     }
+}
 }
 
 /// A copy of `src` with `pad` replicated edge pixels left and right of every row.

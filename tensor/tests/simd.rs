@@ -1,0 +1,155 @@
+//! The run-time SIMD levels give the same bits: the convolutions (direct kernel, chained pair,
+//! im2col at strides 1 and 2, both gradients) and BatchNorm (train forward, backward) under
+//! each cap of `tensor::simd::set_max_level` against the uncapped run. (The uncapped kernels
+//! are checked against an f64 direct convolution in `conv_vs_direct.rs`.) One test: the cap
+//! is process-wide.
+
+use tensor::batchnorm::{batch_norm_backward, batch_norm_train};
+use tensor::conv::{
+    conv2d_backward_input, conv2d_backward_weight, conv2d_chain_forward_fused, conv2d_forward,
+    Conv2dGeom, Epilogue,
+};
+use tensor::dropout::SplitMix64;
+use tensor::simd::{level, set_max_level, Level};
+use tensor::{Scratch, Shape, Threads};
+
+fn rand_vec(n: usize, seed: u64) -> Vec<f32> {
+    let mut r = SplitMix64(seed);
+    (0..n).map(|_| r.uniform() * 2.0 - 1.0).collect()
+}
+
+fn geom(cin: usize, h: usize, w: usize, cout: usize, k: usize, s: usize) -> Conv2dGeom {
+    Conv2dGeom::new(
+        Shape::from([1, cin, h, w]),
+        Shape::from([cout, cin, k, k]),
+        [s, s],
+        [k / 2, k / 2],
+    )
+    .unwrap()
+}
+
+/// Every output of the kernels under test, concatenated.
+fn outputs() -> Vec<f32> {
+    let mut s = Scratch::new();
+    let mut all = Vec::new();
+    // The chained direct pair, 100 output columns: 32-column blocks and a masked rest.
+    let g1 = geom(6, 64, 200, 8, 5, 2);
+    let g2 = geom(8, g1.oh, g1.ow, 16, 3, 2);
+    let x = rand_vec(6 * 64 * 200, 1);
+    let (w1, w2) = (rand_vec(8 * g1.k(), 2), rand_vec(16 * g2.k(), 3));
+    let (k1, b1, k2, b2) = (
+        rand_vec(8, 4),
+        rand_vec(8, 5),
+        rand_vec(16, 6),
+        rand_vec(16, 7),
+    );
+    let e1 = Epilogue {
+        scale: &k1,
+        shift: &b1,
+        slope: Some(0.1),
+    };
+    let e2 = Epilogue {
+        scale: &k2,
+        shift: &b2,
+        slope: Some(0.1),
+    };
+    let mut y2 = vec![0.0; 16 * g2.oh * g2.ow];
+    conv2d_chain_forward_fused((&g1, &w1, &e1), (&g2, &w2, &e2), &x, &mut y2, &mut s).unwrap();
+    all.extend_from_slice(&y2);
+    // im2col + GEMM at strides 2 and 1, the direct kernel at few input channels, and both
+    // gradients.
+    for (i, g) in [
+        geom(64, 16, 40, 64, 3, 2),
+        geom(64, 9, 20, 32, 3, 1),
+        geom(16, 20, 70, 24, 5, 2),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let seed = 10 * i as u64;
+        let x = rand_vec(g.cin * g.h * g.w, seed + 1);
+        let w = rand_vec(g.cout * g.k(), seed + 2);
+        let dy = rand_vec(g.cout * g.oh * g.ow, seed + 3);
+        let mut y = vec![0.0; dy.len()];
+        conv2d_forward(&g, &x, &w, &mut y, &mut s).unwrap();
+        let mut dx = vec![0.0; x.len()];
+        conv2d_backward_input(&g, &w, &dy, &mut dx, &mut s).unwrap();
+        let mut dw = vec![0.0; w.len()];
+        conv2d_backward_weight(&g, &x, &dy, &mut dw, false, &mut s).unwrap();
+        all.extend(y.into_iter().chain(dx).chain(dw));
+    }
+    // BatchNorm in training mode with LeakyReLU, and its backward.
+    let (c, hw) = (12, 37 * 19);
+    let shape = Shape::from([2, c, 37, 19]);
+    let x = rand_vec(2 * c * hw, 40);
+    let (gamma, beta) = (rand_vec(c, 41), rand_vec(c, 42));
+    let (mut rm, mut rv) = (vec![0.0; c], vec![1.0; c]);
+    let (mut y, mut mean, mut invstd) = (vec![0.0; x.len()], vec![0.0; c], vec![0.0; c]);
+    batch_norm_train(
+        &x,
+        shape,
+        &gamma,
+        &beta,
+        &mut rm,
+        &mut rv,
+        1e-5,
+        0.1,
+        Some(0.1),
+        &mut y,
+        &mut mean,
+        &mut invstd,
+    )
+    .unwrap();
+    let dy = rand_vec(x.len(), 43);
+    let (mut dx, mut dg, mut db) = (vec![0.0; x.len()], vec![0.0; c], vec![0.0; c]);
+    batch_norm_backward(
+        &x,
+        &dy,
+        shape,
+        &gamma,
+        &mean,
+        &invstd,
+        true,
+        Some((0.1, &y)),
+        Some(&mut dx),
+        Some(&mut dg),
+        Some(&mut db),
+    )
+    .unwrap();
+    all.extend(
+        y.into_iter()
+            .chain(rm)
+            .chain(rv)
+            .chain(dx)
+            .chain(dg)
+            .chain(db),
+    );
+    all
+}
+
+#[test]
+fn every_level_gives_the_same_bits() {
+    let pool = Threads::new(2).unwrap();
+    let full = level();
+    let reference = pool.install(outputs);
+    for cap in [Level::Baseline, Level::Avx2] {
+        set_max_level(Some(cap));
+        assert_eq!(level(), full.min(cap));
+        let got = pool.install(outputs);
+        set_max_level(None);
+        assert_eq!(got.len(), reference.len());
+        let differ = got
+            .iter()
+            .zip(&reference)
+            .filter(|(a, b)| a.to_bits() != b.to_bits())
+            .count();
+        assert_eq!(
+            differ,
+            0,
+            "{differ} of {} values differ at {cap:?}",
+            got.len()
+        );
+    }
+    assert_eq!(level(), full);
+    println!("levels checked against {full:?}");
+}
