@@ -457,6 +457,15 @@ impl KittiSource {
         })
     }
 
+    /// Each sequence's name and pair count, in sample order: sample `i` belongs to the first
+    /// sequence whose running pair count passes `i`.
+    pub fn runs(&self) -> Vec<(String, usize)> {
+        self.seqs
+            .iter()
+            .map(|(s, _)| (s.name().to_string(), s.pairs()))
+            .collect()
+    }
+
     /// Keeps every frame once decoded (or rendered), 8-bit at `H x W`, up to `bytes` in all:
     /// from the second epoch on, training reads frames from memory (3 H W bytes a frame:
     /// 6.8 GB for the seven KITTI training drives at 256 x 512). Frames past the budget are

@@ -566,7 +566,48 @@ unsafe fn block_8(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; 
     if crate::simd::level() >= crate::simd::Level::Avx2 {
         return block_8_avx2(offs, x, w, acc);
     }
+    #[cfg(target_arch = "aarch64")]
+    return block_8_neon(offs, x, w, acc);
+    #[allow(unreachable_code)]
     block_scalar(offs, x, w, LANES, acc);
+}
+
+/// [`block_8`] in NEON registers (every aarch64 CPU has them): 16 accumulators of 4 lanes,
+/// each tap's 8 weights loaded once as two vectors and used lane by lane.
+///
+/// # Safety
+/// As [`block_8`].
+#[cfg(target_arch = "aarch64")]
+unsafe fn block_8_neon(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
+    use std::arch::aarch64::*;
+    let (xp, wp) = (x.as_ptr(), w.as_ptr());
+    let mut lo = [vdupq_n_f32(0.0); LANES];
+    let mut hi = [vdupq_n_f32(0.0); LANES];
+    for (t, &off) in offs.iter().enumerate() {
+        let (x0, x1) = (vld1q_f32(xp.add(off)), vld1q_f32(xp.add(off + 4)));
+        let (w0, w1) = (
+            vld1q_f32(wp.add(t * LANES)),
+            vld1q_f32(wp.add(t * LANES + 4)),
+        );
+        macro_rules! lane {
+            ($c:expr, $w:ident, $l:expr) => {
+                lo[$c] = vfmaq_laneq_f32::<$l>(lo[$c], x0, $w);
+                hi[$c] = vfmaq_laneq_f32::<$l>(hi[$c], x1, $w);
+            };
+        }
+        lane!(0, w0, 0);
+        lane!(1, w0, 1);
+        lane!(2, w0, 2);
+        lane!(3, w0, 3);
+        lane!(4, w1, 0);
+        lane!(5, w1, 1);
+        lane!(6, w1, 2);
+        lane!(7, w1, 3);
+    }
+    for c in 0..LANES {
+        vst1q_f32(acc[c].as_mut_ptr(), lo[c]);
+        vst1q_f32(acc[c].as_mut_ptr().add(4), hi[c]);
+    }
 }
 
 /// [`block_8`] in AVX2 registers: one load feeds 8 FMAs of 8 lanes.

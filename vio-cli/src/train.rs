@@ -1,6 +1,8 @@
 //! `ulvio train`: stage 1 or 2 on street sequences the renderer draws along the given drives.
 
+use datasets::geometry::chain;
 use datasets::kitti::KittiSource;
+use datasets::metrics::t_rel;
 use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};
 use std::path::PathBuf;
 use vio_model::train::{Stage, TrainConfig, Trainer};
@@ -161,9 +163,71 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
         a.size.1,
         a.out.display()
     );
+    let runs = val.as_ref().map(KittiSource::runs).unwrap_or_default();
     let val_ref = val
         .as_mut()
         .map(|v| v as &mut dyn vio_model::train::DataSource);
-    trainer.fit(&mut model, &mut train, val_ref, |log| println!("{log}"))?;
+    trainer.fit(&mut model, &mut train, val_ref, |log| {
+        println!("{log}{}", drive_errors(&runs, &log.val_poses))
+    })?;
     Ok(())
+}
+
+/// `  t_rel NAME x.xx % ... mean x.xx %`: KITTI t_rel of each validation drive, its predicted
+/// and target poses chained from the start (empty without validation).
+fn drive_errors(runs: &[(String, usize)], poses: &[[[f32; 6]; 2]]) -> String {
+    let mut out = String::new();
+    let (mut rest, mut sum, mut n) = (poses, 0.0, 0);
+    for (name, len) in runs {
+        let Some((mine, tail)) = rest.split_at_checked(*len) else {
+            break;
+        };
+        rest = tail;
+        let chained =
+            |k: usize| chain(&mine.iter().map(|p| p[k].map(f64::from)).collect::<Vec<_>>());
+        if let Some(t) = t_rel(&chained(0), &chained(1)) {
+            out += &format!(" {name} {t:.2}");
+            (sum, n) = (sum + t, n + 1);
+        }
+    }
+    if n > 0 {
+        out = format!("  val t_rel (%){out} mean {:.2}", sum / n as f64);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn drive_errors_are_per_drive_t_rel() {
+        // Two straight drives of 1.5 m a pair; the estimate 10 % (first) and 20 % (second) too
+        // long, no rotation. The devkit divides a segment's error by its nominal length (100,
+        // 200, ... m) while the segment runs to the first frame past it (up to 1.5 m more):
+        // t_rel is the scale error times at most (100 + 1.5) / 100.
+        let drive = |n: usize, scale: f32| {
+            (0..n).map(move |_| {
+                [
+                    [0.0, 0.0, 0.0, 0.0, 0.0, 1.5 * scale],
+                    [0.0, 0.0, 0.0, 0.0, 0.0, 1.5],
+                ]
+            })
+        };
+        let poses: Vec<_> = drive(200, 1.1).chain(drive(150, 1.2)).collect();
+        let runs = [("05".to_string(), 200), ("07".to_string(), 150)];
+        let s = drive_errors(&runs, &poses);
+        let f: Vec<&str> = s.split_whitespace().collect();
+        assert_eq!(f[..5], ["val", "t_rel", "(%)", "05", f[4]], "{s}");
+        let num = |i: usize| f[i].parse::<f64>().unwrap();
+        assert!((10.0..=10.15).contains(&num(4)), "{s}");
+        assert_eq!(f[5], "07", "{s}");
+        assert!((20.0..=20.3).contains(&num(6)), "{s}");
+        assert_eq!(f[7], "mean", "{s}");
+        assert!((num(8) - (num(4) + num(6)) / 2.0).abs() < 0.006, "{s}");
+        // No validation, or a drive too short for a 100 m segment: nothing printed for it.
+        assert_eq!(drive_errors(&[], &[]), "");
+        let short = [("x".to_string(), 10)];
+        assert_eq!(drive_errors(&short, &poses[..10]), "");
+    }
 }

@@ -217,6 +217,9 @@ pub struct EpochLog {
     pub lr: f32,
     /// Validation translation RMSE (m) and rotation RMSE (degrees), when a set was given.
     pub val: Option<(f32, f32)>,
+    /// Each validation sample's `[predicted, target]` pose (`[rx, ry, rz, tx, ty, tz]`), in
+    /// the set's order: for metrics over whole drives (t_rel), which need the data's layout.
+    pub val_poses: Vec<[[f32; 6]; 2]>,
 }
 
 impl std::fmt::Display for EpochLog {
@@ -404,16 +407,17 @@ impl Trainer {
         if let Some(bar) = bar {
             bar.finish_and_clear();
         }
-        let val = match val {
-            Some(v) => Some(evaluate(model, v, self.cfg.stage)?),
-            None => None,
+        let val_poses = match val {
+            Some(v) => evaluate_poses(model, v, self.cfg.stage)?,
+            None => Vec::new(),
         };
         let log = EpochLog {
             epoch: self.epoch,
             steps: self.step,
             mean_loss: (sum / count.max(1) as f64) as f32,
             lr: self.cfg.lr_at(self.epoch),
-            val,
+            val: (!val_poses.is_empty()).then(|| rmse(&val_poses)),
+            val_poses,
         };
         self.epoch += 1;
         if let Some(dir) = self.cfg.checkpoint_dir.clone() {
@@ -541,6 +545,16 @@ pub fn evaluate(
     data: &mut dyn DataSource,
     stage: Stage,
 ) -> Result<(f32, f32), ModelError> {
+    Ok(rmse(&evaluate_poses(model, data, stage)?))
+}
+
+/// The model's eval-mode pose and the target, `[predicted, target]`, for every sample of
+/// `data` in order (`y_f` for stage 1, `y_i` for stage 2).
+pub fn evaluate_poses(
+    model: &mut UlVio,
+    data: &mut dyn DataSource,
+    stage: Stage,
+) -> Result<Vec<[[f32; 6]; 2]>, ModelError> {
     let (h, w) = data.frame_size();
     let (mut pair, mut imu, mut target) = (
         vec![0.0; 6 * h * w],
@@ -548,7 +562,7 @@ pub fn evaluate(
         vec![0.0; POSE_VALUES],
     );
     let mut session = crate::infer::Session::new();
-    let (mut st, mut sr) = (0.0f64, 0.0f64);
+    let mut out = Vec::with_capacity(data.len());
     for i in 0..data.len() {
         data.fill(i, &mut pair, &mut imu, &mut target)?;
         let poses = session.run(model, &pair, Shape::from([1, 6, h, w]), &imu)?;
@@ -558,16 +572,29 @@ pub fn evaluate(
                 .inertial
                 .ok_or_else(|| ModelError::Arg("no inertial decoder".into()))?,
         };
-        st += (3..6)
-            .map(|c| ((y[c] - target[c]) as f64).powi(2))
-            .sum::<f64>();
-        sr += (0..3)
-            .map(|c| ((y[c] - target[c]) as f64).powi(2))
-            .sum::<f64>();
+        let mut pt = [[0.0; 6]; 2];
+        pt[0].copy_from_slice(&y[..6]);
+        pt[1].copy_from_slice(&target[..6]);
+        out.push(pt);
     }
-    let n = data.len().max(1) as f64;
-    Ok((
-        (st / n).sqrt() as f32,
-        ((sr / n).sqrt()).to_degrees() as f32,
-    ))
+    Ok(out)
+}
+
+/// Translation RMSE (m) and rotation RMSE (degrees) of `[predicted, target]` poses.
+fn rmse(poses: &[[[f32; 6]; 2]]) -> (f32, f32) {
+    let sq = |c: std::ops::Range<usize>| {
+        poses
+            .iter()
+            .map(|[y, t]| {
+                c.clone()
+                    .map(|i| ((y[i] - t[i]) as f64).powi(2))
+                    .sum::<f64>()
+            })
+            .sum::<f64>()
+    };
+    let n = poses.len().max(1) as f64;
+    (
+        (sq(3..6) / n).sqrt() as f32,
+        (sq(0..3) / n).sqrt().to_degrees() as f32,
+    )
 }
