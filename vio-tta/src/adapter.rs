@@ -11,7 +11,7 @@
 use autograd_lite::{Adam, ParamId, Params, Sgd, Var};
 use tensor::conv::{conv2d_forward, Conv2dGeom};
 use tensor::Shape;
-use vio_model::net::{pose_loss, ALPHA, IMU_CH, IMU_LEN};
+use vio_model::net::{ALPHA, IMU_CH, IMU_LEN};
 use vio_model::{ForwardOpts, ModelError, UlVio};
 
 /// The optimizer of the adaptation: plain SGD as the paper's Algorithm 1, or Adam.
@@ -92,6 +92,10 @@ pub struct Adapter {
     pub opt: Optimizer,
     /// The rotation weight of `L_TTA` (spec: 100).
     pub alpha: f32,
+    /// The translation weight of `L_TTA` (spec: 1). **[ours]**: `L_TTA = beta ||v_i - v_f||^2
+    /// + alpha ||phi_i - phi_f||^2`; the spec's loss is `beta = 1`. See [`crate::Config::beta`]
+    /// for why it is a parameter.
+    pub beta: f32,
     /// The visual BatchNorm gamma/beta, the parameters a step may change.
     bn: Vec<ParamId>,
     /// conv1's output on the tape, between [`Adapter::conv1`] and [`Adapter::finish`].
@@ -117,6 +121,7 @@ impl Adapter {
         Ok(Adapter {
             opt,
             alpha: ALPHA,
+            beta: 1.0,
             bn,
             pending: None,
             label: Vec::new(),
@@ -125,8 +130,8 @@ impl Adapter {
     }
 
     /// One online step on a batch-1 pair `[1, 6, H, W]` and IMU window `11 x 6`: forward with
-    /// BatchNorm in eval mode, `L_TTA = ||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2` with the
-    /// inertial pose detached, the BN-only backward, one optimizer step. Runs on threads that
+    /// BatchNorm in eval mode, `L_TTA = beta ||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2` with
+    /// the inertial pose detached, the BN-only backward, one optimizer step. Runs on threads that
     /// flush subnormals ([`tensor::flushed`]), held as one team ([`tensor::with_team`]).
     pub fn step(
         &mut self,
@@ -232,7 +237,10 @@ impl Adapter {
         let lv = model
             .graph
             .input_with(Shape::from([1, 6]), false, |d| d.copy_from_slice(label))?;
-        let loss = pose_loss(&mut model.graph, out.pose_fused, lv, self.alpha)?;
+        let (a, b) = (self.alpha, self.beta);
+        let loss = model
+            .graph
+            .weighted_sq_err(out.pose_fused, lv, &[a, a, a, b, b, b])?;
         let mut r = StepResult {
             pose_fused: [0.0; 6],
             pose_inertial: [0.0; 6],

@@ -19,6 +19,10 @@ use vio_model::UlVio;
 /// rate and what the benches time).
 pub const DEFAULT_LR: f32 = 1e-4;
 
+/// The default translation weight `beta` of `L_TTA` (**[ours]**; the spec's loss is 1): see
+/// [`Config::beta`].
+pub const DEFAULT_BETA: f32 = 1.0;
+
 /// How an [`Odometry`] runs.
 #[derive(Clone, Debug)]
 pub struct Config {
@@ -32,6 +36,18 @@ pub struct Config {
     pub optimizer: Optimizer,
     /// The rotation weight of `L_TTA` (default 100).
     pub alpha: f32,
+    /// The translation weight of `L_TTA` (default [`DEFAULT_BETA`]). **[ours]**: the spec's loss
+    /// is `||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2`, i.e. `beta = 1`; we write
+    /// `L_TTA = beta ||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2`.
+    ///
+    /// Why: from one 0.1 s IMU window the speed is not observable, so the inertial-only
+    /// translation (the teacher's) is poor (per-pair error 0.32-0.44 m on the held-out drives,
+    /// against 0.05-0.07 m for the clean fused pose and 0.10-0.23 m under blur 3), while its
+    /// rotation is good. With `beta = 1` the translation term dominates the loss (0.3 m squared
+    /// is 0.09, against 100 x (0.0017 rad)^2 = 3e-4 for the rotation), and the step pulls the
+    /// fused translation toward the worse estimate. A smaller `beta` keeps the rotation teacher
+    /// and weakens (at 0: drops) the translation one. See `results/tuning/`.
+    pub beta: f32,
     /// Open-set domain creation ([`OpenSet`]); default `None`, the paper's closed set.
     pub open_set: Option<OpenSet>,
 }
@@ -44,6 +60,7 @@ impl Config {
             width,
             optimizer: Optimizer::sgd(DEFAULT_LR),
             alpha: ALPHA,
+            beta: DEFAULT_BETA,
             open_set: None,
         }
     }
@@ -140,10 +157,11 @@ impl Odometry {
             Shape::from([1, IMU_LEN, IMU_CH]),
         )?;
         let lr = cfg.optimizer.lr();
-        if !(lr.is_finite() && lr > 0.0 && cfg.alpha.is_finite() && cfg.alpha >= 0.0) {
+        let weight_ok = |w: f32| w.is_finite() && w >= 0.0;
+        if !(lr.is_finite() && lr > 0.0 && weight_ok(cfg.alpha) && weight_ok(cfg.beta)) {
             return Err(TtaError::Arg(format!(
-                "learning rate {lr} must be finite and positive, alpha {} finite and not negative",
-                cfg.alpha
+                "learning rate {lr} must be finite and positive, alpha {} and beta {} finite and not negative",
+                cfg.alpha, cfg.beta
             )));
         }
         if let Some(o) = cfg.open_set {
@@ -156,6 +174,7 @@ impl Odometry {
         }
         let mut adapter = Adapter::new(&mut model, cfg.optimizer.clone())?;
         adapter.alpha = cfg.alpha;
+        adapter.beta = cfg.beta;
         let n = 6 * cfg.height * cfg.width;
         Ok(Odometry {
             dict: BnDictionary::new(&model),

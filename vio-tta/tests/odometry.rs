@@ -533,6 +533,17 @@ fn construction_checks_its_arguments() {
     let mut c = Config::new(H, W);
     c.optimizer = Optimizer::sgd(f32::NAN);
     assert!(matches!(Odometry::new(model(1), c), Err(TtaError::Arg(_))));
+    for beta in [-0.1, f32::NAN, f32::INFINITY] {
+        let mut c = Config::new(H, W);
+        c.beta = beta;
+        assert!(
+            matches!(Odometry::new(model(1), c), Err(TtaError::Arg(_))),
+            "beta {beta}"
+        );
+    }
+    let mut c = Config::new(H, W);
+    c.beta = 0.0;
+    assert!(Odometry::new(model(1), c).is_ok());
     let mut c = Config::new(H, W);
     c.open_set = Some(OpenSet {
         factor: 0.0,

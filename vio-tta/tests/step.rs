@@ -100,3 +100,38 @@ fn a_step_from_outside_any_pool_leaves_the_caller_float_mode_alone() {
     assert_eq!(tensor::FloatMode::current(), mode);
     assert!(std::hint::black_box(f32::MIN_POSITIVE * 0.5).is_subnormal());
 }
+
+/// `beta` (ours) weights the translation term: the loss is `beta ||dv||^2 + alpha ||dphi||^2`
+/// by hand from the two poses, and with both weights 0 the step moves nothing.
+#[test]
+fn beta_weights_the_translation_term() {
+    let mut rng = SplitMix64(5);
+    let (h, w) = (64, 128);
+    let pair: Vec<f32> = (0..6 * h * w).map(|_| rng.uniform() - 0.5).collect();
+    let imu: Vec<f32> = (0..66).map(|_| rng.normal()).collect();
+    let shape = Shape::from([1, 6, h, w]);
+    for (alpha, beta) in [(100.0, 0.25), (100.0, 0.0), (3.0, 7.0)] {
+        let mut m = UlVio::new(11, true);
+        let mut a = Adapter::new(&mut m, Optimizer::sgd(1e-3)).unwrap();
+        (a.alpha, a.beta) = (alpha, beta);
+        let r = a.step(&mut m, &pair, shape, &imu).unwrap();
+        let (f, i) = (r.pose_fused, r.pose_inertial);
+        let want: f32 = (0..6)
+            .map(|c| if c < 3 { alpha } else { beta } * (f[c] - i[c]).powi(2))
+            .sum();
+        assert!(
+            (r.loss - want).abs() <= 1e-5 * want.max(1e-3),
+            "alpha {alpha} beta {beta}: {} vs {want}",
+            r.loss
+        );
+    }
+    let mut m = UlVio::new(11, true);
+    let before = m.params().clone();
+    let mut a = Adapter::new(&mut m, Optimizer::sgd(10.0)).unwrap();
+    (a.alpha, a.beta) = (0.0, 0.0);
+    let r = a.step(&mut m, &pair, shape, &imu).unwrap();
+    assert_eq!(r.loss, 0.0);
+    for ((_, p), (_, q)) in before.iter().zip(m.params().iter()) {
+        assert_eq!(p.value.data(), q.value.data(), "{} moved", p.name);
+    }
+}
