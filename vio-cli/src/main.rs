@@ -2,6 +2,8 @@
 
 mod bench;
 mod eval;
+mod experiment;
+mod plot;
 mod run;
 mod train;
 mod weights_arg;
@@ -134,6 +136,9 @@ enum Cmd {
     /// Errors of an estimated trajectory against the ground truth (KITTI or TUM pose files):
     /// t_rel, r_rel, t_rmse, r_rmse and the ATE.
     Eval(eval::EvalArgs),
+    /// The adaptation experiments (street world along KITTI drives): tune, continual,
+    /// single-shift, stationary. Results into results/NAME/.
+    Experiment(experiment::ExperimentArgs),
 }
 
 /// "key=value" -> (key, value).
@@ -329,6 +334,9 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             .install(|| run::run(&args))
             .map_err(|e| e as Box<dyn std::error::Error>)?,
         Cmd::Eval(args) => eval::run(&args)?,
+        Cmd::Experiment(args) => pool
+            .install(|| experiment::run(&args))
+            .map_err(|e| e as Box<dyn std::error::Error>)?,
         Cmd::Env => {
             println!("threads: {}", pool.count());
             println!(

@@ -3,8 +3,6 @@
 //! and those of the inertial-only poses printed, and on request a plot of the trajectories
 //! from above.
 
-mod plot;
-
 use datasets::geometry::{chain, Pose};
 use datasets::kitti::{write_poses, KittiSequence, KittiSource, SequenceWithFrames};
 use datasets::metrics::{odometry_errors, Align};
@@ -236,7 +234,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
         if let Some(p) = &inertial_est {
             series.push(("inertial-only", &p[..]));
         }
-        plot::top_view(path, &title, &series)?;
+        crate::plot::top_view(path, &title, &series)?;
         if !a.json {
             println!("wrote {}", path.display());
         }

@@ -15,13 +15,15 @@ use tensor::Shape;
 use vio_model::net::{ALPHA, IMU_CH, IMU_LEN};
 use vio_model::UlVio;
 
-/// The default learning rate of the adaptation (the paper gives none; 1e-4 is its training
-/// rate and what the benches time).
-pub const DEFAULT_LR: f32 = 1e-4;
+/// The default learning rate of the adaptation (plain SGD; the paper gives none). Tuned with
+/// [`DEFAULT_BETA`] on the training drives 06 and 09 (street world, blur 3 and rain 3, 500
+/// frames each; never on 05/07/10): the one setting of the grid SGD 1e-4..1e-2, Adam
+/// 1e-4..1e-3, beta 1..0 that lowered t_rmse on every drive and kind (`results/tuning/`).
+pub const DEFAULT_LR: f32 = 1e-3;
 
 /// The default translation weight `beta` of `L_TTA` (**[ours]**; the spec's loss is 1): see
-/// [`Config::beta`].
-pub const DEFAULT_BETA: f32 = 1.0;
+/// [`Config::beta`] and [`DEFAULT_LR`].
+pub const DEFAULT_BETA: f32 = 0.01;
 
 /// How an [`Odometry`] runs.
 #[derive(Clone, Debug)]

@@ -1,0 +1,277 @@
+//! `ulvio experiment continual`: the paper's Table 3. On each test drive the kinds blur, rain,
+//! snow and contrast (severity 3) cycle in segments of [`SEGMENT`] frames; the dictionary has
+//! K = 4 rows beyond the source, calibrated on a training drive. Per method: pose-wise t_rmse
+//! overall and per kind, t_rel, r_rel, ddf accuracy per segment, the confusion matrix, ms per
+//! frame; plots of the error over time and the trajectories.
+
+use super::calib::calibration;
+use super::methods::{run as run_method, Method, Outcome};
+use super::score::{csv, markdown, opt, per_pair_t_err, scores, subset_t_rmse, windowed_mean};
+use super::stream::{Rendered, Stream};
+use super::{command_line, write, Common};
+use datasets::corrupt::{Corruption, Kind};
+use datasets::geometry::chain;
+use datasets::schedule::Schedule;
+use datasets::synth::DriveSpec;
+use std::path::Path;
+
+type Error = Box<dyn std::error::Error + Send + Sync>;
+
+/// Frames per segment (20 s at KITTI's 10 Hz). The spec gives no length; ours.
+pub const SEGMENT: usize = 200;
+
+/// The cycle, in order (the paper's).
+pub const KINDS: [Kind; 4] = [Kind::GaussianBlur, Kind::Rain, Kind::Snow, Kind::Contrast];
+
+/// Window of the smoothed error curves (pairs).
+const SMOOTH: usize = 50;
+
+/// Writes the error-over-time and trajectory plots of one drive into `dir`, the schedule's
+/// corrupted spans shaded.
+pub fn plot_drive(
+    dir: &Path,
+    tag: &str,
+    title: &str,
+    s: &Stream,
+    outs: &[Outcome],
+    spans: &[(f64, f64)],
+) -> Result<(), Error> {
+    let t0 = s.times[0];
+    let curves: Vec<(String, Vec<(f64, f64)>)> = outs
+        .iter()
+        .map(|o| {
+            let e = windowed_mean(&per_pair_t_err(o, s), SMOOTH);
+            let pts = e
+                .iter()
+                .enumerate()
+                .map(|(i, v)| (s.times[i + 1] - t0, *v))
+                .collect();
+            (o.method.name().to_string(), pts)
+        })
+        .collect();
+    let series: Vec<(&str, &[(f64, f64)])> =
+        curves.iter().map(|(n, p)| (n.as_str(), &p[..])).collect();
+    crate::plot::over_time(
+        &dir.join(format!("error-{tag}.svg")),
+        &format!("{title}: per-pair translation error, {SMOOTH}-pair moving mean"),
+        ("time (s)", "||t - t_gt|| (m)"),
+        &series,
+        spans,
+    )?;
+    let trajs: Vec<(String, Vec<datasets::geometry::Pose>)> = outs
+        .iter()
+        .map(|o| (o.method.name().to_string(), chain(&o.fused)))
+        .collect();
+    let mut series = vec![("ground truth", &s.gt[..])];
+    series.extend(trajs.iter().map(|(n, p)| (n.as_str(), &p[..])));
+    crate::plot::top_view(
+        &dir.join(format!("trajectory-{tag}.svg")),
+        &format!("{title}, from above"),
+        &series,
+    )?;
+    Ok(())
+}
+
+/// The shaded spans of the segments whose true domain is not 0, in seconds from the start.
+pub fn corrupted_spans(s: &Stream) -> Vec<(f64, f64)> {
+    let t0 = s.times[0];
+    let mut spans: Vec<(f64, f64)> = Vec::new();
+    let mut start = None;
+    for i in 0..=s.domain.len() {
+        let on = s.domain.get(i).is_some_and(|&d| d != 0);
+        match (on, start) {
+            (true, None) => start = Some(i),
+            (false, Some(a)) => {
+                spans.push((s.times[a + 1] - t0, s.times[i] - t0));
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    spans
+}
+
+/// Runs the experiment.
+pub fn run(c: &Common) -> Result<(), Error> {
+    let out = c.out("continual");
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let kinds: Vec<Corruption> = KINDS
+        .iter()
+        .map(|&k| Corruption::new(k, 3, 0, false))
+        .collect::<Result<_, _>>()?;
+    let schedule = Schedule::Continual {
+        kinds: kinds.clone(),
+        segment: SEGMENT,
+    };
+    let methods = c.methods()?;
+    let weights = c.weights();
+    let cfg = c.tta.config();
+    let calib = calibration(DriveSpec::Kitti(c.calib.clone()), &c.data, &kinds)?;
+    let mut main_rows = Vec::new();
+    let mut seg_rows = Vec::new();
+    // Per method: the per-drive t_rmse and per-kind t_rmse.
+    let mut per_method: Vec<(Method, Vec<f64>, Vec<Vec<f64>>)> = methods
+        .iter()
+        .map(|&m| (m, Vec::new(), Vec::new()))
+        .collect();
+    let nk = kinds.len() + 1;
+    let mut confusion = vec![vec![0usize; nk]; nk];
+    for seq in &c.seqs {
+        let r = Rendered::render(DriveSpec::Kitti(seq.clone()), &c.data, c.frames)?;
+        let s = r.stream(&schedule)?;
+        drop(r);
+        let mut outs = Vec::new();
+        for (m, drives, per_kind) in per_method.iter_mut() {
+            let o = run_method(*m, &s, &weights, &calib, &cfg)?;
+            let sc = scores(&o, &s, 0..s.pairs());
+            let kt: Vec<f64> = (1..nk)
+                .map(|k| {
+                    let idx: Vec<usize> = (0..s.pairs()).filter(|&i| s.domain[i] == k).collect();
+                    subset_t_rmse(&o, &s, &idx)
+                })
+                .collect();
+            println!(
+                "{seq} {}: t_rmse {:.4} r_rmse {:.4} t_rel {} ddf {} ms {:.1}",
+                m.name(),
+                sc.t_rmse,
+                sc.r_rmse,
+                opt(sc.t_rel, 2),
+                opt(sc.ddf, 4),
+                sc.ms
+            );
+            let mut row = vec![
+                seq.clone(),
+                m.name().to_string(),
+                format!("{:.4}", sc.t_rmse),
+                format!("{:.4}", sc.r_rmse),
+                opt(sc.t_rel, 2),
+                opt(sc.r_rel, 2),
+                opt(sc.ddf.map(|v| 100.0 * v), 2),
+                format!("{:.1}", sc.ms),
+            ];
+            row.extend(kt.iter().map(|v| format!("{v:.4}")));
+            main_rows.push(row);
+            drives.push(sc.t_rmse);
+            per_kind.push(kt);
+            if let Some(k) = &o.matched {
+                for (seg, a) in (0..s.pairs()).step_by(SEGMENT).enumerate() {
+                    let b = (a + SEGMENT).min(s.pairs());
+                    let acc = scores(&o, &s, a..b).ddf.unwrap_or(f64::NAN);
+                    seg_rows.push(vec![
+                        seq.clone(),
+                        seg.to_string(),
+                        a.to_string(),
+                        b.to_string(),
+                        KINDS[s.domain[a].max(1) - 1].to_string(),
+                        format!("{:.2}", 100.0 * acc),
+                    ]);
+                }
+                for (&t, &p) in s.domain.iter().zip(k) {
+                    confusion[t][p.min(nk - 1)] += 1;
+                }
+            }
+            outs.push(o);
+        }
+        plot_drive(
+            &out,
+            seq,
+            &format!("KITTI {seq} street world, continual"),
+            &s,
+            &outs,
+            &[],
+        )?;
+    }
+    let mut header = vec![
+        "seq",
+        "method",
+        "t_rmse (m)",
+        "r_rmse (deg)",
+        "t_rel (%)",
+        "r_rel (deg/100 m)",
+        "ddf acc (%)",
+        "ms/frame",
+    ];
+    let kind_cols: Vec<String> = KINDS.iter().map(|k| format!("{k} t_rmse (m)")).collect();
+    header.extend(kind_cols.iter().map(String::as_str));
+    // The summary: mean over the drives.
+    let src = per_method
+        .iter()
+        .find(|(m, _, _)| *m == Method::Source)
+        .map(|(_, d, _)| d.iter().sum::<f64>() / d.len() as f64);
+    let mut sum_rows = Vec::new();
+    for (m, d, pk) in &per_method {
+        let mean = d.iter().sum::<f64>() / d.len() as f64;
+        let mut row = vec![
+            m.name().to_string(),
+            format!("{mean:.4}"),
+            src.map_or("-".into(), |s| format!("{:+.1}", 100.0 * (mean / s - 1.0))),
+        ];
+        for k in 0..KINDS.len() {
+            let v = pk.iter().map(|r| r[k]).sum::<f64>() / pk.len() as f64;
+            row.push(format!("{v:.4}"));
+        }
+        sum_rows.push(row);
+    }
+    let mut sum_header = vec!["method", "avg t_rmse (m)", "vs source (%)"];
+    let avg_cols: Vec<String> = KINDS.iter().map(|k| format!("{k} avg t_rmse")).collect();
+    sum_header.extend(avg_cols.iter().map(String::as_str));
+    let total: usize = confusion.iter().flatten().sum();
+    let hits: usize = (0..nk).map(|k| confusion[k][k]).sum();
+    let mut conf_header = vec!["true \\ matched".to_string(), "0 clean".to_string()];
+    conf_header.extend(
+        KINDS
+            .iter()
+            .enumerate()
+            .map(|(i, k)| format!("{} {k}", i + 1)),
+    );
+    let conf_rows: Vec<Vec<String>> = confusion
+        .iter()
+        .enumerate()
+        .filter(|(t, _)| *t > 0)
+        .map(|(t, r)| {
+            let mut v = vec![format!("{t} {}", KINDS[t - 1])];
+            v.extend(r.iter().map(|n| n.to_string()));
+            v
+        })
+        .collect();
+    let ch: Vec<&str> = conf_header.iter().map(String::as_str).collect();
+    let md = format!(
+        "# Continual TTA (paper Table 3), street world along KITTI {}\n\n\
+         Blur, rain, snow, contrast at severity 3 cycling in segments of {SEGMENT} frames (20 s) \
+         within each drive; K = 4; proxies from 16 pairs per domain of training drive {}; \
+         adaptation {}. Command: `{}`\n\n\
+         ## Average over the drives (the paper: source .137 -> TTA .113, -18 %; ddf 99.6 %)\n\n{}\n\
+         ddf accuracy over all pairs: {:.2} % ({hits} of {total}).\n\n\
+         ## Per drive\n\n{}\n## Confusion matrix (pairs; tta)\n\n{}",
+        c.seqs.join(", "),
+        c.calib,
+        c.tta.describe(),
+        command_line(),
+        markdown(&sum_header, &sum_rows),
+        100.0 * hits as f64 / total.max(1) as f64,
+        markdown(&header, &main_rows),
+        markdown(&ch, &conf_rows),
+    );
+    write(&out, "README.md", &md)?;
+    write(&out, "continual.csv", &csv(&header, &main_rows))?;
+    write(&out, "summary.csv", &csv(&sum_header, &sum_rows))?;
+    write(
+        &out,
+        "ddf-segments.csv",
+        &csv(
+            &[
+                "seq",
+                "segment",
+                "from pair",
+                "to pair",
+                "kind",
+                "ddf acc (%)",
+            ],
+            &seg_rows,
+        ),
+    )?;
+    write(&out, "confusion.csv", &csv(&ch, &conf_rows))?;
+    write(&out, "COMMAND", &(command_line() + "\n"))?;
+    println!("{md}");
+    Ok(())
+}

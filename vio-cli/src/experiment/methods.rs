@@ -1,0 +1,254 @@
+//! The methods the experiments compare, each run over the same [`Stream`]:
+//!
+//! - `source`: the source model, no adaptation (the inference path, [`Session`]);
+//! - `tta`: [`Odometry`] with the BN dictionary, its proxies calibrated on a training drive;
+//! - `single-row`: one shared row (the model's own visual BatchNorm gamma/beta) stepped on every
+//!   pair, clean or corrupted, with no dictionary and no gating ([`Adapter::step`]);
+//! - `bn-stats`: BatchNorm-statistics adaptation. Per pair, a training-mode forward updates the
+//!   visual encoder's running mean and variance with the pair's statistics (over H x W of the
+//!   one pair, PyTorch's momentum 0.1); the pose is then the eval-mode output with the updated
+//!   statistics. The inertial encoder's statistics are put back after every update (they are
+//!   not image statistics); gamma/beta stay the source's.
+
+use super::stream::{Stream, H, W};
+use crate::weights_arg::Weights;
+use std::time::Instant;
+use tensor::Shape;
+use vio_model::infer::Session;
+use vio_model::{ForwardOpts, InertialDecoderPolicy, UlVio};
+use vio_tta::{Adapter, Config, ImuSample, Odometry};
+
+type Error = Box<dyn std::error::Error + Send + Sync>;
+
+/// A method of the comparison.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    Source,
+    Tta,
+    SingleRow,
+    BnStats,
+}
+
+impl Method {
+    /// The name in tables and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Source => "source",
+            Method::Tta => "tta",
+            Method::SingleRow => "single-row",
+            Method::BnStats => "bn-stats",
+        }
+    }
+
+    /// Parses [`Method::name`].
+    pub fn parse(s: &str) -> Result<Method, String> {
+        [
+            Method::Source,
+            Method::Tta,
+            Method::SingleRow,
+            Method::BnStats,
+        ]
+        .into_iter()
+        .find(|m| m.name() == s)
+        .ok_or_else(|| format!("unknown method `{s}` (source, tta, single-row, bn-stats)"))
+    }
+}
+
+/// The calibration frame pairs of the dictionary: clean ones for the source proxy and, per
+/// known domain `k = 1..`, corrupted ones (from a training drive, never the test drive).
+pub struct Calibration {
+    pub clean: Vec<Vec<f32>>,
+    pub domains: Vec<Vec<Vec<f32>>>,
+}
+
+/// What a method gave on a stream.
+pub struct Outcome {
+    pub method: Method,
+    /// Per pair, the fused relative pose.
+    pub fused: Vec<[f64; 6]>,
+    /// Per pair, the matched dictionary row (`tta` only).
+    pub matched: Option<Vec<usize>>,
+    /// Mean wall time per pair of the method's own call (frame conversion excluded), ms.
+    pub ms_per_frame: f64,
+}
+
+fn to_f64(v: &[f32]) -> [f64; 6] {
+    std::array::from_fn(|k| f64::from(v[k]))
+}
+
+fn shape() -> Shape {
+    Shape::from([1, 6, H, W])
+}
+
+/// The source model of `weights`, freshly loaded (each method adapts its own copy).
+pub fn load(weights: &Weights) -> Result<UlVio, Error> {
+    Ok(weights.load(InertialDecoderPolicy::Absent)?)
+}
+
+/// Runs `method` over `stream` from the source model of `weights`.
+pub fn run(
+    method: Method,
+    stream: &Stream,
+    weights: &Weights,
+    calib: &Calibration,
+    cfg: &Config,
+) -> Result<Outcome, Error> {
+    let model = load(weights)?;
+    let (fused, matched, secs) = match method {
+        Method::Source => {
+            let (f, s) = source(stream, &model)?;
+            (f, None, s)
+        }
+        Method::Tta => {
+            let (f, k, s) = tta(stream, model, calib, cfg)?;
+            (f, Some(k), s)
+        }
+        Method::SingleRow => {
+            let (f, s) = single_row(stream, model, cfg)?;
+            (f, None, s)
+        }
+        Method::BnStats => {
+            let (f, s) = bn_stats(stream, model)?;
+            (f, None, s)
+        }
+    };
+    Ok(Outcome {
+        method,
+        ms_per_frame: secs * 1e3 / stream.pairs().max(1) as f64,
+        fused,
+        matched,
+    })
+}
+
+fn source(stream: &Stream, model: &UlVio) -> Result<(Vec<[f64; 6]>, f64), Error> {
+    let mut session = Session::new();
+    let mut pair = vec![0.0; 6 * H * W];
+    let (mut out, mut secs) = (Vec::with_capacity(stream.pairs()), 0.0);
+    for i in 0..stream.pairs() {
+        stream.pair_into(i, &mut pair)?;
+        let t = Instant::now();
+        let y = session.run(model, &pair, shape(), &stream.imu[i])?;
+        out.push(to_f64(y.fused));
+        secs += t.elapsed().as_secs_f64();
+    }
+    Ok((out, secs))
+}
+
+/// The IMU samples of pair `i`'s window on its own 11-point grid over `[t0, t1]` (as the
+/// odometry's resampling places them, so the window comes back exactly): for frame 0 the
+/// window's first sample at `t0`, for frame `i + 1` samples 1..=10 of window `i`.
+pub fn grid_samples(stream: &Stream, frame: usize) -> Vec<ImuSample> {
+    let val = |w: &[f32; 66], j: usize| -> [f32; 6] { std::array::from_fn(|c| w[6 * j + c]) };
+    if frame == 0 {
+        return vec![ImuSample::new(stream.times[0], val(&stream.imu[0], 0))];
+    }
+    let i = frame - 1;
+    let (t0, t1) = (stream.times[i], stream.times[frame]);
+    (1..=10)
+        .map(|j| {
+            let t = if j == 10 {
+                t1
+            } else {
+                t0 + (t1 - t0) * j as f64 / 10.0
+            };
+            ImuSample::new(t, val(&stream.imu[i], j))
+        })
+        .collect()
+}
+
+/// An odometry on `model` with `cfg`, its source proxy and known domains from `calib`.
+pub fn calibrated_odometry(
+    model: UlVio,
+    calib: &Calibration,
+    cfg: &Config,
+) -> Result<Odometry, Error> {
+    let mut odo = Odometry::new(model, cfg.clone())?;
+    odo.calibrate_source(&calib.clean)?;
+    for d in &calib.domains {
+        odo.add_domain(d)?;
+    }
+    Ok(odo)
+}
+
+type TtaOut = (Vec<[f64; 6]>, Vec<usize>, f64);
+
+fn tta(stream: &Stream, model: UlVio, calib: &Calibration, cfg: &Config) -> Result<TtaOut, Error> {
+    let mut odo = calibrated_odometry(model, calib, cfg)?;
+    let mut frame = vec![0.0; 3 * H * W];
+    let (mut out, mut ks, mut secs) = (Vec::new(), Vec::new(), 0.0);
+    for f in 0..stream.frames.len() {
+        stream.frame_into(f, &mut frame)?;
+        let imu = grid_samples(stream, f);
+        let t = Instant::now();
+        let e = odo.push(&frame, stream.times[f], &imu)?;
+        secs += t.elapsed().as_secs_f64();
+        if let Some(e) = e {
+            out.push(to_f64(&e.fused));
+            ks.push(e.domain.k);
+        }
+    }
+    Ok((out, ks, secs))
+}
+
+fn single_row(stream: &Stream, mut m: UlVio, cfg: &Config) -> Result<(Vec<[f64; 6]>, f64), Error> {
+    let mut a = Adapter::new(&mut m, cfg.optimizer.clone())?;
+    (a.alpha, a.beta) = (cfg.alpha, cfg.beta);
+    let mut pair = vec![0.0; 6 * H * W];
+    let (mut out, mut secs) = (Vec::with_capacity(stream.pairs()), 0.0);
+    for i in 0..stream.pairs() {
+        stream.pair_into(i, &mut pair)?;
+        let t = Instant::now();
+        let r = a.step(&mut m, &pair, shape(), &stream.imu[i])?;
+        secs += t.elapsed().as_secs_f64();
+        out.push(to_f64(&r.pose_fused));
+    }
+    Ok((out, secs))
+}
+
+fn bn_stats(stream: &Stream, mut m: UlVio) -> Result<(Vec<[f64; 6]>, f64), Error> {
+    m.params_mut().set_requires_grad_where(false, |_| true);
+    let visual: Vec<_> = m
+        .visual
+        .layers
+        .iter()
+        .flat_map(|l| [l.bn.running_mean, l.bn.running_var])
+        .collect();
+    // Every other running statistic, to put back after each update.
+    let others: Vec<_> = m
+        .params()
+        .iter()
+        .filter(|(id, p)| {
+            !visual.contains(id)
+                && (p.name.ends_with(".running_mean") || p.name.ends_with(".running_var"))
+        })
+        .map(|(id, p)| (id, p.value.data().to_vec()))
+        .collect();
+    let mut session = Session::new();
+    let mut pair = vec![0.0; 6 * H * W];
+    let (mut out, mut secs) = (Vec::with_capacity(stream.pairs()), 0.0);
+    for i in 0..stream.pairs() {
+        stream.pair_into(i, &mut pair)?;
+        let t = Instant::now();
+        tensor::flushed(|| -> Result<(), Error> {
+            let g = &mut m.graph;
+            g.reset();
+            let pv = g.input_with(shape(), false, |d| d.copy_from_slice(&pair))?;
+            let iv = g.input_with(Shape::from([1, 11, 6]), false, |d| {
+                d.copy_from_slice(&stream.imu[i])
+            })?;
+            m.forward(pv, iv, ForwardOpts::train(None))?;
+            Ok(())
+        })?;
+        for (id, v) in &others {
+            m.params_mut()
+                .get_mut(*id)
+                .value
+                .data_mut()
+                .copy_from_slice(v);
+        }
+        let y = session.run(&m, &pair, shape(), &stream.imu[i])?;
+        out.push(to_f64(y.fused));
+        secs += t.elapsed().as_secs_f64();
+    }
+    Ok((out, secs))
+}

@@ -1,0 +1,154 @@
+//! `ulvio experiment NAME`: the paper's adaptation experiments on the street world rendered
+//! along real KITTI drives with their real IMU (issue 11). Every method runs on the same
+//! frames ([`stream`]); [`methods`] holds the methods, [`score`] the numbers, [`calib`] the
+//! dictionary's calibration frames (from a training drive).
+
+pub mod calib;
+pub mod continual;
+pub mod methods;
+pub mod score;
+pub mod single_shift;
+pub mod stationary;
+pub mod stream;
+pub mod tune;
+
+use crate::weights_arg::Weights;
+use clap::Subcommand;
+use std::path::{Path, PathBuf};
+use vio_tta::{Config, Optimizer, DEFAULT_BETA, DEFAULT_LR};
+
+type Error = Box<dyn std::error::Error + Send + Sync>;
+
+/// The options of `ulvio experiment`.
+#[derive(clap::Args)]
+pub struct ExperimentArgs {
+    #[command(subcommand)]
+    pub which: Which,
+}
+
+/// The experiments.
+#[derive(Subcommand)]
+pub enum Which {
+    /// Tune beta, the learning rate and the optimizer of the adaptation on a training drive.
+    Tune(tune::TuneArgs),
+    /// Table 3: blur, rain, snow, contrast cycling within each test drive (K = 4).
+    Continual(Common),
+    /// Fig. 6: KITTI 07, blur 3 from 22 s to 88 s.
+    SingleShift(Common),
+    /// Table 2: one kind throughout, for each of the seven kinds.
+    Stationary(stationary::StationaryArgs),
+}
+
+/// The adaptation's settings.
+#[derive(clap::Args, Clone, Debug)]
+pub struct TtaArgs {
+    /// Learning rate of the adaptation.
+    #[arg(long, default_value_t = DEFAULT_LR)]
+    pub lr: f32,
+    /// Adam instead of plain SGD.
+    #[arg(long)]
+    pub adam: bool,
+    /// Translation weight of L_TTA (ours; 1 is the spec's loss).
+    #[arg(long, default_value_t = DEFAULT_BETA)]
+    pub beta: f32,
+}
+
+impl TtaArgs {
+    /// The odometry's configuration at the experiments' frame size.
+    pub fn config(&self) -> Config {
+        let mut c = Config::new(stream::H, stream::W);
+        c.optimizer = if self.adam {
+            Optimizer::adam(self.lr)
+        } else {
+            Optimizer::sgd(self.lr)
+        };
+        c.beta = self.beta;
+        c
+    }
+
+    /// `SGD lr 0.001, beta 0`.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} lr {}, beta {}",
+            if self.adam { "Adam" } else { "SGD" },
+            self.lr,
+            self.beta
+        )
+    }
+}
+
+/// What every test experiment takes.
+#[derive(clap::Args, Clone, Debug)]
+pub struct Common {
+    /// KITTI root (poses/, sequences/NN/times.txt, imus/).
+    #[arg(long, default_value = "../shared/data/kitti")]
+    pub data: PathBuf,
+    /// Output folder (default results/NAME).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The training drive whose frames calibrate the dictionary's proxies.
+    #[arg(long, default_value = "06")]
+    pub calib: String,
+    /// The test drives.
+    #[arg(long, value_delimiter = ',', default_value = "05,07,10")]
+    pub seqs: Vec<String>,
+    /// Only the first N frames of each drive (quick runs).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// The methods, comma-separated (source, tta, single-row, bn-stats).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "source,tta,single-row,bn-stats"
+    )]
+    pub methods: Vec<String>,
+    /// The weights (default: the embedded ones).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    #[command(flatten)]
+    pub tta: TtaArgs,
+}
+
+impl Common {
+    fn methods(&self) -> Result<Vec<methods::Method>, Error> {
+        Ok(self
+            .methods
+            .iter()
+            .map(|m| methods::Method::parse(m))
+            .collect::<Result<_, _>>()?)
+    }
+
+    fn weights(&self) -> Weights {
+        Weights::from_arg(self.weights.clone())
+    }
+
+    fn out(&self, name: &str) -> PathBuf {
+        self.out
+            .clone()
+            .unwrap_or_else(|| Path::new("results").join(name))
+    }
+}
+
+/// Writes `text` to `dir/name`, creating `dir`.
+pub fn write(dir: &Path, name: &str, text: &str) -> Result<(), Error> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let p = dir.join(name);
+    std::fs::write(&p, text).map_err(|e| format!("{}: {e}", p.display()))?;
+    Ok(())
+}
+
+/// The command line that is running, for the COMMAND file beside the results.
+pub fn command_line() -> String {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    format!("ulvio {}", args.join(" "))
+}
+
+/// Runs the experiment.
+pub fn run(a: &ExperimentArgs) -> Result<(), Error> {
+    match &a.which {
+        Which::Tune(t) => tune::run(t),
+        Which::Continual(c) => continual::run(c),
+        Which::SingleShift(c) => single_shift::run(c),
+        Which::Stationary(s) => stationary::run(s),
+    }
+}

@@ -1,0 +1,154 @@
+//! One drive's frames for the experiments: rendered once in the street world, kept as 8-bit
+//! images, then corrupted deterministically as a [`Schedule`] says, so that every method sees
+//! the same pixels.
+
+use datasets::geometry::Pose;
+use datasets::image::Image;
+use datasets::kitti::{KittiSequence, SequenceParts};
+use datasets::resize::to_network_input;
+use datasets::schedule::Schedule;
+use datasets::synth::{load_drive, scene_seed, DriveSpec, Renderer, SynthOptions, World};
+use rayon::prelude::*;
+use std::path::Path;
+
+type Error = Box<dyn std::error::Error + Send + Sync>;
+
+/// Network frame size of the experiments (the street world's default).
+pub const H: usize = 256;
+/// See [`H`].
+pub const W: usize = 512;
+
+/// A drive rendered in the street world, clean.
+pub struct Rendered {
+    /// `kitti:05`, `procedural:7`, ...
+    pub name: String,
+    pub seq: KittiSequence,
+    pub frames: Vec<Image>,
+}
+
+/// A drive's frames as one schedule corrupts them, with everything the metrics need.
+pub struct Stream {
+    /// The frames as the camera delivers them (corrupted where the schedule says).
+    pub frames: Vec<Image>,
+    /// Frame times (s).
+    pub times: Vec<f64>,
+    /// Per pair `i` (frames `i`, `i + 1`): the 11 x 6 IMU window, row-major.
+    pub imu: Vec<[f32; 66]>,
+    /// Per pair: the ground-truth relative pose `[rx, ry, rz, tx, ty, tz]`.
+    pub targets: Vec<[f64; 6]>,
+    /// Ground-truth poses re-based on the first frame.
+    pub gt: Vec<Pose>,
+    /// Per pair: the true domain (0 clean, k the schedule's k-th kind) of its second frame.
+    pub domain: Vec<usize>,
+}
+
+impl Rendered {
+    /// Renders `drive` (its first `frames` frames when given) in the street world at `H x W`,
+    /// scene seed as `ulvio run --world street` and training use.
+    pub fn render(
+        drive: DriveSpec,
+        kitti_root: &Path,
+        frames: Option<usize>,
+    ) -> Result<Self, Error> {
+        let name = match &drive {
+            DriveSpec::Kitti(s) => format!("kitti:{s}"),
+            DriveSpec::Procedural(s) => format!("procedural:{s}"),
+            DriveSpec::Loop(s) => format!("loop:{s}"),
+        };
+        let mut o = SynthOptions::new(World::Street, drive, "unused");
+        o.kitti_root = Some(kitti_root.to_path_buf());
+        (o.height, o.width) = (Some(H), Some(W));
+        o.frames = frames;
+        let d = load_drive(&o)?;
+        let r = Renderer::street(d.poses.clone(), scene_seed(&o), W, H)?;
+        let frames = (0..r.len())
+            .into_par_iter()
+            .map(|i| r.render_frame(i).map(|(img, _)| img))
+            .collect::<Result<Vec<_>, _>>()?;
+        let seq = KittiSequence::from_parts(SequenceParts {
+            name: name.clone(),
+            poses: d.poses,
+            times: Some(d.times),
+            imu: Some(d.imu),
+            ..Default::default()
+        })?;
+        Ok(Rendered { name, seq, frames })
+    }
+
+    /// The frames corrupted as `schedule` says (frame `i` with its random layer drawn for
+    /// index `i`), with the drive's IMU, ground truth and true domains.
+    pub fn stream(&self, schedule: &Schedule) -> Result<Stream, Error> {
+        let times = self
+            .seq
+            .times()
+            .ok_or("a rendered drive has frame times")?
+            .to_vec();
+        let frames = self
+            .frames
+            .par_iter()
+            .enumerate()
+            .map(|(i, img)| match schedule.at(i, times[i]) {
+                Some(c) => c.apply(img, i as u64),
+                None => Ok(img.clone()),
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let pairs = self.seq.pairs();
+        let mut imu = Vec::with_capacity(pairs);
+        for p in 0..pairs {
+            let win = self.seq.imu_window(p)?;
+            let mut v = [0.0f32; 66];
+            for (o, x) in v.iter_mut().zip(win.iter().flatten()) {
+                *o = *x as f32;
+            }
+            imu.push(v);
+        }
+        let p0 = self.seq.poses()[0];
+        Ok(Stream {
+            frames,
+            imu,
+            targets: self.seq.targets().to_vec(),
+            gt: self.seq.poses().iter().map(|p| p0.relative_to(p)).collect(),
+            domain: (0..pairs)
+                .map(|p| schedule.domain(p + 1, times[p + 1]))
+                .collect(),
+            times,
+        })
+    }
+}
+
+impl Stream {
+    /// Frame pairs in the stream.
+    pub fn pairs(&self) -> usize {
+        self.frames.len().saturating_sub(1)
+    }
+
+    /// Frame `i` as the network takes it (`3 x H x W`, `v / 255 - 0.5`) into `out`.
+    pub fn frame_into(&self, i: usize, out: &mut [f32]) -> Result<(), Error> {
+        Ok(to_network_input(&self.frames[i], out)?)
+    }
+
+    /// Pair `i` (frames `i`, `i + 1`) as the network takes it (`6 x H x W`).
+    pub fn pair_into(&self, i: usize, out: &mut [f32]) -> Result<(), Error> {
+        let (a, b) = out.split_at_mut(3 * H * W);
+        self.frame_into(i, a)?;
+        self.frame_into(i + 1, b)
+    }
+
+    /// The true domains as dictionary rows: the schedule's kind `d` (1-based) is row
+    /// `rows[d - 1]` (a stationary schedule's one kind may be any row of the dictionary).
+    pub fn with_rows(mut self, rows: &[usize]) -> Self {
+        for d in &mut self.domain {
+            if *d > 0 {
+                *d = rows[*d - 1];
+            }
+        }
+        self
+    }
+
+    /// Pair `i` as a new buffer.
+    pub fn pair(&self, i: usize) -> Result<Vec<f32>, Error> {
+        let mut v = vec![0.0; 6 * H * W];
+        self.pair_into(i, &mut v)?;
+        Ok(v)
+    }
+}

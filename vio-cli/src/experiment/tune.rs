@@ -1,0 +1,150 @@
+//! `ulvio experiment tune`: beta, learning rate and optimizer of the adaptation, on a training
+//! drive (never 05/07/10): each kind stationary over the drive's first frames, `tta` with a
+//! dictionary of all the kinds calibrated on another training drive; t_rmse against the
+//! source's on the same frames.
+
+use super::methods::{run as run_method, Method};
+use super::score::{csv, markdown, scores};
+use super::stream::Rendered;
+use super::{calib::calibration, command_line, write, TtaArgs};
+use crate::weights_arg::Weights;
+use datasets::corrupt::Corruption;
+use datasets::schedule::Schedule;
+use datasets::synth::DriveSpec;
+use std::path::PathBuf;
+
+type Error = Box<dyn std::error::Error + Send + Sync>;
+
+/// The options of `ulvio experiment tune`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct TuneArgs {
+    /// KITTI root.
+    #[arg(long, default_value = "../shared/data/kitti")]
+    pub data: PathBuf,
+    /// Output folder.
+    #[arg(long, default_value = "results/tuning")]
+    pub out: PathBuf,
+    /// The training drive the adaptation runs on.
+    #[arg(long, default_value = "06")]
+    pub seq: String,
+    /// The training drive whose frames calibrate the proxies.
+    #[arg(long, default_value = "09")]
+    pub calib: String,
+    /// Frames of the drive (from its start).
+    #[arg(long, default_value_t = 500)]
+    pub frames: usize,
+    /// The kinds, severity 3, each stationary.
+    #[arg(long, value_delimiter = ',', default_value = "blur,rain")]
+    pub kinds: Vec<String>,
+    /// Translation weights to try.
+    #[arg(long, value_delimiter = ',', default_value = "1,0.1,0.01,0")]
+    pub betas: Vec<f32>,
+    /// SGD learning rates to try.
+    #[arg(long, value_delimiter = ',', default_value = "1e-4,1e-3,1e-2")]
+    pub sgd_lrs: Vec<f32>,
+    /// Adam learning rates to try.
+    #[arg(long, value_delimiter = ',', default_value = "1e-4,1e-3")]
+    pub adam_lrs: Vec<f32>,
+}
+
+/// Runs the grid and writes `tuning.md` and `tuning.csv`.
+pub fn run(a: &TuneArgs) -> Result<(), Error> {
+    let kinds = a
+        .kinds
+        .iter()
+        .map(|k| Corruption::new(k.parse()?, 3, 0, false))
+        .collect::<Result<Vec<_>, _>>()?;
+    let calib = calibration(DriveSpec::Kitti(a.calib.clone()), &a.data, &kinds)?;
+    let r = Rendered::render(DriveSpec::Kitti(a.seq.clone()), &a.data, Some(a.frames))?;
+    let weights = Weights::Embedded;
+    let mut grid = Vec::new();
+    for &beta in &a.betas {
+        for (adam, lrs) in [(false, &a.sgd_lrs), (true, &a.adam_lrs)] {
+            for &lr in lrs {
+                grid.push(TtaArgs { lr, adam, beta });
+            }
+        }
+    }
+    let mut rows = Vec::new();
+    let mut streams = Vec::new();
+    let mut source = Vec::new();
+    for (j, c) in kinds.iter().enumerate() {
+        let s = r.stream(&Schedule::Stationary(*c))?.with_rows(&[j + 1]);
+        let o = run_method(Method::Source, &s, &weights, &calib, &grid[0].config())?;
+        let sc = scores(&o, &s, 0..s.pairs());
+        println!(
+            "source {}: t_rmse {:.4} r_rmse {:.4}",
+            c.kind, sc.t_rmse, sc.r_rmse
+        );
+        source.push(sc);
+        streams.push(s);
+    }
+    let mut src_row = vec!["source".to_string(), "-".into(), "-".into()];
+    for sc in &source {
+        src_row.extend([
+            format!("{:.4}", sc.t_rmse),
+            format!("{:.4}", sc.r_rmse),
+            "-".into(),
+            "-".into(),
+        ]);
+    }
+    src_row.push("0.0".into());
+    rows.push(src_row);
+    for t in &grid {
+        let mut row = vec![
+            if t.adam { "Adam" } else { "SGD" }.to_string(),
+            format!("{}", t.lr),
+            format!("{}", t.beta),
+        ];
+        let mut change = 0.0;
+        for ((s, c), src) in streams.iter().zip(&kinds).zip(&source) {
+            let o = run_method(Method::Tta, s, &weights, &calib, &t.config())?;
+            let sc = scores(&o, s, 0..s.pairs());
+            let d = 100.0 * (sc.t_rmse / src.t_rmse - 1.0);
+            change += d / kinds.len() as f64;
+            println!(
+                "{} {}: t_rmse {:.4} ({d:+.1} %) r_rmse {:.4} ddf {:.3}",
+                t.describe(),
+                c.kind,
+                sc.t_rmse,
+                sc.r_rmse,
+                sc.ddf.unwrap_or(f64::NAN)
+            );
+            row.extend([
+                format!("{:.4}", sc.t_rmse),
+                format!("{:.4}", sc.r_rmse),
+                format!("{d:+.1}"),
+                format!("{:.3}", sc.ddf.unwrap_or(f64::NAN)),
+            ]);
+        }
+        row.push(format!("{change:+.1}"));
+        rows.push(row);
+    }
+    let mut header = vec!["optimizer".to_string(), "lr".into(), "beta".into()];
+    for c in &kinds {
+        let k = c.kind.to_string();
+        header.extend([
+            format!("{k} t_rmse (m)"),
+            format!("{k} r_rmse (deg)"),
+            format!("{k} t_rmse vs source (%)"),
+            format!("{k} ddf acc"),
+        ]);
+    }
+    header.push("mean t_rmse vs source (%)".into());
+    let h: Vec<&str> = header.iter().map(String::as_str).collect();
+    let md = format!(
+        "# Tuning the adaptation on training drive {} (frames 0..{}, severity 3, stationary)\n\n\
+         Proxies calibrated on training drive {} (16 pairs per domain, K = {}). \
+         Command: `{}`\n\n{}",
+        a.seq,
+        a.frames,
+        a.calib,
+        kinds.len(),
+        command_line(),
+        markdown(&h, &rows)
+    );
+    write(&a.out, "tuning.md", &md)?;
+    write(&a.out, "tuning.csv", &csv(&h, &rows))?;
+    println!("{md}");
+    Ok(())
+}
