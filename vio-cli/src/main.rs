@@ -1,6 +1,7 @@
 //! `ulvio`: the UL-VIO command-line tool. Each part of the project adds its subcommands here.
 
 mod bench;
+mod demo;
 mod eval;
 mod experiment;
 mod plot;
@@ -136,6 +137,9 @@ enum Cmd {
     /// Errors of an estimated trajectory against the ground truth (KITTI or TUM pose files):
     /// t_rel, r_rel, t_rmse, r_rmse and the ATE.
     Eval(eval::EvalArgs),
+    /// The adaptation end to end, nothing needed but this binary: a procedural street drive
+    /// with blur then rain, the source and the adapting model side by side; table, plots, CSV.
+    Demo(demo::DemoArgs),
     /// The adaptation experiments (street world along KITTI drives): tune, continual,
     /// single-shift, stationary. Results into results/NAME/.
     Experiment(experiment::ExperimentArgs),
@@ -334,6 +338,9 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             .install(|| run::run(&args))
             .map_err(|e| e as Box<dyn std::error::Error>)?,
         Cmd::Eval(args) => eval::run(&args)?,
+        Cmd::Demo(args) => pool
+            .install(|| demo::run(&args))
+            .map_err(|e| e as Box<dyn std::error::Error>)?,
         Cmd::Experiment(args) => pool
             .install(|| experiment::run(&args))
             .map_err(|e| e as Box<dyn std::error::Error>)?,

@@ -479,3 +479,70 @@ fn a_writer_killed_mid_save_leaves_the_previous_file_whole() {
     println!("{kept} kills left the old file, {replaced} came after the rename");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `ulvio demo` needs nothing but the binary: run from an empty folder (no `../shared`), it
+/// writes its table, per-pair CSV and plots, and the numbers parse and hang together.
+#[test]
+fn demo_writes_its_table_and_plots() {
+    let dir = tmp("demo-cwd");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("out");
+    let (code, stdout, err) = ulvio_in(
+        &dir,
+        &["demo", "--frames", "24", "--out", out.to_str().unwrap()],
+    );
+    assert_eq!(code, 0, "{stdout}\n{err}");
+    assert!(stdout.contains("corrupted-tta"), "{stdout}");
+    for f in ["demo.csv", "per-pair.csv", "error.svg", "trajectory.svg"] {
+        let p = out.join(f);
+        assert!(
+            std::fs::metadata(&p).map(|m| m.len() > 0).unwrap_or(false),
+            "{}",
+            p.display()
+        );
+    }
+    let svg = std::fs::read_to_string(out.join("trajectory.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("ground truth"));
+    let table = std::fs::read_to_string(out.join("demo.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = table
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    let names: Vec<&str> = rows.iter().map(|r| r[0]).collect();
+    assert_eq!(
+        names,
+        ["clean-source", "corrupted-source", "corrupted-tta"]
+    );
+    for r in &rows {
+        let t_rmse: f64 = r[1].parse().unwrap();
+        // A car's per-pair translation error, metres: finite, positive, not absurd.
+        assert!(t_rmse > 0.0 && t_rmse < 2.0, "{r:?}");
+    }
+    let ddf: f64 = rows[2][7].parse().unwrap();
+    assert!((0.0..=100.0).contains(&ddf));
+    // 24 frames: 23 pairs; frames 8..16 blur (domain 1), 16.. rain (2), by the pair's 2nd frame.
+    let pp = std::fs::read_to_string(out.join("per-pair.csv")).unwrap();
+    let dom: Vec<usize> = pp
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+        .collect();
+    let want: Vec<usize> = (1..24)
+        .map(|f| {
+            if f < 8 {
+                0
+            } else if f < 16 {
+                1
+            } else {
+                2
+            }
+        })
+        .collect();
+    assert_eq!(dom, want);
+    // The clean source's errors equal the corrupted source's on the clean third (same pixels).
+    for l in pp.lines().skip(1).take(7) {
+        let v: Vec<&str> = l.split(',').collect();
+        assert_eq!(v[4], v[5], "{l}");
+    }
+}

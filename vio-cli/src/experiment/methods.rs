@@ -93,22 +93,34 @@ pub fn run(
     calib: &Calibration,
     cfg: &Config,
 ) -> Result<Outcome, Error> {
+    run_with(method, stream, weights, calib, cfg, &mut || {})
+}
+
+/// [`run`], calling `tick` after each pair (a progress bar).
+pub fn run_with(
+    method: Method,
+    stream: &Stream,
+    weights: &Weights,
+    calib: &Calibration,
+    cfg: &Config,
+    tick: &mut dyn FnMut(),
+) -> Result<Outcome, Error> {
     let model = load(weights)?;
     let (fused, matched, secs) = match method {
         Method::Source => {
-            let (f, s) = source(stream, &model)?;
+            let (f, s) = source(stream, &model, tick)?;
             (f, None, s)
         }
         Method::Tta => {
-            let (f, k, s) = tta(stream, model, calib, cfg)?;
+            let (f, k, s) = tta(stream, model, calib, cfg, tick)?;
             (f, Some(k), s)
         }
         Method::SingleRow => {
-            let (f, s) = single_row(stream, model, cfg)?;
+            let (f, s) = single_row(stream, model, cfg, tick)?;
             (f, None, s)
         }
         Method::BnStats => {
-            let (f, s) = bn_stats(stream, model)?;
+            let (f, s) = bn_stats(stream, model, tick)?;
             (f, None, s)
         }
     };
@@ -120,7 +132,11 @@ pub fn run(
     })
 }
 
-fn source(stream: &Stream, model: &UlVio) -> Result<(Vec<[f64; 6]>, f64), Error> {
+fn source(
+    stream: &Stream,
+    model: &UlVio,
+    tick: &mut dyn FnMut(),
+) -> Result<(Vec<[f64; 6]>, f64), Error> {
     let mut session = Session::new();
     let mut pair = vec![0.0; 6 * H * W];
     let (mut out, mut secs) = (Vec::with_capacity(stream.pairs()), 0.0);
@@ -130,6 +146,7 @@ fn source(stream: &Stream, model: &UlVio) -> Result<(Vec<[f64; 6]>, f64), Error>
         let y = session.run(model, &pair, shape(), &stream.imu[i])?;
         out.push(to_f64(y.fused));
         secs += t.elapsed().as_secs_f64();
+        tick();
     }
     Ok((out, secs))
 }
@@ -172,7 +189,13 @@ pub fn calibrated_odometry(
 
 type TtaOut = (Vec<[f64; 6]>, Vec<usize>, f64);
 
-fn tta(stream: &Stream, model: UlVio, calib: &Calibration, cfg: &Config) -> Result<TtaOut, Error> {
+fn tta(
+    stream: &Stream,
+    model: UlVio,
+    calib: &Calibration,
+    cfg: &Config,
+    tick: &mut dyn FnMut(),
+) -> Result<TtaOut, Error> {
     let mut odo = calibrated_odometry(model, calib, cfg)?;
     let mut frame = vec![0.0; 3 * H * W];
     let (mut out, mut ks, mut secs) = (Vec::new(), Vec::new(), 0.0);
@@ -185,12 +208,18 @@ fn tta(stream: &Stream, model: UlVio, calib: &Calibration, cfg: &Config) -> Resu
         if let Some(e) = e {
             out.push(to_f64(&e.fused));
             ks.push(e.domain.k);
+            tick();
         }
     }
     Ok((out, ks, secs))
 }
 
-fn single_row(stream: &Stream, mut m: UlVio, cfg: &Config) -> Result<(Vec<[f64; 6]>, f64), Error> {
+fn single_row(
+    stream: &Stream,
+    mut m: UlVio,
+    cfg: &Config,
+    tick: &mut dyn FnMut(),
+) -> Result<(Vec<[f64; 6]>, f64), Error> {
     let mut a = Adapter::new(&mut m, cfg.optimizer.clone())?;
     (a.alpha, a.beta) = (cfg.alpha, cfg.beta);
     let mut pair = vec![0.0; 6 * H * W];
@@ -201,11 +230,16 @@ fn single_row(stream: &Stream, mut m: UlVio, cfg: &Config) -> Result<(Vec<[f64; 
         let r = a.step(&mut m, &pair, shape(), &stream.imu[i])?;
         secs += t.elapsed().as_secs_f64();
         out.push(to_f64(&r.pose_fused));
+        tick();
     }
     Ok((out, secs))
 }
 
-fn bn_stats(stream: &Stream, mut m: UlVio) -> Result<(Vec<[f64; 6]>, f64), Error> {
+fn bn_stats(
+    stream: &Stream,
+    mut m: UlVio,
+    tick: &mut dyn FnMut(),
+) -> Result<(Vec<[f64; 6]>, f64), Error> {
     m.params_mut().set_requires_grad_where(false, |_| true);
     let visual: Vec<_> = m
         .visual
@@ -249,6 +283,7 @@ fn bn_stats(stream: &Stream, mut m: UlVio) -> Result<(Vec<[f64; 6]>, f64), Error
         let y = session.run(&m, &pair, shape(), &stream.imu[i])?;
         out.push(to_f64(y.fused));
         secs += t.elapsed().as_secs_f64();
+        tick();
     }
     Ok((out, secs))
 }

@@ -2,6 +2,7 @@
 //! images, then corrupted deterministically as a [`Schedule`] says, so that every method sees
 //! the same pixels.
 
+use datasets::corrupt::Corruption;
 use datasets::geometry::Pose;
 use datasets::image::Image;
 use datasets::kitti::{KittiSequence, SequenceParts};
@@ -20,8 +21,6 @@ pub const W: usize = 512;
 
 /// A drive rendered in the street world, clean.
 pub struct Rendered {
-    /// `kitti:05`, `procedural:7`, ...
-    pub name: String,
     pub seq: KittiSequence,
     pub frames: Vec<Image>,
 }
@@ -50,11 +49,6 @@ impl Rendered {
         kitti_root: &Path,
         frames: Option<usize>,
     ) -> Result<Self, Error> {
-        let name = match &drive {
-            DriveSpec::Kitti(s) => format!("kitti:{s}"),
-            DriveSpec::Procedural(s) => format!("procedural:{s}"),
-            DriveSpec::Loop(s) => format!("loop:{s}"),
-        };
         let mut o = SynthOptions::new(World::Street, drive, "unused");
         o.kitti_root = Some(kitti_root.to_path_buf());
         (o.height, o.width) = (Some(H), Some(W));
@@ -66,18 +60,27 @@ impl Rendered {
             .map(|i| r.render_frame(i).map(|(img, _)| img))
             .collect::<Result<Vec<_>, _>>()?;
         let seq = KittiSequence::from_parts(SequenceParts {
-            name: name.clone(),
+            name: "00".into(),
             poses: d.poses,
             times: Some(d.times),
             imu: Some(d.imu),
             ..Default::default()
         })?;
-        Ok(Rendered { name, seq, frames })
+        Ok(Rendered { seq, frames })
     }
 
     /// The frames corrupted as `schedule` says (frame `i` with its random layer drawn for
     /// index `i`), with the drive's IMU, ground truth and true domains.
     pub fn stream(&self, schedule: &Schedule) -> Result<Stream, Error> {
+        self.stream_by(|i, t| schedule.at(i, t).map(|c| (schedule.domain(i, t), *c)))
+    }
+
+    /// The frames corrupted as `at(frame, time)` says: `None` clean, or the true domain
+    /// (1-based) and its corruption (drawn for the frame's index).
+    pub fn stream_by<F>(&self, at: F) -> Result<Stream, Error>
+    where
+        F: Fn(usize, f64) -> Option<(usize, Corruption)> + Sync,
+    {
         let times = self
             .seq
             .times()
@@ -87,8 +90,8 @@ impl Rendered {
             .frames
             .par_iter()
             .enumerate()
-            .map(|(i, img)| match schedule.at(i, times[i]) {
-                Some(c) => c.apply(img, i as u64),
+            .map(|(i, img)| match at(i, times[i]) {
+                Some((_, c)) => c.apply(img, i as u64),
                 None => Ok(img.clone()),
             })
             .collect::<Result<Vec<_>, _>>()?;
@@ -109,7 +112,7 @@ impl Rendered {
             targets: self.seq.targets().to_vec(),
             gt: self.seq.poses().iter().map(|p| p0.relative_to(p)).collect(),
             domain: (0..pairs)
-                .map(|p| schedule.domain(p + 1, times[p + 1]))
+                .map(|p| at(p + 1, times[p + 1]).map_or(0, |(d, _)| d))
                 .collect(),
             times,
         })

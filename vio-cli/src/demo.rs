@@ -1,0 +1,266 @@
+//! `ulvio demo`: the adaptation end to end with nothing but the binary. A procedural street
+//! drive (synthesised IMU), the embedded weights; blur 3 from a third to two thirds of the
+//! drive and rain 3 after it; a dictionary (K = 2) calibrated on another procedural drive. The
+//! source model and the adapting one run on the same frames; a table, plots and CSVs go to
+//! `--out`.
+
+use crate::experiment::calib::calibration;
+use crate::experiment::continual::corrupted_spans;
+use crate::experiment::methods::{run_with, Method, Outcome};
+use crate::experiment::score::{csv, opt, per_pair_t_err, scores, subset_t_rmse, Scores};
+use crate::experiment::stream::{Rendered, Stream};
+use crate::experiment::{write, TtaArgs};
+use crate::weights_arg::Weights;
+use datasets::corrupt::{Corruption, Kind};
+use datasets::schedule::Schedule;
+use datasets::synth::DriveSpec;
+use std::path::{Path, PathBuf};
+
+type Error = Box<dyn std::error::Error + Send + Sync>;
+
+/// The options of `ulvio demo`.
+#[derive(clap::Args)]
+pub struct DemoArgs {
+    /// Where the table, plots and CSVs go.
+    #[arg(long, default_value = "ulvio-demo")]
+    pub out: PathBuf,
+    /// Frames of the drive.
+    #[arg(long, default_value_t = 600)]
+    pub frames: usize,
+    /// Seed of the procedural test drive.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Seed of the procedural drive whose frames calibrate the proxies.
+    #[arg(long, default_value_t = 8)]
+    pub calib_seed: u64,
+    #[command(flatten)]
+    pub tta: TtaArgs,
+}
+
+/// Blur 3 from a third to two thirds of `n` frames (domain 1), rain 3 after (domain 2).
+fn schedule(
+    n: usize,
+    blur: Corruption,
+    rain: Corruption,
+) -> impl Fn(usize, f64) -> Option<(usize, Corruption)> + Sync {
+    move |i, _| {
+        if 3 * i < n {
+            None
+        } else if 3 * i < 2 * n {
+            Some((1, blur))
+        } else {
+            Some((2, rain))
+        }
+    }
+}
+
+/// One row of the table.
+struct Row {
+    name: &'static str,
+    sc: Scores,
+    blur: f64,
+    rain: f64,
+}
+
+/// Runs the demo.
+pub fn run(a: &DemoArgs) -> Result<(), Error> {
+    if a.frames < 12 {
+        return Err(format!("--frames {}: at least 12", a.frames).into());
+    }
+    if a.seed == a.calib_seed {
+        return Err("the calibration drive must differ from the test drive".into());
+    }
+    let start = std::time::Instant::now();
+    let blur = Corruption::new(Kind::GaussianBlur, 3, 0, false)?;
+    let rain = Corruption::new(Kind::Rain, 3, 0, false)?;
+    let none = Path::new("");
+    println!(
+        "ulvio demo: procedural street drive {} ({} frames, synthesised IMU), embedded weights;\n\
+         blur 3 from frame {} to {}, rain 3 after; dictionary K = 2 calibrated on drive {}; {}",
+        a.seed,
+        a.frames,
+        a.frames.div_ceil(3),
+        (2 * a.frames).div_ceil(3),
+        a.calib_seed,
+        a.tta.describe()
+    );
+    let calib = calibration(DriveSpec::Procedural(a.calib_seed), none, &[blur, rain])?;
+    let r = Rendered::render(DriveSpec::Procedural(a.seed), none, Some(a.frames))?;
+    let clean = r.stream(&Schedule::Clean)?;
+    let corrupted = r.stream_by(schedule(a.frames, blur, rain))?;
+    drop(r);
+    let weights = Weights::Embedded;
+    let cfg = a.tta.config();
+    let runs: [(&'static str, Method, &Stream); 3] = [
+        ("clean-source", Method::Source, &clean),
+        ("corrupted-source", Method::Source, &corrupted),
+        ("corrupted-tta", Method::Tta, &corrupted),
+    ];
+    let bar = indicatif::ProgressBar::new((3 * corrupted.pairs()) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:18} [{bar:30}] {pos}/{len} pairs ({eta})")?
+            .progress_chars("=> "),
+    );
+    let phase = |k: usize| -> Vec<usize> {
+        (0..corrupted.pairs())
+            .filter(|&i| corrupted.domain[i] == k)
+            .collect()
+    };
+    let (bi, ri) = (phase(1), phase(2));
+    let mut rows = Vec::new();
+    let mut outs: Vec<Outcome> = Vec::new();
+    for (name, m, s) in runs {
+        bar.set_message(name);
+        let o = run_with(m, s, &weights, &calib, &cfg, &mut || bar.inc(1))?;
+        let mut sc = scores(&o, s, 0..s.pairs());
+        if m == Method::Tta {
+            // ddf accuracy against the corrupted stream's truth (clean third included).
+            sc.ddf = scores(&o, &corrupted, 0..s.pairs()).ddf;
+        }
+        rows.push(Row {
+            name,
+            sc,
+            blur: subset_t_rmse(&o, s, &bi),
+            rain: subset_t_rmse(&o, s, &ri),
+        });
+        outs.push(o);
+    }
+    bar.finish_and_clear();
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let header = [
+        "run",
+        "t_rmse (m)",
+        "r_rmse (deg)",
+        "t_rel (%)",
+        "r_rel (deg/100 m)",
+        "blur t_rmse (m)",
+        "rain t_rmse (m)",
+        "ddf acc (%)",
+        "ms/frame",
+    ];
+    let table: Vec<Vec<String>> = rows
+        .iter()
+        .map(|r| {
+            vec![
+                r.name.to_string(),
+                format!("{:.4}", r.sc.t_rmse),
+                format!("{:.4}", r.sc.r_rmse),
+                opt(r.sc.t_rel, 2),
+                opt(r.sc.r_rel, 2),
+                format!("{:.4}", r.blur),
+                format!("{:.4}", r.rain),
+                opt(r.sc.ddf.map(|v| 100.0 * v), 2),
+                format!("{:.1}", r.sc.ms),
+            ]
+        })
+        .collect();
+    println!(
+        "{:<18} {:>10} {:>12} {:>9} {:>17} {:>10} {:>10} {:>11} {:>8}",
+        "",
+        "t_rmse (m)",
+        "r_rmse (deg)",
+        "t_rel (%)",
+        "r_rel (deg/100m)",
+        "blur t_rmse",
+        "rain t_rmse",
+        "ddf acc (%)",
+        "ms/frame"
+    );
+    for r in &table {
+        println!(
+            "{:<18} {:>10} {:>12} {:>9} {:>17} {:>10} {:>10} {:>11} {:>8}",
+            r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]
+        );
+    }
+    let (src, tta) = (&rows[1], &rows[2]);
+    println!(
+        "TTA against the source on the corrupted frames: t_rmse {:+.1} % (blur {:+.1} %, rain {:+.1} %)",
+        100.0 * (tta.sc.t_rmse / src.sc.t_rmse - 1.0),
+        100.0 * (tta.blur / src.blur - 1.0),
+        100.0 * (tta.rain / src.rain - 1.0),
+    );
+    write(&a.out, "demo.csv", &csv(&header, &table))?;
+    // Per pair: time, true domain, matched row, each run's translation error.
+    let errs: Vec<Vec<f64>> = outs
+        .iter()
+        .zip([&clean, &corrupted, &corrupted])
+        .map(|(o, s)| per_pair_t_err(o, s))
+        .collect();
+    let matched = outs[2].matched.as_deref().unwrap_or(&[]);
+    let per_pair: Vec<Vec<String>> = (0..corrupted.pairs())
+        .map(|i| {
+            let mut v = vec![
+                i.to_string(),
+                format!("{:.3}", corrupted.times[i + 1] - corrupted.times[0]),
+                corrupted.domain[i].to_string(),
+                matched.get(i).map_or("-".into(), |k| k.to_string()),
+            ];
+            v.extend(errs.iter().map(|e| format!("{:.5}", e[i])));
+            v
+        })
+        .collect();
+    write(
+        &a.out,
+        "per-pair.csv",
+        &csv(
+            &[
+                "pair",
+                "time (s)",
+                "true domain",
+                "matched",
+                "clean source err (m)",
+                "corrupted source err (m)",
+                "corrupted tta err (m)",
+            ],
+            &per_pair,
+        ),
+    )?;
+    // Plots: the clean source beside the corrupted runs, on the corrupted stream's clock.
+    plot_demo(&a.out, &corrupted, &outs)?;
+    println!(
+        "wrote {} (demo.csv, per-pair.csv, error.svg, trajectory.svg) in {:.1} s",
+        a.out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// The error-over-time and trajectory plots, the three runs named as in the table.
+fn plot_demo(dir: &Path, s: &Stream, outs: &[Outcome]) -> Result<(), Error> {
+    let names = ["clean source", "corrupted source", "corrupted TTA"];
+    let t0 = s.times[0];
+    let curves: Vec<Vec<(f64, f64)>> = outs
+        .iter()
+        .map(|o| {
+            let e = crate::experiment::score::windowed_mean(&per_pair_t_err(o, s), 30);
+            e.iter()
+                .enumerate()
+                .map(|(i, v)| (s.times[i + 1] - t0, *v))
+                .collect()
+        })
+        .collect();
+    let series: Vec<(&str, &[(f64, f64)])> = names
+        .iter()
+        .copied()
+        .zip(curves.iter().map(|c| &c[..]))
+        .collect();
+    crate::plot::over_time(
+        &dir.join("error.svg"),
+        "ulvio demo: per-pair translation error (30-pair moving mean); grey: blur then rain",
+        ("time (s)", "||t - t_gt|| (m)"),
+        &series,
+        &corrupted_spans(s),
+    )?;
+    let trajs: Vec<Vec<datasets::geometry::Pose>> = outs
+        .iter()
+        .map(|o| datasets::geometry::chain(&o.fused))
+        .collect();
+    let mut series = vec![("ground truth", &s.gt[..])];
+    series.extend(names.iter().copied().zip(trajs.iter().map(|t| &t[..])));
+    crate::plot::top_view(
+        &dir.join("trajectory.svg"),
+        "ulvio demo: trajectories from above",
+        &series,
+    )?;
+    Ok(())
+}
