@@ -510,10 +510,7 @@ fn demo_writes_its_table_and_plots() {
         .map(|l| l.split(',').collect())
         .collect();
     let names: Vec<&str> = rows.iter().map(|r| r[0]).collect();
-    assert_eq!(
-        names,
-        ["clean-source", "corrupted-source", "corrupted-tta"]
-    );
+    assert_eq!(names, ["clean-source", "corrupted-source", "corrupted-tta"]);
     for r in &rows {
         let t_rmse: f64 = r[1].parse().unwrap();
         // A car's per-pair translation error, metres: finite, positive, not absurd.

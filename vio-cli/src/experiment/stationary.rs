@@ -83,7 +83,11 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let mut sum_header = vec!["kind".to_string()];
-    sum_header.extend(methods.iter().map(|m| format!("{} avg t_rmse (m)", m.name())));
+    sum_header.extend(
+        methods
+            .iter()
+            .map(|m| format!("{} avg t_rmse (m)", m.name())),
+    );
     sum_header.extend(["tta vs source (%)".into(), "paper source -> TTA".into()]);
     let (si, ti) = (
         methods.iter().position(|&m| m == Method::Source),
@@ -111,8 +115,15 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
         .collect();
     let sh: Vec<&str> = sum_header.iter().map(String::as_str).collect();
     let header = [
-        "seq", "kind", "method", "t_rmse (m)", "r_rmse (deg)", "t_rel (%)", "r_rel (deg/100 m)",
-        "ddf acc (%)", "ms/frame",
+        "seq",
+        "kind",
+        "method",
+        "t_rmse (m)",
+        "r_rmse (deg)",
+        "t_rel (%)",
+        "r_rel (deg/100 m)",
+        "ddf acc (%)",
+        "ms/frame",
     ];
     let md = format!(
         "# Stationary TTA (paper Table 2), street world along KITTI {}\n\n\
