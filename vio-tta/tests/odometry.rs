@@ -72,6 +72,8 @@ fn a_source_frame_changes_no_bit_and_a_domain_frame_takes_exactly_one_sgd_step()
     let lr = 0.05;
     let mut cfg = Config::new(H, W);
     cfg.optimizer = Optimizer::sgd(lr);
+    // The tape's gradient below is of the spec's loss (beta = 1); the default beta is ours.
+    cfg.beta = 1.0;
     pooled(|| {
         let mut o = calibrated(seed, cfg);
         let untouched = params_bits(&model(seed));
@@ -533,6 +535,17 @@ fn construction_checks_its_arguments() {
     let mut c = Config::new(H, W);
     c.optimizer = Optimizer::sgd(f32::NAN);
     assert!(matches!(Odometry::new(model(1), c), Err(TtaError::Arg(_))));
+    for beta in [-0.1, f32::NAN, f32::INFINITY] {
+        let mut c = Config::new(H, W);
+        c.beta = beta;
+        assert!(
+            matches!(Odometry::new(model(1), c), Err(TtaError::Arg(_))),
+            "beta {beta}"
+        );
+    }
+    let mut c = Config::new(H, W);
+    c.beta = 0.0;
+    assert!(Odometry::new(model(1), c).is_ok());
     let mut c = Config::new(H, W);
     c.open_set = Some(OpenSet {
         factor: 0.0,
