@@ -149,24 +149,24 @@ pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Error> {
     };
     if o.json {
         let tr = train.map_or("null".to_string(), |v| format!("{v:.2}"));
-        println!(
+        outln!(
             "{{\"infer_ms\": {infer:.3}, \"tta_step_ms\": {tta:.3}, \"train_samples_per_s\": {tr}, \"peak_rss_mb\": {rss:.1}, \"threads\": {threads}, \"height\": {}, \"width\": {}, \"stream_ms_per_pair\": {stream_ms:.3}, \"stream_pairs\": {}, \"weights\": \"{}\", \"infer_alloc_bytes_per_frame\": {infer_alloc}, \"tta_alloc_bytes_per_step\": {tta_alloc}}}",
             o.h, o.w, o.frames, weights_name(o)
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "UL-VIO on {threads} threads, {} x {}, weights {}, rendered street frames",
             o.h,
             o.w,
             weights_name(o)
-        );
-        println!("  inference per frame pair      {infer:8.3} ms (median of 30), {infer_alloc} bytes allocated a frame");
-        println!("  adaptation step (BN-only)     {tta:8.3} ms (median of 30), {tta_alloc} bytes allocated a step");
+        )?;
+        outln!("  inference per frame pair      {infer:8.3} ms (median of 30), {infer_alloc} bytes allocated a frame")?;
+        outln!("  adaptation step (BN-only)     {tta:8.3} ms (median of 30), {tta_alloc} bytes allocated a step")?;
         match train {
-            Some(v) => println!("  training, batch 16            {v:8.1} samples/s"),
-            None => println!("  training                      skipped (--train-steps 0)"),
+            Some(v) => outln!("  training, batch 16            {v:8.1} samples/s")?,
+            None => outln!("  training                      skipped (--train-steps 0)")?,
         }
-        println!("  stream of {} pairs            {stream_ms:8.3} ms a pair, peak RSS {rss:.1} MiB (before adaptation and training)", o.frames);
+        outln!("  stream of {} pairs            {stream_ms:8.3} ms a pair, peak RSS {rss:.1} MiB (before adaptation and training)", o.frames)?;
     }
     std::hint::black_box(checksum);
     Ok(())

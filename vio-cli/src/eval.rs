@@ -51,26 +51,35 @@ pub fn to_json(e: &OdometryErrors) -> String {
 }
 
 /// Prints the errors of each row as a table; a row without errors prints `why` instead.
-pub fn print_table(align: Align, rows: &[(&str, Result<OdometryErrors, &str>)]) {
+pub fn print_table(
+    align: Align,
+    rows: &[(&str, Result<OdometryErrors, &str>)],
+) -> Result<(), crate::out::StdoutError> {
     let ate = format!("ATE {align} (m)");
-    println!(
+    outln!(
         "{:<15} {:>10} {:>18} {:>11} {:>13} {:>13}",
-        "", "t_rel (%)", "r_rel (deg/100 m)", "t_rmse (m)", "r_rmse (deg)", ate
-    );
+        "",
+        "t_rel (%)",
+        "r_rel (deg/100 m)",
+        "t_rmse (m)",
+        "r_rmse (deg)",
+        ate
+    )?;
     let rel = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.4}"));
     for (name, row) in rows {
         match row {
-            Ok(e) => println!(
+            Ok(e) => outln!(
                 "{name:<15} {:>10} {:>18} {:>11.6} {:>13.6} {:>13.4}",
                 rel(e.t_rel),
                 rel(e.r_rel),
                 e.t_rmse,
                 e.r_rmse,
                 e.ate
-            ),
-            Err(why) => println!("{name:<15} {why}"),
+            )?,
+            Err(why) => outln!("{name:<15} {why}")?,
         }
     }
+    Ok(())
 }
 
 fn describe(t: &Trajectory) -> String {
@@ -89,15 +98,15 @@ pub fn run(a: &EvalArgs) -> Result<(), Error> {
     let p = pair(&gt, &est)?;
     let e = odometry_errors(&p.est, &p.gt, a.align);
     if a.json {
-        println!("{}", to_json(&e));
+        outln!("{}", to_json(&e))?;
         return Ok(());
     }
-    println!("ground truth  {}", describe(&gt));
-    println!("estimate      {}", describe(&est));
-    println!("{} poses paired", p.gt.len());
+    outln!("ground truth  {}", describe(&gt))?;
+    outln!("estimate      {}", describe(&est))?;
+    outln!("{} poses paired", p.gt.len())?;
     if e.t_rel.is_none() {
-        println!("(no segment of 100 m or more fits: t_rel and r_rel need one)");
+        outln!("(no segment of 100 m or more fits: t_rel and r_rel need one)")?;
     }
-    print_table(a.align, &[("estimate", Ok(e))]);
+    print_table(a.align, &[("estimate", Ok(e))])?;
     Ok(())
 }

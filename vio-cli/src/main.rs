@@ -1,5 +1,7 @@
 //! `ulvio`: the UL-VIO command-line tool. Each part of the project adds its subcommands here.
 
+#[macro_use]
+mod out;
 mod bench;
 mod eval;
 mod run;
@@ -173,8 +175,8 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 ),
             };
             let (m, report) = UlVio::from_checkpoint(&ck, InertialDecoderPolicy::Absent)?;
-            println!("{name}");
-            println!("{:<18} {:>12} {:>14}", "module", "parameters", "bytes");
+            outln!("{name}")?;
+            outln!("{:<18} {:>12} {:>14}", "module", "parameters", "bytes")?;
             let (mut total, mut total_bytes) = (0, 0);
             for module in MODULES {
                 let count = m.module_count(module);
@@ -186,37 +188,35 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                     .map(|(n, _)| ck.stored_bytes.get(n).copied().unwrap_or(0))
                     .sum();
                 if count == 0 {
-                    println!("{module:<18} {:>12} {:>14}", "absent", "-");
+                    outln!("{module:<18} {:>12} {:>14}", "absent", "-")?;
                     continue;
                 }
-                println!(
+                outln!(
                     "{module:<18} {:>12} {:>14}",
                     thousands(count),
                     thousands(bytes)
-                );
+                )?;
                 total += count;
                 total_bytes += bytes;
             }
-            println!(
+            outln!(
                 "{:<18} {:>12} {:>14}",
                 "total",
                 thousands(total),
                 thousands(total_bytes)
-            );
-            println!(
-                "(bytes include BatchNorm running statistics and counters; parameters do not)"
-            );
-            println!(
+            )?;
+            outln!("(bytes include BatchNorm running statistics and counters; parameters do not)")?;
+            outln!(
                 "subnormal floats flushed to zero on loading: {}",
                 thousands(report.subnormals_flushed)
-            );
+            )?;
             let mut meta: Vec<_> = ck.metadata.iter().collect();
             meta.sort();
             for (k, v) in meta {
-                println!("{k}: {v}");
+                outln!("{k}: {v}")?;
             }
             if report.inertial_decoder_missing {
-                println!("note: no inertial decoder in this file (the release has none); train one with stage 2");
+                outln!("note: no inertial decoder in this file (the release has none); train one with stage 2")?;
             }
         }
         Cmd::Average { inputs, out } => {
@@ -226,11 +226,11 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 .collect::<Result<Vec<_>, _>>()?;
             let avg = vio_model::weights::average(&cks)?;
             write_safetensors(&avg, StoreAs::F32, &out)?;
-            println!(
+            outln!(
                 "wrote {} (the mean of {} checkpoints)",
                 out.display(),
                 cks.len()
-            );
+            )?;
         }
         Cmd::Convert {
             input,
@@ -257,11 +257,11 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 Dtype::F16 => StoreAs::F16,
             };
             write_safetensors(&ck, store, &output)?;
-            println!(
+            outln!(
                 "wrote {} ({} tensors, {floats} of them floats)",
                 output.display(),
                 ck.tensors.len()
-            );
+            )?;
         }
         Cmd::Train(args) => train::run(args)?,
         Cmd::Synth {
@@ -293,7 +293,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 bar.set_position(done as u64);
             })?;
             bar.finish_and_clear();
-            println!("wrote {}", out.display());
+            outln!("wrote {}", out.display())?;
         }
         Cmd::Corrupt {
             kind,
@@ -304,7 +304,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         } => {
             let c = datasets::corrupt::Corruption::new(kind, severity, seed, false)?;
             datasets::corrupt::corrupt_png(&input, &output, &c)?;
-            println!("wrote {} ({c})", output.display());
+            outln!("wrote {} ({c})", output.display())?;
         }
         Cmd::Bench {
             size,
@@ -330,12 +330,12 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             .map_err(|e| e as Box<dyn std::error::Error>)?,
         Cmd::Eval(args) => eval::run(&args)?,
         Cmd::Env => {
-            println!("threads: {}", pool.count());
-            println!(
+            outln!("threads: {}", pool.count())?;
+            outln!(
                 "avx2: {}, fma: {}",
                 cfg!(target_feature = "avx2"),
                 cfg!(target_feature = "fma")
-            );
+            )?;
         }
     }
     Ok(())
@@ -357,9 +357,6 @@ fn thousands(n: usize) -> String {
 fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("ulvio: {e}");
-            ExitCode::from(1)
-        }
+        Err(e) => out::exit_code(&*e),
     }
 }

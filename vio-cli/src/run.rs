@@ -127,7 +127,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
         end: None,
     });
     let start = range.start;
-    if let Some(end) = range.end.filter(|&e| start + 2 > e) {
+    if let Some(end) = range.end.filter(|&e| start.saturating_add(2) > e) {
         return Err(format!("frames {start}..{end}: a run needs 2 frames or more").into());
     }
     let schedule = Schedule::parse(&a.schedule, a.seed, false)?;
@@ -147,7 +147,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
     let seq = &seq_frames.0;
     let n = seq.len();
     let end = range.end.unwrap_or(n);
-    if end > n || start + 2 > end {
+    if end > n || start.saturating_add(2) > end {
         return Err(format!("frames {start}..{end}: sequence {} has {n} frames", a.seq).into());
     }
     // The ground truth re-based on the first frame run, as the estimate is.
@@ -209,23 +209,23 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
     });
     if a.json {
         let row = |e: &datasets::metrics::OdometryErrors| crate::eval::to_json(e);
-        println!(
+        outln!(
             "{{\"seq\": \"{}\", \"frames\": [{start}, {end}], \"schedule\": \"{}\", \"fused\": {}, \"inertial\": {}, \"corr_t_err\": {}}}",
             a.seq,
             a.schedule,
             row(&fused_row),
             inertial_row.as_ref().map_or("null".into(), row),
             corr.map_or("null".into(), |r| format!("{r:.4}"))
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "sequence {} frames {start}..{end} ({source}, {h}x{w}, {}), weights {}",
             a.seq,
             a.schedule,
             weights.name()
-        );
-        println!("wrote {} ({})", a.out.display(), a.format);
-        print_errors(&fused_row, inertial_row, corr);
+        )?;
+        outln!("wrote {} ({})", a.out.display(), a.format)?;
+        print_errors(&fused_row, inertial_row, corr)?;
     }
     if let Some(path) = &a.plot {
         let title = format!(
@@ -238,7 +238,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
         }
         plot::top_view(path, &title, &series)?;
         if !a.json {
-            println!("wrote {}", path.display());
+            outln!("wrote {}", path.display())?;
         }
     }
     Ok(())
@@ -248,14 +248,15 @@ fn print_errors(
     fused: &datasets::metrics::OdometryErrors,
     inertial: Result<datasets::metrics::OdometryErrors, &str>,
     corr: Option<f64>,
-) {
+) -> Result<(), crate::out::StdoutError> {
     crate::eval::print_table(
         Align::Se3,
         &[("fused", Ok(*fused)), ("inertial-only", inertial)],
-    );
+    )?;
     if let Some(r) = corr {
-        println!("correlation of the per-pair translation errors, fused and inertial: {r:.3}");
+        outln!("correlation of the per-pair translation errors, fused and inertial: {r:.3}")?;
     }
+    Ok(())
 }
 
 /// Pearson's correlation of `x` and `y`.

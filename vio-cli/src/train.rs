@@ -123,7 +123,7 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
         Some(p) => {
             let (m, report) = UlVio::from_checkpoint(&read_checkpoint(p)?, decoder)?;
             if report.inertial_decoder_initialised {
-                eprintln!(
+                errln!(
                     "note: {} has no inertial decoder; it starts freshly initialised",
                     p.display()
                 );
@@ -151,9 +151,9 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
     let mut trainer = Trainer::new(cfg, &mut model)?;
     if a.resume {
         trainer.resume(&mut model, &a.out)?;
-        eprintln!("resumed at epoch {}, step {}", trainer.epoch, trainer.step);
+        errln!("resumed at epoch {}, step {}", trainer.epoch, trainer.step);
     }
-    eprintln!(
+    errln!(
         "training stage {} on {} pairs ({}x{}), checkpoints in {}",
         if stage == Stage::One { 1 } else { 2 },
         vio_model::train::DataSource::len(&train),
@@ -164,6 +164,16 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
     let val_ref = val
         .as_mut()
         .map(|v| v as &mut dyn vio_model::train::DataSource);
-    trainer.fit(&mut model, &mut train, val_ref, |log| println!("{log}"))?;
-    Ok(())
+    // A closed standard output does not stop training, which goes on saving its checkpoints;
+    // the first write error is reported when it ends.
+    let mut lost = None;
+    trainer.fit(&mut model, &mut train, val_ref, |log| {
+        if lost.is_none() {
+            lost = outln!("{log}").err();
+        }
+    })?;
+    match lost {
+        Some(e) => Err(e.into()),
+        None => Ok(()),
+    }
 }

@@ -479,3 +479,34 @@ fn a_writer_killed_mid_save_leaves_the_previous_file_whole() {
     println!("{kept} kills left the old file, {replaced} came after the rename");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_frame_range_past_usize_is_an_error_not_a_panic() {
+    let kitti = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");
+    if !kitti.join("poses/07.txt").exists() {
+        println!("skipping: {} is absent", kitti.display());
+        return;
+    }
+    let out = tmp("never.txt");
+    for frames in [
+        "18446744073709551615..",
+        "18446744073709551614..18446744073709551615",
+    ] {
+        let (code, _, err) = ulvio(&[
+            "run",
+            "--data",
+            kitti.to_str().unwrap(),
+            "--seq",
+            "07",
+            "--world",
+            "street",
+            "--frames",
+            frames,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 1, "{frames}: {err}");
+        assert!(!err.contains("panicked"), "{frames}: {err}");
+        assert!(err.starts_with("ulvio: frames "), "{frames}: {err}");
+    }
+}
