@@ -142,11 +142,11 @@ fn numbers<const N: usize>(path: &Path, line: usize, fields: &[&str]) -> Result<
 /// `min..=max` comma-separated fields, the first an integer stamp that increases strictly from
 /// row to row. `row(line, stamp, other_fields)` turns a row into a value.
 fn csv_rows<T>(
+    text: &str,
     path: &Path,
     (min, max): (usize, usize),
     mut row: impl FnMut(usize, i64, &[&str]) -> Result<T>,
 ) -> Result<Vec<T>> {
-    let text = read_text(path)?;
     let mut out = Vec::new();
     let mut last: Option<i64> = None;
     for (i, raw) in text.lines().enumerate() {
@@ -190,7 +190,12 @@ fn csv_rows<T>(
 
 /// `cam0/data.csv`: `(stamp, file name)` per frame.
 pub fn read_cam_csv(path: &Path) -> Result<Vec<(i64, String)>> {
-    csv_rows(path, (2, 2), |line, stamp, f| {
+    parse_cam_csv(&read_text(path)?, path)
+}
+
+/// [`read_cam_csv`] on a file's text; `path` names it in errors.
+pub fn parse_cam_csv(text: &str, path: &Path) -> Result<Vec<(i64, String)>> {
+    csv_rows(text, path, (2, 2), |line, stamp, f| {
         if f[0].is_empty() {
             return Err(DataError::parse(path, Some(line), "empty file name"));
         }
@@ -200,7 +205,12 @@ pub fn read_cam_csv(path: &Path) -> Result<Vec<(i64, String)>> {
 
 /// `imu0/data.csv`: `timestamp, w_x, w_y, w_z, a_x, a_y, a_z`.
 pub fn read_imu_csv(path: &Path) -> Result<Vec<ImuSample>> {
-    csv_rows(path, (7, 7), |line, stamp, f| {
+    parse_imu_csv(&read_text(path)?, path)
+}
+
+/// [`read_imu_csv`] on a file's text; `path` names it in errors.
+pub fn parse_imu_csv(text: &str, path: &Path) -> Result<Vec<ImuSample>> {
+    csv_rows(text, path, (7, 7), |line, stamp, f| {
         let v: [f64; 6] = numbers(path, line, f)?;
         Ok(ImuSample {
             stamp,
@@ -213,7 +223,12 @@ pub fn read_imu_csv(path: &Path) -> Result<Vec<ImuSample>> {
 /// `state_groundtruth_estimate0/data.csv`: stamp, position and quaternion (w first) of each
 /// row; the 9 velocity and bias columns may be there or not and are not read.
 pub fn read_groundtruth_csv(path: &Path) -> Result<Vec<GtSample>> {
-    csv_rows(path, (8, 17), |line, stamp, f| {
+    parse_groundtruth_csv(&read_text(path)?, path)
+}
+
+/// [`read_groundtruth_csv`] on a file's text; `path` names it in errors.
+pub fn parse_groundtruth_csv(text: &str, path: &Path) -> Result<Vec<GtSample>> {
+    csv_rows(text, path, (8, 17), |line, stamp, f| {
         let v: [f64; 7] = numbers(path, line, f)?;
         let q = unit_quat([v[3], v[4], v[5], v[6]])
             .ok_or_else(|| DataError::parse(path, Some(line), "zero quaternion"))?;

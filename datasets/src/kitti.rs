@@ -45,8 +45,12 @@ pub(crate) fn parse_numbers<'a, const N: usize>(
     let vals: Vec<f64> = tokens
         .map(|t| {
             let t = t.trim();
-            t.parse::<f64>()
-                .map_err(|_| DataError::parse(path, Some(line), format!("`{t}` is not a number")))
+            let what = match t.parse::<f64>() {
+                Ok(v) if v.is_finite() => return Ok(v),
+                Ok(_) => "is not finite",
+                Err(_) => "is not a number",
+            };
+            Err(DataError::parse(path, Some(line), format!("`{t}` {what}")))
         })
         .collect::<Result<_>>()?;
     vals.try_into().map_err(|v: Vec<f64>| {
@@ -56,7 +60,11 @@ pub(crate) fn parse_numbers<'a, const N: usize>(
 
 /// `poses/NN.txt`: one pose a line, 12 floats (3 x 4, row-major), camera to world.
 pub fn read_poses(path: &Path) -> Result<Vec<Pose>> {
-    let text = read_text(path)?;
+    parse_poses(&read_text(path)?, path)
+}
+
+/// [`read_poses`] on a file's text; `path` names it in errors.
+pub fn parse_poses(text: &str, path: &Path) -> Result<Vec<Pose>> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
@@ -70,14 +78,21 @@ pub fn read_poses(path: &Path) -> Result<Vec<Pose>> {
 
 /// `sequences/NN/times.txt`: one time in seconds a line.
 pub fn read_times(path: &Path) -> Result<Vec<f64>> {
-    let text = read_text(path)?;
+    parse_times(&read_text(path)?, path)
+}
+
+/// [`read_times`] on a file's text; `path` names it in errors. Every time is finite.
+pub fn parse_times(text: &str, path: &Path) -> Result<Vec<f64>> {
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| {
-            l.trim().parse::<f64>().map_err(|_| {
-                DataError::parse(path, Some(i + 1), format!("`{}` is not a time", l.trim()))
-            })
+        .map(|(i, l)| match l.trim().parse::<f64>() {
+            Ok(t) if t.is_finite() => Ok(t),
+            _ => Err(DataError::parse(
+                path,
+                Some(i + 1),
+                format!("`{}` is not a time", l.trim()),
+            )),
         })
         .collect()
 }
@@ -120,7 +135,11 @@ impl Calib {
 
 /// Reads `calib.txt`: lines `P0:` .. `P3:` and `Tr:`, 12 numbers each; other keys are ignored.
 pub fn read_calib(path: &Path) -> Result<Calib> {
-    let text = read_text(path)?;
+    parse_calib(&read_text(path)?, path)
+}
+
+/// [`read_calib`] on a file's text; `path` names it in errors.
+pub fn parse_calib(text: &str, path: &Path) -> Result<Calib> {
     let mut found: [Option<[f64; 12]>; 5] = [None; 5];
     const KEYS: [&str; 5] = ["P0", "P1", "P2", "P3", "Tr"];
     for (i, line) in text.lines().enumerate() {

@@ -22,7 +22,9 @@ use crate::matching::{Domains, Origin, Proxy};
 use crate::{DictionaryProblem, TtaError};
 use std::path::Path;
 use tensor::Tensor;
-use vio_model::weights::{read_safetensors, write_safetensors, Checkpoint, StoreAs, Value};
+use vio_model::weights::{
+    parse_safetensors, read_safetensors, write_safetensors, Checkpoint, StoreAs, Value,
+};
 use vio_model::ModelError;
 
 /// The `format` metadata of a dictionary file.
@@ -109,6 +111,24 @@ pub fn write(path: &Path, dict: &BnDictionary, domains: &Domains) -> Result<(), 
 /// (its row 0 and layout are checked against it). Returns the dictionary and its proxies.
 pub fn read(path: &Path, source: &BnDictionary) -> Result<(BnDictionary, Domains), TtaError> {
     let ck = read_safetensors(path).map_err(|e| model_err(path, e))?;
+    from_checkpoint(&ck, path, source)
+}
+
+/// [`read()`] on a dictionary file's bytes; `path` names them in errors.
+pub fn parse(
+    bytes: &[u8],
+    path: &Path,
+    source: &BnDictionary,
+) -> Result<(BnDictionary, Domains), TtaError> {
+    let ck = parse_safetensors(bytes, path).map_err(|e| model_err(path, e))?;
+    from_checkpoint(&ck, path, source)
+}
+
+fn from_checkpoint(
+    ck: &Checkpoint,
+    path: &Path,
+    source: &BnDictionary,
+) -> Result<(BnDictionary, Domains), TtaError> {
     let format = |m: String| err(path, DictionaryProblem::Format(m));
     let mismatch = |m: String| err(path, DictionaryProblem::Mismatch(m));
     match ck.metadata.get("format") {
