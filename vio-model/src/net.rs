@@ -218,6 +218,26 @@ pub const MODULES: [&str; 4] = [
 ];
 
 impl UlVio {
+    /// A copy of the weights (every parameter and buffer, with its gradient and flags) with an
+    /// empty tape: the way to run several adapters over one model, each on its own copy.
+    ///
+    /// An adapter writes its dictionary row into the visual BatchNorm parameters before each
+    /// forward and keeps the forward's tape and scratch in the model's [`Graph`], so the model
+    /// it runs is state of its own; only the frozen weights could be shared. They are
+    /// 893,976 floats (3.6 MB) for this network, so a copy per adapter costs that once and
+    /// keeps every adapter free of locks and of any way to reach another's state. The tape and scratch are not copied: they are rebuilt by the copy's
+    /// first forward.
+    pub fn clone_weights(&self) -> UlVio {
+        UlVio {
+            graph: Graph::new(self.graph.params.clone()),
+            visual: self.visual.clone(),
+            inertial: self.inertial.clone(),
+            pose_net: self.pose_net,
+            inertial_decoder: self.inertial_decoder,
+            bn_counters: self.bn_counters.clone(),
+        }
+    }
+
     /// A freshly initialised network (PyTorch's default initialisation, from `seed`), with or
     /// without the inertial decoder.
     pub fn new(seed: u64, inertial_decoder: bool) -> Self {

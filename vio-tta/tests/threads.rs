@@ -50,3 +50,51 @@ fn odometries_on_separate_threads_share_no_state() {
     // And the runs differ from each other: the test would see a leak between them.
     assert_ne!(alone[0].0, alone[1].0);
 }
+
+/// [`calibrated`], on a given model.
+fn calibrated_on(model: vio_model::UlVio, cfg: Config) -> Odometry {
+    let mut o = Odometry::new(model, cfg).unwrap();
+    let cp: Vec<Vec<f32>> = (0..4)
+        .map(|i| pair(&clean(100 + i), &clean(101 + i)))
+        .collect();
+    o.calibrate_source(&cp).unwrap();
+    let dp: Vec<Vec<f32>> = (0..4)
+        .map(|i| pair(&dark(200 + i), &dark(201 + i)))
+        .collect();
+    assert_eq!(o.add_domain(&dp).unwrap(), 1);
+    o
+}
+
+#[test]
+fn odometries_over_copies_of_one_shared_model_share_no_state() {
+    let cfg = Config::new(H, W);
+    let shared = std::sync::Arc::new(model(7));
+    // A copy holds the same bits as the model.
+    assert_eq!(params_bits(&shared.clone_weights()), params_bits(&shared));
+    // Alone: each odometry over a fresh copy, one after the other.
+    let alone: Vec<_> = (0..3)
+        .map(|k| drive(&mut calibrated_on(shared.clone_weights(), cfg.clone()), k))
+        .collect();
+    // And the same as an odometry over a model of its own (what the test above runs).
+    assert_eq!(alone[0], drive(&mut calibrated(7, cfg.clone()), 0));
+    // Three threads, each copying the one shared model.
+    let together: Vec<_> = std::thread::scope(|s| {
+        let hs: Vec<_> = (0..3)
+            .map(|k| {
+                let (cfg, shared) = (cfg.clone(), shared.clone());
+                s.spawn(move || drive(&mut calibrated_on(shared.clone_weights(), cfg), k))
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert_eq!(together, alone);
+    // A model that ran (its tape full) copies to the same bits too.
+    let o = calibrated_on(shared.clone_weights(), cfg.clone());
+    assert_eq!(
+        params_bits(&o.model().clone_weights()),
+        params_bits(o.model())
+    );
+    // The shared model itself is untouched by the adaptation its copies ran.
+    assert_eq!(params_bits(&shared), params_bits(&model(7)));
+    assert_ne!(alone[0].0, alone[1].0);
+}
