@@ -74,7 +74,7 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
     let blur = Corruption::new(Kind::GaussianBlur, 3, 0, false)?;
     let rain = Corruption::new(Kind::Rain, 3, 0, false)?;
     let none = Path::new("");
-    println!(
+    outln!(
         "ulvio demo: procedural street drive {} ({} frames, synthesised IMU), embedded weights;\n\
          blur 3 from frame {} to {}, rain 3 after; dictionary K = 2 calibrated on drive {}; {}",
         a.seed,
@@ -83,7 +83,7 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
         (2 * a.frames).div_ceil(3),
         a.calib_seed,
         a.tta.describe()
-    );
+    )?;
     let calib = calibration(DriveSpec::Procedural(a.calib_seed), none, &[blur, rain])?;
     let r = Rendered::render(DriveSpec::Procedural(a.seed), none, Some(a.frames))?;
     let clean = r.stream(&Schedule::Clean)?;
@@ -154,7 +154,7 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
             ]
         })
         .collect();
-    println!(
+    outln!(
         "{:<18} {:>10} {:>12} {:>9} {:>17} {:>10} {:>10} {:>11} {:>8}",
         "",
         "t_rmse (m)",
@@ -165,20 +165,28 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
         "rain t_rmse",
         "ddf acc (%)",
         "ms/frame"
-    );
+    )?;
     for r in &table {
-        println!(
+        outln!(
             "{:<18} {:>10} {:>12} {:>9} {:>17} {:>10} {:>10} {:>11} {:>8}",
-            r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]
-        );
+            r[0],
+            r[1],
+            r[2],
+            r[3],
+            r[4],
+            r[5],
+            r[6],
+            r[7],
+            r[8]
+        )?;
     }
     let (src, tta) = (&rows[1], &rows[2]);
-    println!(
+    outln!(
         "TTA against the source on the corrupted frames: t_rmse {:+.1} % (blur {:+.1} %, rain {:+.1} %)",
         100.0 * (tta.sc.t_rmse / src.sc.t_rmse - 1.0),
         100.0 * (tta.blur / src.blur - 1.0),
         100.0 * (tta.rain / src.rain - 1.0),
-    );
+    )?;
     write(&a.out, "demo.csv", &csv(&header, &table))?;
     // Per pair: time, true domain, matched row, each run's translation error.
     let errs: Vec<Vec<f64>> = outs
@@ -217,11 +225,11 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
     )?;
     // Plots: the clean source beside the corrupted runs, on the corrupted stream's clock.
     plot_demo(&a.out, &corrupted, &outs)?;
-    println!(
+    outln!(
         "wrote {} (demo.csv, per-pair.csv, error.svg, trajectory.svg) in {:.1} s",
         a.out.display(),
         start.elapsed().as_secs_f64()
-    );
+    )?;
     Ok(())
 }
 

@@ -1,5 +1,7 @@
 //! `ulvio`: the UL-VIO command-line tool. Each part of the project adds its subcommands here.
 
+#[macro_use]
+mod out;
 mod bench;
 mod demo;
 mod eval;
@@ -182,8 +184,8 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 ),
             };
             let (m, report) = UlVio::from_checkpoint(&ck, InertialDecoderPolicy::Absent)?;
-            println!("{name}");
-            println!("{:<18} {:>12} {:>14}", "module", "parameters", "bytes");
+            outln!("{name}")?;
+            outln!("{:<18} {:>12} {:>14}", "module", "parameters", "bytes")?;
             let (mut total, mut total_bytes) = (0, 0);
             for module in MODULES {
                 let count = m.module_count(module);
@@ -195,37 +197,35 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                     .map(|(n, _)| ck.stored_bytes.get(n).copied().unwrap_or(0))
                     .sum();
                 if count == 0 {
-                    println!("{module:<18} {:>12} {:>14}", "absent", "-");
+                    outln!("{module:<18} {:>12} {:>14}", "absent", "-")?;
                     continue;
                 }
-                println!(
+                outln!(
                     "{module:<18} {:>12} {:>14}",
                     thousands(count),
                     thousands(bytes)
-                );
+                )?;
                 total += count;
                 total_bytes += bytes;
             }
-            println!(
+            outln!(
                 "{:<18} {:>12} {:>14}",
                 "total",
                 thousands(total),
                 thousands(total_bytes)
-            );
-            println!(
-                "(bytes include BatchNorm running statistics and counters; parameters do not)"
-            );
-            println!(
+            )?;
+            outln!("(bytes include BatchNorm running statistics and counters; parameters do not)")?;
+            outln!(
                 "subnormal floats flushed to zero on loading: {}",
                 thousands(report.subnormals_flushed)
-            );
+            )?;
             let mut meta: Vec<_> = ck.metadata.iter().collect();
             meta.sort();
             for (k, v) in meta {
-                println!("{k}: {v}");
+                outln!("{k}: {v}")?;
             }
             if report.inertial_decoder_missing {
-                println!("note: no inertial decoder in this file (the release has none); train one with stage 2");
+                outln!("note: no inertial decoder in this file (the release has none); train one with stage 2")?;
             }
         }
         Cmd::Average { inputs, out } => {
@@ -235,11 +235,11 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 .collect::<Result<Vec<_>, _>>()?;
             let avg = vio_model::weights::average(&cks)?;
             write_safetensors(&avg, StoreAs::F32, &out)?;
-            println!(
+            outln!(
                 "wrote {} (the mean of {} checkpoints)",
                 out.display(),
                 cks.len()
-            );
+            )?;
         }
         Cmd::Convert {
             input,
@@ -266,11 +266,11 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 Dtype::F16 => StoreAs::F16,
             };
             write_safetensors(&ck, store, &output)?;
-            println!(
+            outln!(
                 "wrote {} ({} tensors, {floats} of them floats)",
                 output.display(),
                 ck.tensors.len()
-            );
+            )?;
         }
         Cmd::Train(args) => train::run(args)?,
         Cmd::Synth {
@@ -302,7 +302,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 bar.set_position(done as u64);
             })?;
             bar.finish_and_clear();
-            println!("wrote {}", out.display());
+            outln!("wrote {}", out.display())?;
         }
         Cmd::Corrupt {
             kind,
@@ -313,7 +313,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         } => {
             let c = datasets::corrupt::Corruption::new(kind, severity, seed, false)?;
             datasets::corrupt::corrupt_png(&input, &output, &c)?;
-            println!("wrote {} ({c})", output.display());
+            outln!("wrote {} ({c})", output.display())?;
         }
         Cmd::Bench {
             size,
@@ -345,12 +345,12 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             .install(|| experiment::run(&args))
             .map_err(|e| e as Box<dyn std::error::Error>)?,
         Cmd::Env => {
-            println!("threads: {}", pool.count());
-            println!(
+            outln!("threads: {}", pool.count())?;
+            outln!(
                 "kernels: {:?} (chosen at run time; the build targets {})",
                 tensor::simd::level(),
                 std::env::consts::ARCH
-            );
+            )?;
         }
     }
     Ok(())
@@ -372,9 +372,6 @@ fn thousands(n: usize) -> String {
 fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("ulvio: {e}");
-            ExitCode::from(1)
-        }
+        Err(e) => out::exit_code(&*e),
     }
 }

@@ -125,7 +125,7 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
         Some(p) => {
             let (m, report) = UlVio::from_checkpoint(&read_checkpoint(p)?, decoder)?;
             if report.inertial_decoder_initialised {
-                eprintln!(
+                errln!(
                     "note: {} has no inertial decoder; it starts freshly initialised",
                     p.display()
                 );
@@ -153,9 +153,9 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
     let mut trainer = Trainer::new(cfg, &mut model)?;
     if a.resume {
         trainer.resume(&mut model, &a.out)?;
-        eprintln!("resumed at epoch {}, step {}", trainer.epoch, trainer.step);
+        errln!("resumed at epoch {}, step {}", trainer.epoch, trainer.step);
     }
-    eprintln!(
+    errln!(
         "training stage {} on {} pairs ({}x{}), checkpoints in {}",
         if stage == Stage::One { 1 } else { 2 },
         vio_model::train::DataSource::len(&train),
@@ -167,10 +167,18 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
     let val_ref = val
         .as_mut()
         .map(|v| v as &mut dyn vio_model::train::DataSource);
+    // A closed standard output does not stop training, which goes on saving its checkpoints;
+    // the first write error is reported when it ends.
+    let mut lost = None;
     trainer.fit(&mut model, &mut train, val_ref, |log| {
-        println!("{log}{}", drive_errors(&runs, &log.val_poses))
+        if lost.is_none() {
+            lost = outln!("{log}{}", drive_errors(&runs, &log.val_poses)).err();
+        }
     })?;
-    Ok(())
+    match lost {
+        Some(e) => Err(e.into()),
+        None => Ok(()),
+    }
 }
 
 /// `  t_rel NAME x.xx % ... mean x.xx %`: KITTI t_rel of each validation drive, its predicted

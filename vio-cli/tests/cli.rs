@@ -543,3 +543,34 @@ fn demo_writes_its_table_and_plots() {
         assert_eq!(v[4], v[5], "{l}");
     }
 }
+
+#[test]
+fn a_frame_range_past_usize_is_an_error_not_a_panic() {
+    let kitti = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");
+    if !kitti.join("poses/07.txt").exists() {
+        println!("skipping: {} is absent", kitti.display());
+        return;
+    }
+    let out = tmp("never.txt");
+    for frames in [
+        "18446744073709551615..",
+        "18446744073709551614..18446744073709551615",
+    ] {
+        let (code, _, err) = ulvio(&[
+            "run",
+            "--data",
+            kitti.to_str().unwrap(),
+            "--seq",
+            "07",
+            "--world",
+            "street",
+            "--frames",
+            frames,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 1, "{frames}: {err}");
+        assert!(!err.contains("panicked"), "{frames}: {err}");
+        assert!(err.starts_with("ulvio: frames "), "{frames}: {err}");
+    }
+}

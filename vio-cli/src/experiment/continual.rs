@@ -130,7 +130,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
                     subset_t_rmse(&o, &s, &idx)
                 })
                 .collect();
-            println!(
+            outln!(
                 "{seq} {}: t_rmse {:.4} r_rmse {:.4} t_rel {} ddf {} ms {:.1}",
                 m.name(),
                 sc.t_rmse,
@@ -138,7 +138,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
                 opt(sc.t_rel, 2),
                 opt(sc.ddf, 4),
                 sc.ms
-            );
+            )?;
             let mut row = vec![
                 seq.clone(),
                 m.name().to_string(),
@@ -272,6 +272,6 @@ pub fn run(c: &Common) -> Result<(), Error> {
     )?;
     write(&out, "confusion.csv", &csv(&ch, &conf_rows))?;
     write(&out, "COMMAND", &(command_line() + "\n"))?;
-    println!("{md}");
+    outln!("{md}")?;
     Ok(())
 }

@@ -57,7 +57,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
         let o = run_method(m, &s, &weights, &calib, &cfg)?;
         let sc = scores(&o, &s, 0..s.pairs());
         let ph: Vec<f64> = idx.iter().map(|ix| subset_t_rmse(&o, &s, ix)).collect();
-        println!(
+        outln!(
             "{seq} {}: t_rmse {:.4} before {:.4} blur {:.4} after {:.4} ddf {}",
             m.name(),
             sc.t_rmse,
@@ -65,7 +65,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
             ph[1],
             ph[2],
             opt(sc.ddf, 4)
-        );
+        )?;
         rows.push((m, sc, ph));
         outs.push(o);
     }
@@ -156,6 +156,6 @@ pub fn run(c: &Common) -> Result<(), Error> {
     write(&out, "single-shift.csv", &csv(&header, &table))?;
     write(&out, "per-pair.csv", &csv(&chs, &curve_rows))?;
     write(&out, "COMMAND", &(command_line() + "\n"))?;
-    println!("{md}");
+    outln!("{md}")?;
     Ok(())
 }

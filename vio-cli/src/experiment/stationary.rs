@@ -58,14 +58,14 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
             for (mi, &m) in methods.iter().enumerate() {
                 let o = run_method(m, &s, &weights, &calib, &cfg)?;
                 let sc = scores(&o, &s, 0..s.pairs());
-                println!(
+                outln!(
                     "{seq} {} {}: t_rmse {:.4} r_rmse {:.4} ddf {}",
                     k.kind,
                     m.name(),
                     sc.t_rmse,
                     sc.r_rmse,
                     opt(sc.ddf, 4)
-                );
+                )?;
                 rows.push(vec![
                     seq.clone(),
                     k.kind.to_string(),
@@ -144,6 +144,6 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
     write(&out, "stationary.csv", &csv(&header, &rows))?;
     write(&out, "summary.csv", &csv(&sh, &sum_rows))?;
     write(&out, "COMMAND", &(command_line() + "\n"))?;
-    println!("{md}");
+    outln!("{md}")?;
     Ok(())
 }

@@ -72,10 +72,12 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
         let s = r.stream(&Schedule::Stationary(*c))?.with_rows(&[j + 1]);
         let o = run_method(Method::Source, &s, &weights, &calib, &grid[0].config())?;
         let sc = scores(&o, &s, 0..s.pairs());
-        println!(
+        outln!(
             "source {}: t_rmse {:.4} r_rmse {:.4}",
-            c.kind, sc.t_rmse, sc.r_rmse
-        );
+            c.kind,
+            sc.t_rmse,
+            sc.r_rmse
+        )?;
         source.push(sc);
         streams.push(s);
     }
@@ -102,14 +104,14 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
             let sc = scores(&o, s, 0..s.pairs());
             let d = 100.0 * (sc.t_rmse / src.t_rmse - 1.0);
             change += d / kinds.len() as f64;
-            println!(
+            outln!(
                 "{} {}: t_rmse {:.4} ({d:+.1} %) r_rmse {:.4} ddf {:.3}",
                 t.describe(),
                 c.kind,
                 sc.t_rmse,
                 sc.r_rmse,
                 sc.ddf.unwrap_or(f64::NAN)
-            );
+            )?;
             row.extend([
                 format!("{:.4}", sc.t_rmse),
                 format!("{:.4}", sc.r_rmse),
@@ -145,6 +147,6 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
     );
     write(&a.out, "tuning.md", &md)?;
     write(&a.out, "tuning.csv", &csv(&h, &rows))?;
-    println!("{md}");
+    outln!("{md}")?;
     Ok(())
 }
