@@ -8,11 +8,16 @@ use vio_model::infer::Session;
 use vio_model::UlVio;
 use vio_tta::{Adapter, Optimizer};
 
+/// The allocation count is process-wide: the tests of this file take turns, so that another
+/// test's allocations never land inside the counted steps.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[global_allocator]
 static A: tensor::alloc::CountingAlloc = tensor::alloc::CountingAlloc;
 
 #[test]
 fn step_updates_only_visual_bn_by_sgd_and_is_allocation_free_when_warm() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let mut rng = SplitMix64(2);
     let (h, w) = (64, 128);
     let pair: Vec<f32> = (0..6 * h * w).map(|_| rng.uniform() - 0.5).collect();
@@ -100,6 +105,7 @@ fn step_updates_only_visual_bn_by_sgd_and_is_allocation_free_when_warm() {
 
 #[test]
 fn a_step_from_outside_any_pool_leaves_the_caller_float_mode_alone() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let (h, w) = (64, 64);
     let pair: Vec<f32> = (0..6 * h * w).map(|i| (i % 17) as f32 / 34.0).collect();
     let mut m = UlVio::new(5, true);
@@ -115,6 +121,7 @@ fn a_step_from_outside_any_pool_leaves_the_caller_float_mode_alone() {
 /// by hand from the two poses, and with both weights 0 the step moves nothing.
 #[test]
 fn beta_weights_the_translation_term() {
+    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let mut rng = SplitMix64(5);
     let (h, w) = (64, 128);
     let pair: Vec<f32> = (0..6 * h * w).map(|_| rng.uniform() - 0.5).collect();
