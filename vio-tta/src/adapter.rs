@@ -96,6 +96,9 @@ pub struct Adapter {
     /// `beta ||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2`, the spec's `beta = 1`. See
     /// [`crate::Config::beta`] for why it is a parameter.
     pub beta: f32,
+    /// A loss above this skips the step ([`Update::Skipped`]); `None`: no ceiling. Set per row
+    /// by [`crate::Odometry`] from its [`crate::LossGuard`].
+    pub loss_ceiling: Option<f32>,
     /// The visual BatchNorm gamma/beta, the parameters a step may change.
     bn: Vec<ParamId>,
     /// conv1's output on the tape, between [`Adapter::conv1`] and [`Adapter::finish`].
@@ -122,6 +125,7 @@ impl Adapter {
             opt,
             alpha: ALPHA,
             beta: 1.0,
+            loss_ceiling: None,
             bn,
             pending: None,
             label: Vec::new(),
@@ -254,7 +258,7 @@ impl Adapter {
             return Ok(r);
         }
         r.update = Update::Skipped;
-        if !r.loss.is_finite() {
+        if !r.loss.is_finite() || self.loss_ceiling.is_some_and(|c| r.loss > c) {
             return Ok(r);
         }
         model.graph.params.zero_grad();

@@ -47,5 +47,5 @@ pub use dictionary::BnDictionary;
 pub use error::{DictionaryProblem, TtaError};
 pub use imu::{ImuSample, ImuWindow};
 pub use matching::{Domains, Match, OpenSet, Origin, Proxy, CALIBRATION_FRAMES};
-pub use odometry::{Config, Estimate, Odometry, DEFAULT_BETA, DEFAULT_LR};
+pub use odometry::{Config, Estimate, LossGuard, Odometry, DEFAULT_BETA, DEFAULT_LR};
 pub use pose::Pose;

@@ -52,6 +52,72 @@ pub struct Config {
     pub beta: f32,
     /// Open-set domain creation ([`OpenSet`]); default `None`, the paper's closed set.
     pub open_set: Option<OpenSet>,
+    /// Skips a step whose loss jumps far above its row's recent level ([`LossGuard`]);
+    /// default on. `None` steps on every finite loss.
+    pub loss_guard: Option<LossGuard>,
+}
+
+/// **[ours]** A row's step is skipped ([`Update::Skipped`], the row keeps its values) when its
+/// loss exceeds `factor` times the row's recent level, once the row has taken `warmup` steps:
+/// one pair with a broken pseudo-label (an IMU glitch, a mismatched domain) cannot throw a
+/// row far from where its frames had brought it. The level is a running mean of the row's
+/// losses (the last 32 or so), a skipped loss counted at the ceiling, so that a level that
+/// truly rises is followed within a few dozen pairs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LossGuard {
+    /// How many times the recent level a loss may reach (default 20).
+    pub factor: f32,
+    /// Steps a row takes before the guard applies to it (default 8).
+    pub warmup: u32,
+}
+
+impl Default for LossGuard {
+    fn default() -> Self {
+        LossGuard {
+            factor: 20.0,
+            warmup: 8,
+        }
+    }
+}
+
+/// A row's running loss level for its [`LossGuard`].
+#[derive(Clone, Copy, Debug, Default)]
+struct LossLevel {
+    mean: f32,
+    steps: u32,
+}
+
+impl LossLevel {
+    /// The loss above which `guard` skips this row's step, if it applies yet.
+    fn ceiling(&self, guard: Option<LossGuard>) -> Option<f32> {
+        guard
+            .filter(|g| self.steps >= g.warmup)
+            .map(|g| g.factor * self.mean)
+    }
+
+    /// Counts a finite `loss` (capped at `ceiling`) into the level.
+    fn observe(&mut self, loss: f32, ceiling: Option<f32>) {
+        let l = ceiling.map_or(loss, |c| loss.min(c));
+        self.steps = self.steps.saturating_add(1);
+        let w = 1.0 / self.steps.min(32) as f32;
+        self.mean += w * (l - self.mean);
+    }
+}
+
+/// What each dictionary row keeps besides its values.
+#[derive(Clone, Debug)]
+struct RowState {
+    opt: Optimizer,
+    loss: LossLevel,
+}
+
+impl RowState {
+    fn new(cfg: &Config) -> Self {
+        RowState {
+            opt: cfg.optimizer.clone(),
+            loss: LossLevel::default(),
+        }
+    }
 }
 
 impl Config {
@@ -64,6 +130,7 @@ impl Config {
             alpha: ALPHA,
             beta: DEFAULT_BETA,
             open_set: None,
+            loss_guard: Some(LossGuard::default()),
         }
     }
 }
@@ -114,8 +181,9 @@ pub struct Estimate {
 pub struct Odometry {
     model: UlVio,
     adapter: Adapter,
-    /// Each row's optimizer (row 0's is never used); swapped into the adapter for a step.
-    row_opts: Vec<Optimizer>,
+    /// Each row's optimizer (swapped into the adapter for a step) and loss level; row 0's are
+    /// never used.
+    rows: Vec<RowState>,
     dict: BnDictionary,
     domains: Domains,
     source: SourceNorm,
@@ -181,7 +249,7 @@ impl Odometry {
         Ok(Odometry {
             dict: BnDictionary::new(&model),
             source: SourceNorm::from_model(&model)?,
-            row_opts: vec![cfg.optimizer.clone()],
+            rows: vec![RowState::new(&cfg)],
             domains: Domains::new(),
             adapter,
             model,
@@ -285,14 +353,20 @@ impl Odometry {
         let m = self.domains.observe(&ddf, self.cfg.open_set)?;
         if m.created {
             self.dict.add_source_copy();
-            self.row_opts.push(self.cfg.optimizer.clone());
+            self.rows.push(RowState::new(&self.cfg));
         }
         self.dict.load(m.k, self.model.params_mut())?;
-        // The row's own optimizer state steps it.
-        std::mem::swap(&mut self.adapter.opt, &mut self.row_opts[m.k]);
+        // The row's own optimizer state steps it, under its own loss ceiling.
+        let row = &mut self.rows[m.k];
+        let ceiling = row.loss.ceiling(self.cfg.loss_guard);
+        self.adapter.loss_ceiling = ceiling;
+        std::mem::swap(&mut self.adapter.opt, &mut row.opt);
         let r = self.adapter.finish(&mut self.model, flat(window), m.k != 0);
-        std::mem::swap(&mut self.adapter.opt, &mut self.row_opts[m.k]);
+        std::mem::swap(&mut self.adapter.opt, &mut row.opt);
         let r = r?;
+        if m.k != 0 && r.loss.is_finite() {
+            row.loss.observe(r.loss, ceiling);
+        }
         if r.update == Update::Applied {
             self.dict.store(m.k, self.model.params())?;
         }
@@ -348,7 +422,7 @@ impl Odometry {
         let p = self.calibrated_proxy(pairs)?;
         let k = self.dict.add_source_copy();
         self.domains.set(k, p);
-        self.row_opts.push(self.cfg.optimizer.clone());
+        self.rows.push(RowState::new(&self.cfg));
         Ok(k)
     }
 
@@ -372,7 +446,7 @@ impl Odometry {
     /// model. Every row's optimizer state starts afresh.
     pub fn load_dictionary(&mut self, path: &Path) -> Result<(), TtaError> {
         let (dict, domains) = crate::store::read(path, &self.dict)?;
-        self.row_opts = vec![self.cfg.optimizer.clone(); dict.rows()];
+        self.rows = vec![RowState::new(&self.cfg); dict.rows()];
         self.dict = dict;
         self.domains = domains;
         Ok(())

@@ -568,3 +568,60 @@ fn construction_checks_its_arguments() {
 }
 
 use vio_tta::Odometry;
+
+#[test]
+fn a_loss_far_above_the_rows_level_is_skipped_unless_the_guard_is_off() {
+    // A row warmed up on ordinary frames, then one pair whose IMU is 300 times too strong
+    // (finite, but its pseudo-label is far off): the guard skips that step and keeps the row;
+    // the next ordinary pair steps again. Without the guard the same pair is applied.
+    let imu = |f: usize, scale: f32| {
+        imu_for_frame(f)
+            .into_iter()
+            .map(|mut s| {
+                s.values = s.values.map(|v| v * scale);
+                s
+            })
+            .collect::<Vec<_>>()
+    };
+    for guard in [Some(vio_tta::LossGuard::default()), None] {
+        pooled(|| {
+            let mut cfg = Config::new(H, W);
+            cfg.loss_guard = guard;
+            let mut o = calibrated(13, cfg);
+            o.push(&dark(300), 0.0, &imu(0, 1.0)).unwrap();
+            let mut losses = Vec::new();
+            for f in 1..=10 {
+                let e = o.push(&dark(300 + f as u64), f as f64 * DT, &imu(f, 1.0));
+                let e = e.unwrap().unwrap();
+                assert_eq!((e.domain.k, e.update), (1, Update::Applied), "frame {f}");
+                losses.push(e.loss);
+            }
+            let rows = snapshot(&o).rows;
+            let e = o
+                .push(&dark(311), 11.0 * DT, &imu(11, 300.0))
+                .unwrap()
+                .unwrap();
+            let level = losses.iter().sum::<f32>() / losses.len() as f32;
+            assert!(
+                e.loss.is_finite() && e.loss > 20.0 * level,
+                "{} vs {level}",
+                e.loss
+            );
+            if guard.is_some() {
+                assert_eq!(e.update, Update::Skipped);
+                assert_eq!(snapshot(&o).rows, rows, "a skipped step keeps the row");
+            } else {
+                assert_eq!(e.update, Update::Applied);
+                assert_ne!(snapshot(&o).rows, rows);
+            }
+            // The next pair's window still starts on the glitch's last sample; the one after
+            // is ordinary again, and steps.
+            o.push(&dark(312), 12.0 * DT, &imu(12, 1.0)).unwrap();
+            let e = o
+                .push(&dark(313), 13.0 * DT, &imu(13, 1.0))
+                .unwrap()
+                .unwrap();
+            assert_eq!(e.update, Update::Applied);
+        });
+    }
+}
