@@ -447,17 +447,8 @@ unsafe fn block_16_store(
     co0: usize,
 ) {
     use std::arch::x86_64::*;
-    for (c, mut v) in taps_16(offs, x, w).into_iter().enumerate() {
-        if let Some(ep) = ep {
-            let k = _mm512_set1_ps(ep.scale[co0 + c]);
-            v = _mm512_add_ps(_mm512_mul_ps(v, k), _mm512_set1_ps(ep.shift[co0 + c]));
-            if let Some(a) = ep.slope {
-                // v where v > 0, else a * v (NaN compares false and stays NaN).
-                let pos = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(v, _mm512_setzero_ps());
-                v = _mm512_mask_blend_ps(pos, _mm512_mul_ps(v, _mm512_set1_ps(a)), v);
-            }
-        }
-        _mm512_storeu_ps(dst.add(c * stride), v);
+    for (c, v) in taps_16(offs, x, w).into_iter().enumerate() {
+        _mm512_storeu_ps(dst.add(c * stride), epilogue_16(v, ep, co0 + c));
     }
 }
 
@@ -494,18 +485,39 @@ unsafe fn block_32_store(
         }
     }
     for c in 0..LANES {
-        for (half, mut v) in [lo[c], hi[c]].into_iter().enumerate() {
-            if let Some(ep) = ep {
-                let k = _mm512_set1_ps(ep.scale[co0 + c]);
-                v = _mm512_add_ps(_mm512_mul_ps(v, k), _mm512_set1_ps(ep.shift[co0 + c]));
-                if let Some(a) = ep.slope {
-                    let pos = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(v, _mm512_setzero_ps());
-                    v = _mm512_mask_blend_ps(pos, _mm512_mul_ps(v, _mm512_set1_ps(a)), v);
-                }
-            }
-            _mm512_storeu_ps(dst.add(c * stride + half * COLS), v);
+        for (half, v) in [lo[c], hi[c]].into_iter().enumerate() {
+            _mm512_storeu_ps(
+                dst.add(c * stride + half * COLS),
+                epilogue_16(v, ep, co0 + c),
+            );
         }
     }
+}
+
+/// Channel `c`'s epilogue on 16 lanes in registers: the same operations, in the same order,
+/// as [`Epilogue::apply`].
+///
+/// # Safety
+/// AVX-512F must be available; `ep` must hold channel `c`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn epilogue_16(
+    mut v: std::arch::x86_64::__m512,
+    ep: Option<&Epilogue>,
+    c: usize,
+) -> std::arch::x86_64::__m512 {
+    use std::arch::x86_64::*;
+    if let Some(ep) = ep {
+        let k = _mm512_set1_ps(ep.scale[c]);
+        v = _mm512_add_ps(_mm512_mul_ps(v, k), _mm512_set1_ps(ep.shift[c]));
+        if let Some(a) = ep.slope {
+            // v where v > 0, else a * v (NaN compares false and stays NaN).
+            let pos = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(v, _mm512_setzero_ps());
+            v = _mm512_mask_blend_ps(pos, _mm512_mul_ps(v, _mm512_set1_ps(a)), v);
+        }
+    }
+    v
 }
 
 #[cfg(not(target_arch = "x86_64"))]
