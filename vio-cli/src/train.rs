@@ -226,7 +226,7 @@ mod tests {
         let runs = [("05".to_string(), 200), ("07".to_string(), 150)];
         let s = drive_errors(&runs, &poses);
         let f: Vec<&str> = s.split_whitespace().collect();
-        assert_eq!(f[..5], ["val", "t_rel", "(%)", "05", f[4]], "{s}");
+        assert_eq!(f[..4], ["val", "t_rel", "(%)", "05"], "{s}");
         let num = |i: usize| f[i].parse::<f64>().unwrap();
         assert!((10.0..=10.15).contains(&num(4)), "{s}");
         assert_eq!(f[5], "07", "{s}");

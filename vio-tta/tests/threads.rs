@@ -51,20 +51,6 @@ fn odometries_on_separate_threads_share_no_state() {
     assert_ne!(alone[0].0, alone[1].0);
 }
 
-/// [`calibrated`], on a given model.
-fn calibrated_on(model: vio_model::UlVio, cfg: Config) -> Odometry {
-    let mut o = Odometry::new(model, cfg).unwrap();
-    let cp: Vec<Vec<f32>> = (0..4)
-        .map(|i| pair(&clean(100 + i), &clean(101 + i)))
-        .collect();
-    o.calibrate_source(&cp).unwrap();
-    let dp: Vec<Vec<f32>> = (0..4)
-        .map(|i| pair(&dark(200 + i), &dark(201 + i)))
-        .collect();
-    assert_eq!(o.add_domain(&dp).unwrap(), 1);
-    o
-}
-
 #[test]
 fn odometries_over_copies_of_one_shared_model_share_no_state() {
     let cfg = Config::new(H, W);

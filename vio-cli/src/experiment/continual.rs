@@ -139,16 +139,8 @@ pub fn run(c: &Common) -> Result<(), Error> {
                 opt(sc.ddf, 4),
                 sc.ms
             )?;
-            let mut row = vec![
-                seq.clone(),
-                m.name().to_string(),
-                format!("{:.4}", sc.t_rmse),
-                format!("{:.4}", sc.r_rmse),
-                opt(sc.t_rel, 2),
-                opt(sc.r_rel, 2),
-                opt(sc.ddf.map(|v| 100.0 * v), 2),
-                format!("{:.1}", sc.ms),
-            ];
+            let mut row = vec![seq.clone(), m.name().to_string()];
+            row.extend(sc.cells());
             row.extend(kt.iter().map(|v| format!("{v:.4}")));
             main_rows.push(row);
             drives.push(sc.t_rmse);

@@ -23,6 +23,21 @@ pub struct Scores {
     pub ms: f64,
 }
 
+impl Scores {
+    /// The table cells of the per-drive tables: t_rmse, r_rmse, t_rel, r_rel, ddf accuracy (%)
+    /// and ms per pair.
+    pub fn cells(&self) -> [String; 6] {
+        [
+            format!("{:.4}", self.t_rmse),
+            format!("{:.4}", self.r_rmse),
+            opt(self.t_rel, 2),
+            opt(self.r_rel, 2),
+            opt(self.ddf.map(|v| 100.0 * v), 2),
+            format!("{:.1}", self.ms),
+        ]
+    }
+}
+
 /// The scores of `o` over the pairs `range` of `s`; t_rel and r_rel over the whole drive.
 pub fn scores(o: &Outcome, s: &Stream, range: Range<usize>) -> Scores {
     let est = chain(&o.fused);

@@ -66,17 +66,9 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
                     sc.r_rmse,
                     opt(sc.ddf, 4)
                 )?;
-                rows.push(vec![
-                    seq.clone(),
-                    k.kind.to_string(),
-                    m.name().to_string(),
-                    format!("{:.4}", sc.t_rmse),
-                    format!("{:.4}", sc.r_rmse),
-                    opt(sc.t_rel, 2),
-                    opt(sc.r_rel, 2),
-                    opt(sc.ddf.map(|v| 100.0 * v), 2),
-                    format!("{:.1}", sc.ms),
-                ]);
+                let mut row = vec![seq.clone(), k.kind.to_string(), m.name().to_string()];
+                row.extend(sc.cells());
+                rows.push(row);
                 t[j][mi].push(sc.t_rmse);
             }
         }

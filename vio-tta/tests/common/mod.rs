@@ -95,7 +95,12 @@ pub fn model(seed: u64) -> UlVio {
 /// An odometry on `model(seed)` with `cfg`, its source calibrated on clean pairs (frames
 /// 100..104) and domain 1 on dark pairs (frames 200..204).
 pub fn calibrated(seed: u64, cfg: Config) -> Odometry {
-    let mut o = Odometry::new(model(seed), cfg).unwrap();
+    calibrated_on(model(seed), cfg)
+}
+
+/// [`calibrated`], on a given model.
+pub fn calibrated_on(model: UlVio, cfg: Config) -> Odometry {
+    let mut o = Odometry::new(model, cfg).unwrap();
     let cp: Vec<Vec<f32>> = (0..4)
         .map(|i| pair(&clean(100 + i), &clean(101 + i)))
         .collect();
