@@ -2,7 +2,7 @@
 
 use datasets::geometry::chain;
 use datasets::kitti::KittiSource;
-use datasets::metrics::t_rel;
+use datasets::metrics::kitti_rel_errors;
 use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};
 use std::path::PathBuf;
 use vio_model::train::{Stage, TrainConfig, Trainer};
@@ -44,6 +44,10 @@ pub struct TrainArgs {
     /// loss of its pose (0: the spec's stage 1, which leaves it out).
     #[arg(long, default_value_t = 0.0)]
     pub inertial_weight: f32,
+    /// Weight of the rotation error (radians squared) against the translation error (metres
+    /// squared) in the loss; the spec's is 100.
+    #[arg(long, default_value_t = vio_model::net::ALPHA)]
+    pub alpha: f32,
     /// Stop after this many steps in all.
     #[arg(long)]
     pub max_steps: Option<usize>,
@@ -53,6 +57,10 @@ pub struct TrainArgs {
     /// Resume from the checkpoint in --out.
     #[arg(long)]
     pub resume: bool,
+    /// Also keep each epoch's weights, as `epochN.safetensors` in --out (N counting from 0),
+    /// for `ulvio average`.
+    #[arg(long)]
+    pub keep_epochs: bool,
     /// Frame size as HxW.
     #[arg(long, default_value = "256x512", value_parser = crate::parse_size)]
     pub size: (usize, usize),
@@ -145,6 +153,7 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
     cfg.lr = a.lr;
     cfg.lr_steps = a.lr_steps.0.clone();
     cfg.inertial_weight = a.inertial_weight;
+    cfg.alpha = a.alpha;
     cfg.max_steps = a.max_steps;
     cfg.seed = a.seed;
     cfg.progress = true;
@@ -170,22 +179,33 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
     // A closed standard output does not stop training, which goes on saving its checkpoints;
     // the first write error is reported when it ends.
     let mut lost = None;
+    let mut kept = None;
     trainer.fit(&mut model, &mut train, val_ref, |log| {
         if lost.is_none() {
             lost = outln!("{log}{}", drive_errors(&runs, &log.val_poses)).err();
         }
+        if a.keep_epochs && kept.is_none() {
+            let dst = a.out.join(format!("epoch{}.safetensors", log.epoch));
+            kept = std::fs::copy(a.out.join("model.safetensors"), &dst)
+                .err()
+                .map(|e| format!("{}: {e}", dst.display()));
+        }
     })?;
+    if let Some(e) = kept {
+        return Err(format!("keeping an epoch's weights: {e}").into());
+    }
     match lost {
         Some(e) => Err(e.into()),
         None => Ok(()),
     }
 }
 
-/// `  t_rel NAME x.xx % ... mean x.xx %`: KITTI t_rel of each validation drive, its predicted
-/// and target poses chained from the start (empty without validation).
+/// `  val t_rel (%) NAME x.xx ... mean x.xx  r_rel (deg/100 m) mean x.xx`: the KITTI devkit's
+/// errors of each validation drive, its predicted and target poses chained from the start
+/// (empty without validation).
 fn drive_errors(runs: &[(String, usize)], poses: &[[[f32; 6]; 2]]) -> String {
     let mut out = String::new();
-    let (mut rest, mut sum, mut n) = (poses, 0.0, 0);
+    let (mut rest, mut sum, mut rsum, mut n) = (poses, 0.0, 0.0, 0);
     for (name, len) in runs {
         let Some((mine, tail)) = rest.split_at_checked(*len) else {
             break;
@@ -193,13 +213,18 @@ fn drive_errors(runs: &[(String, usize)], poses: &[[[f32; 6]; 2]]) -> String {
         rest = tail;
         let chained =
             |k: usize| chain(&mine.iter().map(|p| p[k].map(f64::from)).collect::<Vec<_>>());
-        if let Some(t) = t_rel(&chained(0), &chained(1)) {
-            out += &format!(" {name} {t:.2}");
-            (sum, n) = (sum + t, n + 1);
+        if let Some(e) = kitti_rel_errors(&chained(0), &chained(1)) {
+            out += &format!(" {name} {:.2}", e.t_rel);
+            (sum, rsum, n) = (sum + e.t_rel, rsum + e.r_rel, n + 1);
         }
     }
     if n > 0 {
-        out = format!("  val t_rel (%){out} mean {:.2}", sum / n as f64);
+        let n = n as f64;
+        out = format!(
+            "  val t_rel (%){out} mean {:.2}  r_rel (deg/100 m) mean {:.2}",
+            sum / n,
+            rsum / n
+        );
     }
     out
 }
@@ -233,6 +258,8 @@ mod tests {
         assert!((20.0..=20.3).contains(&num(6)), "{s}");
         assert_eq!(f[7], "mean", "{s}");
         assert!((num(8) - (num(4) + num(6)) / 2.0).abs() < 0.006, "{s}");
+        // Straight drives: no rotation error.
+        assert_eq!(f[9..], ["r_rel", "(deg/100", "m)", "mean", "0.00"], "{s}");
         // No validation, or a drive too short for a 100 m segment: nothing printed for it.
         assert_eq!(drive_errors(&[], &[]), "");
         let short = [("x".to_string(), 10)];
