@@ -42,11 +42,5 @@ impl DataError {
     }
 }
 
-impl From<DataError> for vio_model::ModelError {
-    fn from(e: DataError) -> Self {
-        vio_model::ModelError::Arg(e.to_string())
-    }
-}
-
 /// Shorthand for results of this crate.
 pub type Result<T> = std::result::Result<T, DataError>;

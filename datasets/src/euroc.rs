@@ -34,8 +34,7 @@ use crate::kitti::{
     IMU_PER_FRAME,
 };
 use std::path::{Path, PathBuf};
-use vio_model::train::DataSource;
-use vio_model::ModelError;
+use vio_data::{DataSource, SourceError};
 
 /// The test sequence of the EuRoC split.
 pub const EUROC_TEST: &str = "MH_04_difficult";
@@ -641,7 +640,7 @@ impl DataSource for EurocSource {
         pair: &mut [f32],
         imu: &mut [f32],
         target: &mut [f32],
-    ) -> std::result::Result<(), ModelError> {
+    ) -> std::result::Result<(), SourceError> {
         self.0.fill(i, pair, imu, target)
     }
 }

@@ -11,8 +11,7 @@ use crate::image::{read_png, Image};
 use crate::mat::mat_variable;
 use crate::resize::{resize_bilinear_antialias, to_network_input};
 use std::path::{Path, PathBuf};
-use vio_model::train::{check_sample_buffers, DataSource};
-use vio_model::ModelError;
+use vio_data::{check_sample_buffers, DataSource, SourceError};
 
 /// The training sequences of the spec's split.
 pub const TRAIN_SEQS: [&str; 7] = ["00", "01", "02", "04", "06", "08", "09"];
@@ -604,7 +603,7 @@ impl DataSource for KittiSource {
         pair: &mut [f32],
         imu: &mut [f32],
         target: &mut [f32],
-    ) -> std::result::Result<(), ModelError> {
+    ) -> std::result::Result<(), SourceError> {
         check_sample_buffers((self.h, self.w), pair, imu, target)?;
         let plane = 3 * self.h * self.w;
         let (s, p) = self.write_motion(i, imu, target)?;
@@ -619,7 +618,7 @@ impl DataSource for KittiSource {
         i: usize,
         imu: &mut [f32],
         target: &mut [f32],
-    ) -> std::result::Result<(), ModelError> {
+    ) -> std::result::Result<(), SourceError> {
         check_sample_buffers((0, 0), &[], imu, target)?;
         self.write_motion(i, imu, target)?;
         Ok(())

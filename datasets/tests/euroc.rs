@@ -14,7 +14,7 @@ use datasets::euroc::{
 use datasets::geometry::rot_z;
 use datasets::image::{write_png, Image};
 use std::path::{Path, PathBuf};
-use vio_model::train::DataSource;
+use vio_data::DataSource;
 
 /// An odd stamp above 2^53: it has no exact f64.
 const T0: i64 = 1_403_636_579_763_555_583;

@@ -4,7 +4,7 @@ use datasets::folder::{folder_source, write_folder, FolderSequence};
 use datasets::geometry::{rot_from_euler, rot_y, Pose};
 use datasets::image::{read_png, Image};
 use std::path::PathBuf;
-use vio_model::train::DataSource;
+use vio_data::DataSource;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("ulvio-folder-{}-{name}", std::process::id()));

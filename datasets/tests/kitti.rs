@@ -11,7 +11,7 @@ use datasets::mat::{parse_mat, write_mat, MatArray};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
-use vio_model::train::DataSource;
+use vio_data::DataSource;
 
 /// The shared KITTI folder, or `None` (with a note) when it is absent.
 fn shared() -> Option<PathBuf> {

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 /// What went wrong loading, saving or running the model.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum ModelError {
     /// A tensor op failed (shapes that do not fit).
     #[error(transparent)]
@@ -29,6 +30,12 @@ pub enum ModelError {
     /// An argument out of range (input smaller than 64 x 64, ...).
     #[error("{0}")]
     Arg(String),
+    /// A data source could not give a sample (its error kept whole).
+    #[error("reading a sample: {0}")]
+    Data(#[source] vio_data::SourceError),
+    /// A camera frame or its output buffer is not what the model needs.
+    #[error(transparent)]
+    Frame(#[from] vio_data::FrameError),
 }
 
 impl ModelError {

@@ -14,9 +14,7 @@ pub const BN_EPS: f32 = 1e-5;
 pub const BN_MOMENTUM: f32 = 0.1;
 /// The fused decoder's dropout probability.
 pub const DROPOUT: f32 = 0.2;
-/// IMU samples per frame pair and channels per sample.
-pub const IMU_LEN: usize = 11;
-pub const IMU_CH: usize = 6;
+pub use vio_data::{IMU_CH, IMU_LEN};
 /// Smallest accepted input side.
 pub const MIN_SIDE: usize = 64;
 

@@ -14,107 +14,10 @@ use std::path::{Path, PathBuf};
 use tensor::dropout::SplitMix64;
 use tensor::{Shape, Tensor};
 
-/// Values of one IMU window and of one pose.
-pub const IMU_VALUES: usize = IMU_LEN * IMU_CH;
-pub const POSE_VALUES: usize = 6;
-
-/// Where training and adaptation read frame pairs, IMU windows and relative-pose targets.
-/// The datasets crate implements it for KITTI, EuRoC, the generic folder and the synthetic
-/// world.
-pub trait DataSource {
-    /// Number of samples.
-    fn len(&self) -> usize;
-    /// Whether there are none.
-    fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    /// `(H, W)` of every sample's frames.
-    fn frame_size(&self) -> (usize, usize);
-    /// Writes sample `i`: `pair` (`6 x H x W`, pixels `value/255 - 0.5`, frame t first), `imu`
-    /// (`11 x 6`) and `target` (`[rx, ry, rz, tx, ty, tz]`).
-    fn fill(
-        &mut self,
-        i: usize,
-        pair: &mut [f32],
-        imu: &mut [f32],
-        target: &mut [f32],
-    ) -> Result<(), ModelError>;
-
-    /// Writes sample `i`'s IMU window and target only (stage 2 needs no frames). The default
-    /// fills a whole sample into a buffer of its own; sources that can skip the frames should.
-    fn fill_motion(
-        &mut self,
-        i: usize,
-        imu: &mut [f32],
-        target: &mut [f32],
-    ) -> Result<(), ModelError> {
-        let (h, w) = self.frame_size();
-        self.fill(i, &mut vec![0.0; 6 * h * w], imu, target)
-    }
-}
-
-/// Checks the buffers a [`DataSource::fill`] writes for frames of `(h, w)`: `6 x H x W` pixel
-/// values, the IMU window and the pose.
-pub fn check_sample_buffers(
-    (h, w): (usize, usize),
-    pair: &[f32],
-    imu: &[f32],
-    target: &[f32],
-) -> Result<(), ModelError> {
-    if pair.len() != 6 * h * w || imu.len() != IMU_VALUES || target.len() != POSE_VALUES {
-        return Err(ModelError::Arg(format!(
-            "buffers of {}, {} and {} values, want {}, {IMU_VALUES} and {POSE_VALUES}",
-            pair.len(),
-            imu.len(),
-            target.len(),
-            6 * h * w
-        )));
-    }
-    Ok(())
-}
-
-/// A source held in memory, for tests and small experiments.
-#[derive(Clone, Debug)]
-pub struct InMemorySource {
-    pub h: usize,
-    pub w: usize,
-    pub pairs: Vec<Vec<f32>>,
-    pub imus: Vec<[f32; IMU_VALUES]>,
-    pub targets: Vec<[f32; POSE_VALUES]>,
-}
-
-impl DataSource for InMemorySource {
-    fn len(&self) -> usize {
-        self.pairs.len()
-    }
-    fn frame_size(&self) -> (usize, usize) {
-        (self.h, self.w)
-    }
-    fn fill(
-        &mut self,
-        i: usize,
-        pair: &mut [f32],
-        imu: &mut [f32],
-        target: &mut [f32],
-    ) -> Result<(), ModelError> {
-        check_sample_buffers((self.h, self.w), pair, imu, target)?;
-        let p = self
-            .pairs
-            .get(i)
-            .ok_or_else(|| ModelError::Arg(format!("sample {i} of {}", self.pairs.len())))?;
-        if p.len() != pair.len() {
-            return Err(ModelError::Arg(format!(
-                "sample {i} has {} pixel values, want {}",
-                p.len(),
-                pair.len()
-            )));
-        }
-        pair.copy_from_slice(p);
-        imu.copy_from_slice(&self.imus[i]);
-        target.copy_from_slice(&self.targets[i]);
-        Ok(())
-    }
-}
+pub use vio_data::{
+    check_sample_buffers, DataSource, InMemorySource, SampleError, SourceError, IMU_VALUES,
+    POSE_VALUES,
+};
 
 /// Mirrors a sample left to right: both frames' columns, and the IMU and pose components that
 /// change sign under the mirror (IMU ay, wx, wz; pose ry, rz, tx).
@@ -311,9 +214,9 @@ impl Trainer {
                 &mut self.target[j * POSE_VALUES..][..POSE_VALUES],
             );
             if frames {
-                data.fill(i, p, u, t)?;
+                data.fill(i, p, u, t).map_err(ModelError::Data)?;
             } else {
-                data.fill_motion(i, u, t)?;
+                data.fill_motion(i, u, t).map_err(ModelError::Data)?;
             }
             if self.cfg.flip && rng.uniform() < 0.5 {
                 hflip(p, w, u, t);
@@ -564,7 +467,8 @@ pub fn evaluate_poses(
     let mut session = crate::infer::Session::new();
     let mut out = Vec::with_capacity(data.len());
     for i in 0..data.len() {
-        data.fill(i, &mut pair, &mut imu, &mut target)?;
+        data.fill(i, &mut pair, &mut imu, &mut target)
+            .map_err(ModelError::Data)?;
         let poses = session.run(model, &pair, Shape::from([1, 6, h, w]), &imu)?;
         let y = match stage {
             Stage::One => poses.fused,

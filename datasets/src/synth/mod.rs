@@ -426,7 +426,7 @@ pub fn street_samples(
     kitti_root: Option<&Path>,
     (h, w): (usize, usize),
     n: usize,
-) -> Result<vio_model::train::InMemorySource> {
+) -> Result<vio_data::InMemorySource> {
     let mut o = SynthOptions::new(World::Street, drive, "");
     o.kitti_root = kitti_root.map(Path::to_path_buf);
     (o.height, o.width) = (Some(h), Some(w));
@@ -436,8 +436,8 @@ pub fn street_samples(
 /// The first `n` samples of the sequence `opts` describes, rendered and held in memory: frame
 /// pairs as the network takes them, IMU windows and relative-pose targets (benchmarks and
 /// tests that want real frames, not noise).
-pub fn rendered_samples(opts: &SynthOptions, n: usize) -> Result<vio_model::train::InMemorySource> {
-    use vio_model::train::DataSource;
+pub fn rendered_samples(opts: &SynthOptions, n: usize) -> Result<vio_data::InMemorySource> {
+    use vio_data::DataSource;
     let (h, w) = match opts.world {
         World::Street => (opts.height.unwrap_or(256), opts.width.unwrap_or(512)),
         World::Drone => (opts.height.unwrap_or(480), opts.width.unwrap_or(752)),
@@ -447,7 +447,7 @@ pub fn rendered_samples(opts: &SynthOptions, n: usize) -> Result<vio_model::trai
     o.frames = Some(o.frames.map_or(n + 1, |f| f.max(n + 1)));
     let mut src = crate::kitti::KittiSource::new(vec![rendered_sequence(&o)?], h, w)?;
     let n = n.min(src.len());
-    let mut data = vio_model::train::InMemorySource {
+    let mut data = vio_data::InMemorySource {
         h,
         w,
         pairs: Vec::with_capacity(n),
