@@ -15,25 +15,38 @@ use tensor::{Result, Scratch, Shape, Tensor, TensorError};
 /// A value in the graph: a node's output or a parameter.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Var {
+    /// Node `i` of the tape (an input or an op's output), numbered in recording order since the
+    /// last reset.
     Node(usize),
+    /// A parameter of the graph's [`Params`], read in place.
     Param(ParamId),
 }
 
 /// BatchNorm mode: batch statistics (and running-statistics update) or running statistics.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BnMode {
+    /// Normalise with the batch's statistics (biased variance) and move the running statistics
+    /// towards them.
     Train,
+    /// Normalise with the running statistics, leaving them unchanged.
     Eval,
 }
 
 /// A BatchNorm layer's parameters and buffers.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BnParams {
+    /// Per-channel scale, shape `[C]`.
     pub gamma: ParamId,
+    /// Per-channel shift, shape `[C]`.
     pub beta: ParamId,
+    /// Running per-channel mean `[C]`, a buffer updated in [`BnMode::Train`].
     pub running_mean: ParamId,
+    /// Running per-channel unbiased variance `[C]`, a buffer updated in [`BnMode::Train`].
     pub running_var: ParamId,
+    /// Added to the variance before its square root (PyTorch's default is 1e-5).
     pub eps: f32,
+    /// Weight of the batch statistics in the running update (PyTorch's default is 0.1):
+    /// `running = (1 - momentum) * running + momentum * batch`.
     pub momentum: f32,
 }
 

@@ -20,6 +20,8 @@
 //! assert_eq!(g.grad(wv).unwrap().data(), &[2.0, 5.0]);
 //! ```
 
+#![warn(missing_docs)]
+
 mod graph;
 pub mod optim;
 mod params;

@@ -7,8 +7,11 @@ use crate::Params;
 /// (`g += wd * p; buf = momentum * buf + g` (the first step `buf = g`); `p -= lr * buf`).
 #[derive(Clone, Debug)]
 pub struct Sgd {
+    /// Learning rate: the step is `lr` times the (momentum-averaged) gradient.
     pub lr: f32,
+    /// Momentum factor; 0 (the default) is plain SGD.
     pub momentum: f32,
+    /// L2 penalty: `weight_decay * p` is added to each gradient before the step.
     pub weight_decay: f32,
     bufs: Vec<Vec<f32>>,
 }
@@ -56,10 +59,15 @@ impl Sgd {
 /// bias corrections: `p -= lr / bc1 * m / (sqrt(v) / sqrt(bc2) + eps)`.
 #[derive(Clone, Debug)]
 pub struct Adam {
+    /// Learning rate.
     pub lr: f32,
+    /// Decay rate of the first-moment (mean) estimate; 0.9 by default.
     pub beta1: f32,
+    /// Decay rate of the second-moment (uncentred variance) estimate; 0.999 by default.
     pub beta2: f32,
+    /// Added to the bias-corrected `sqrt(v)` in the denominator; 1e-8 by default.
     pub eps: f32,
+    /// L2 penalty: `weight_decay * p` is added to each gradient (not decoupled as in AdamW).
     pub weight_decay: f32,
     state: Vec<AdamState>,
 }
@@ -67,8 +75,11 @@ pub struct Adam {
 /// One parameter's moments and step count.
 #[derive(Clone, Debug, Default)]
 pub struct AdamState {
+    /// First moment (running mean of the gradient), one value per parameter element.
     pub m: Vec<f32>,
+    /// Second moment (running mean of the squared gradient), one value per parameter element.
     pub v: Vec<f32>,
+    /// Steps taken so far; the bias corrections are `1 - beta^t`.
     pub t: u64,
 }
 

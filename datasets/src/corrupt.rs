@@ -119,9 +119,13 @@ impl FromStr for Kind {
 /// `(y * width + x) * channels + c`; `channels` is 1 (grey) or 3 (RGB).
 #[derive(Clone, Debug, PartialEq)]
 pub struct FloatImage {
+    /// Columns, in pixels.
     pub width: usize,
+    /// Rows, in pixels.
     pub height: usize,
+    /// Values per pixel: 1 (grey) or 3 (RGB).
     pub channels: usize,
+    /// `width * height * channels` values in [0, 1], row-major, channels interleaved.
     pub data: Vec<f32>,
 }
 
@@ -199,6 +203,7 @@ impl FloatImage {
 /// One corruption: a kind at a severity, with its random stream.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Corruption {
+    /// Which corruption.
     pub kind: Kind,
     /// 1 (mild) to 5 (severe).
     pub severity: u8,

@@ -8,14 +8,19 @@ pub enum DataError {
     /// The file could not be opened, read or written.
     #[error("{}: {source}", path.display())]
     Io {
+        /// The file the operation was on.
         path: PathBuf,
+        /// The underlying I/O error.
         source: std::io::Error,
     },
     /// The file's content is malformed; `line` is 1-based where the format has lines.
     #[error("{}{}: {msg}", path.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
     Parse {
+        /// The malformed file.
         path: PathBuf,
+        /// The offending line, 1-based; `None` for formats without lines or whole-file problems.
         line: Option<usize>,
+        /// What is wrong there.
         msg: String,
     },
     /// An argument out of range, or data that do not fit together (lengths, sizes).

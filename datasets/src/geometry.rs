@@ -8,7 +8,9 @@ pub type Mat3 = [[f64; 3]; 3];
 /// A rigid motion: `x -> r x + t`. KITTI's `P_i` maps camera-i coordinates to world.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pose {
+    /// Rotation, orthonormal with determinant 1.
     pub r: Mat3,
+    /// Translation in metres: where the moving frame's origin lies in the reference frame.
     pub t: [f64; 3],
 }
 
@@ -51,15 +53,17 @@ pub fn mat_inverse(a: &Mat3) -> Option<Mat3> {
     (det.abs() > 1e-12).then(|| std::array::from_fn(|i| std::array::from_fn(|j| c(j, i) / det)))
 }
 
-/// Rotations about the x, y and z axes by `a` radians.
+/// Rotation about the x axis by `a` radians (right-handed: y towards z for positive `a`).
 pub fn rot_x(a: f64) -> Mat3 {
     let (s, c) = a.sin_cos();
     [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]
 }
+/// Rotation about the y axis by `a` radians (right-handed: z towards x for positive `a`).
 pub fn rot_y(a: f64) -> Mat3 {
     let (s, c) = a.sin_cos();
     [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
 }
+/// Rotation about the z axis by `a` radians (right-handed: x towards y for positive `a`).
 pub fn rot_z(a: f64) -> Mat3 {
     let (s, c) = a.sin_cos();
     [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]

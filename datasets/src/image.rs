@@ -6,9 +6,13 @@ use std::path::Path;
 /// An 8-bit image, row-major, channels interleaved (1 grey or 3 RGB).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Image {
+    /// Columns, in pixels.
     pub width: usize,
+    /// Rows, in pixels.
     pub height: usize,
+    /// Values per pixel: 1 (grey) or 3 (RGB).
     pub channels: usize,
+    /// `width * height * channels` bytes, row by row from the top, channels interleaved.
     pub data: Vec<u8>,
 }
 

@@ -201,24 +201,32 @@ pub fn read_imu_mat(path: &Path) -> Result<Vec<[f64; 6]>> {
 /// Where a sequence's pieces came from; errors about them name these paths.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SequenceFiles {
+    /// The ground-truth pose file, `poses/NN.txt`.
     pub poses: PathBuf,
+    /// The frame times, `sequences/NN/times.txt`.
     pub times: PathBuf,
+    /// The frame folder, `sequences/NN/image_2`.
     pub images: PathBuf,
+    /// The IMU file, `imus/NN.mat`.
     pub imu: PathBuf,
 }
 
 /// The pieces of a sequence, for [`KittiSequence::from_parts`].
 #[derive(Clone, Debug, Default)]
 pub struct SequenceParts {
+    /// The sequence's name, as in `"07"`.
     pub name: String,
     /// Ground-truth poses, camera frame (x right, y down, z forward), camera to world.
     pub poses: Vec<Pose>,
+    /// Frame times in seconds, one per pose, or `None` when unknown.
     pub times: Option<Vec<f64>>,
+    /// Calibration from `calib.txt`, when present.
     pub calib: Option<Calib>,
     /// `10 (N-1) + 1` samples `[ax, ay, az, wx, wy, wz]`, or `None` without IMU.
     pub imu: Option<Vec<[f64; 6]>>,
     /// One PNG per pose, or none (frames then come from elsewhere).
     pub images: Vec<PathBuf>,
+    /// The paths the pieces came from, named in errors.
     pub files: SequenceFiles,
 }
 

@@ -2,6 +2,8 @@
 //! the synthetic camera world that renders street scenes along real trajectories, the image
 //! corruptions and their schedules, pose files (KITTI, TUM) and the odometry metrics.
 
+#![warn(missing_docs)]
+
 pub mod corrupt;
 pub mod error;
 pub mod euroc;

@@ -16,8 +16,11 @@ use std::path::Path;
 /// A numeric MATLAB array as f64, column-major as MATLAB stores it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MatArray {
+    /// The variable's name in the file.
     pub name: String,
+    /// Dimensions in MATLAB's order: rows, columns, then any further ones.
     pub dims: Vec<usize>,
+    /// Values column-major (the first dimension varies fastest); of a complex array the real part.
     pub data: Vec<f64>,
 }
 

@@ -161,8 +161,11 @@ impl std::fmt::Display for Align {
 /// A similarity `x -> s R x + t`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Similarity {
+    /// Scale factor (1 for a rigid alignment).
     pub s: f64,
+    /// Rotation, orthonormal with determinant 1.
     pub r: Mat3,
+    /// Translation, added after scaling and rotating.
     pub t: [f64; 3],
 }
 

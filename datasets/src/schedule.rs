@@ -16,13 +16,18 @@ pub enum Schedule {
     /// Clean, then `corruption` for times in `[t0, t1)` seconds, then clean again (the paper:
     /// blur on KITTI 07 from 22 s to 88 s).
     SingleShift {
+        /// The corruption while the shift is on.
         corruption: Corruption,
+        /// Start of the corrupted span, in seconds (inclusive).
         t0: f64,
+        /// End of the corrupted span, in seconds (exclusive).
         t1: f64,
     },
     /// `kinds` in turn, `segment` frames each, cycling (the paper: blur, rain, snow, contrast).
     Continual {
+        /// The corruptions in the order they take turns; empty means clean.
         kinds: Vec<Corruption>,
+        /// Frames each corruption lasts; 0 means clean.
         segment: usize,
     },
 }
@@ -148,7 +153,9 @@ impl FromStr for Schedule {
 /// Frames from another provider, corrupted as a [`Schedule`] says for each frame's index and
 /// time: the camera of the adaptation experiments.
 pub struct ScheduledFrames {
+    /// The provider of the uncorrupted frames.
     pub inner: Box<dyn crate::kitti::FrameProvider + Send>,
+    /// Which corruption each frame gets, by its index and its time in `times`.
     pub schedule: Schedule,
     /// Frame times in seconds (the schedule's clock); frame `i` at `times[i]`.
     pub times: Vec<f64>,

@@ -63,10 +63,13 @@ impl PoseFormat {
 /// A pose file as read.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Trajectory {
+    /// The file the poses were read from.
     pub path: PathBuf,
+    /// The format it was read as.
     pub format: PoseFormat,
     /// One per pose for TUM files, `None` for KITTI files.
     pub times: Option<Vec<f64>>,
+    /// The poses in file order, each mapping the moving frame to the reference (world) frame.
     pub poses: Vec<Pose>,
 }
 
@@ -97,7 +100,9 @@ pub fn read_trajectory(path: &Path, format: Option<PoseFormat>) -> Result<Trajec
 /// The poses of a ground truth and an estimate that belong together, in the same order.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Paired {
+    /// Ground-truth poses.
     pub gt: Vec<Pose>,
+    /// Estimated poses, as many as `gt`: `est[i]` goes with `gt[i]`.
     pub est: Vec<Pose>,
 }
 

@@ -16,6 +16,7 @@ pub const MAX_TIME_DIFF: f64 = 0.01;
 pub struct Stamped {
     /// Seconds, one per pose.
     pub times: Vec<f64>,
+    /// The poses, body to world, with translations in metres.
     pub poses: Vec<Pose>,
 }
 

@@ -16,18 +16,31 @@ const BAND_FLOATS: usize = 64 * 1024;
 /// Everything about one convolution's shapes, checked once.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Conv2dGeom {
+    /// Batch size N.
     pub n: usize,
+    /// Input channels Cin.
     pub cin: usize,
+    /// Input height H, in pixels (1 for a 1-D convolution).
     pub h: usize,
+    /// Input width W, in pixels (the length L for a 1-D convolution).
     pub w: usize,
+    /// Output channels Cout.
     pub cout: usize,
+    /// Kernel height (1 for a 1-D convolution).
     pub kh: usize,
+    /// Kernel width.
     pub kw: usize,
+    /// Vertical stride, at least 1.
     pub sh: usize,
+    /// Horizontal stride, at least 1.
     pub sw: usize,
+    /// Zero padding added above and below the input, in rows.
     pub ph: usize,
+    /// Zero padding added left and right of the input, in columns.
     pub pw: usize,
+    /// Output height: `(h + 2 ph - kh) / sh + 1`.
     pub oh: usize,
+    /// Output width: `(w + 2 pw - kw) / sw + 1`.
     pub ow: usize,
 }
 
@@ -420,8 +433,11 @@ fn check_len(op: &'static str, what: &str, got: usize, want: usize) -> Result<()
 /// their own.
 #[derive(Clone, Copy, Debug)]
 pub struct Epilogue<'a> {
+    /// Per-channel multiplier, `Cout` values.
     pub scale: &'a [f32],
+    /// Per-channel offset added after `scale`, `Cout` values.
     pub shift: &'a [f32],
+    /// Negative slope of the LeakyReLU applied last; `None` for no activation.
     pub slope: Option<f32>,
 }
 

@@ -8,14 +8,24 @@ use crate::Shape;
 pub enum TensorError {
     /// The shapes given to `op` do not fit together.
     #[error("{op}: {msg}")]
-    Shape { op: &'static str, msg: String },
+    Shape {
+        /// The operation that failed, as in `"conv2d"`.
+        op: &'static str,
+        /// Which shapes did not fit, and how.
+        msg: String,
+    },
     /// A shape with more than [`crate::MAX_RANK`] dimensions, or a data length that does not
     /// match the shape's element count.
     #[error("bad tensor layout: {0}")]
     Layout(String),
     /// A value outside what the op accepts (a probability above 1, a zero stride, ...).
     #[error("{op}: {msg}")]
-    Arg { op: &'static str, msg: String },
+    Arg {
+        /// The operation that failed, as in `"dropout"`.
+        op: &'static str,
+        /// Which argument was out of range, and its value.
+        msg: String,
+    },
     /// BatchNorm in training mode saw a channel with a single value: its variance is undefined.
     #[error(
         "batch_norm: training mode needs more than one value per channel, got {0} (shape {1})"

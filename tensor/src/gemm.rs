@@ -6,9 +6,13 @@ use faer::{Accum, MatMut, MatRef, Par};
 /// A row-major matrix view: `rows x cols`, rows `stride` apart. `t` reads it transposed.
 #[derive(Clone, Copy)]
 pub struct View<'a> {
+    /// The elements, row `i` starting at `i * stride`; at least `(rows - 1) * stride + cols` long.
     pub data: &'a [f32],
+    /// Number of rows.
     pub rows: usize,
+    /// Number of columns; at most `stride`.
     pub cols: usize,
+    /// Distance in elements between the starts of consecutive rows.
     pub stride: usize,
 }
 

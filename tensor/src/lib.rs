@@ -13,6 +13,8 @@
 //! ([`flushed`] runs work there without touching the caller's floating-point mode). Buffers that outlive a call live in a [`Scratch`],
 //! so a warm caller does not allocate.
 
+#![warn(missing_docs)]
+
 pub mod alloc;
 pub mod batchnorm;
 pub mod conv;

@@ -9,11 +9,17 @@
 /// Focal lengths and principal point in pixels, for an image of `width` x `height`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Intrinsics {
+    /// Horizontal focal length, pixels.
     pub fx: f64,
+    /// Vertical focal length, pixels.
     pub fy: f64,
+    /// Principal point's column, pixels (0 is the centre of the leftmost pixel).
     pub cx: f64,
+    /// Principal point's row, pixels (0 is the centre of the top pixel).
     pub cy: f64,
+    /// Image width, pixels.
     pub width: usize,
+    /// Image height, pixels.
     pub height: usize,
 }
 

@@ -11,15 +11,20 @@ pub struct Lighting {
     pub sun_dir: [f32; 3],
     /// Sun irradiance per channel (linear).
     pub sun: [f32; 3],
-    /// Ambient light from the sky (on up-facing surfaces) and bounced from the ground.
+    /// Ambient light from the sky, reaching up-facing surfaces (per channel, linear).
     pub sky_ambient: [f32; 3],
+    /// Ambient light bounced from the ground, reaching down-facing surfaces; vertical ones get
+    /// the mean of the two.
     pub ground_ambient: [f32; 3],
+    /// Sky colour straight up (linear).
     pub zenith: [f32; 3],
+    /// Sky colour at the horizon (linear); also the haze colour distant surfaces fade to.
     pub horizon: [f32; 3],
     /// Distance (m) at which haze covers 63 % of a surface; infinite for none.
     pub fog_dist: f32,
     /// Cloud cover in [0, 1].
     pub clouds: f32,
+    /// Seed of the cloud pattern's noise.
     pub cloud_seed: u32,
     /// Exposure times white balance, per channel.
     pub gain: [f32; 3],

@@ -33,11 +33,17 @@ pub enum Material {
 /// and extent `size` along them) in which the shader evaluates its pattern.
 #[derive(Clone, Copy, Debug)]
 pub struct Face {
+    /// Outward unit normal, world frame (y down).
     pub normal: [f32; 3],
+    /// Origin of the texture frame, world coordinates in metres.
     pub origin: [f64; 3],
+    /// Unit texture axis `u`, world frame.
     pub u: [f32; 3],
+    /// Unit texture axis `v`, world frame.
     pub v: [f32; 3],
+    /// Extent along `u` and `v`, in metres (`[1, 1]` for a single-triangle facet).
     pub size: [f32; 2],
+    /// What the face is made of.
     pub mat: Material,
     /// A per-object number for variation (hashing).
     pub tag: u32,
@@ -46,10 +52,13 @@ pub struct Face {
 /// One object's slice of the vertex and triangle arrays, and its horizontal bounds.
 #[derive(Clone, Debug)]
 pub struct Object {
+    /// The object's vertices in [`Geometry::verts`].
     pub verts: std::ops::Range<usize>,
+    /// The object's triangles in [`Geometry::tris`].
     pub tris: std::ops::Range<usize>,
     /// Centre of the bounding sphere and its radius.
     pub centre: [f64; 3],
+    /// Radius of the bounding sphere, in metres.
     pub radius: f64,
     /// The convex horizontal footprint `[x, z]` that contains the whole object.
     pub footprint: Vec<[f64; 2]>,
@@ -58,9 +67,13 @@ pub struct Object {
 /// Objects, their triangles (vertex indices and face index) and the horizontal grid.
 #[derive(Clone, Debug, Default)]
 pub struct Geometry {
+    /// Vertex positions, world coordinates in metres (y down).
     pub verts: Vec<[f64; 3]>,
+    /// Triangles: three indices into `verts` and the index of their face in `faces`.
     pub tris: Vec<([u32; 3], u32)>,
+    /// The faces triangles lie on.
     pub faces: Vec<Face>,
+    /// The objects, each owning a contiguous run of `verts` and `tris`.
     pub objects: Vec<Object>,
     grid: HashMap<(i32, i32), Vec<u32>>,
 }

@@ -100,7 +100,9 @@ impl DriveSpec {
 /// Everything [`synth_to_folder`] needs.
 #[derive(Clone, Debug)]
 pub struct SynthOptions {
+    /// Which world to render.
     pub world: World,
+    /// Where the camera's poses (and IMU) come from.
     pub drive: DriveSpec,
     /// Root of the real KITTI data (`poses/`, `sequences/`, `imus/`) for `DriveSpec::Kitti`.
     pub kitti_root: Option<PathBuf>,
@@ -108,6 +110,7 @@ pub struct SynthOptions {
     pub out: PathBuf,
     /// Output size; `None` takes the world's default.
     pub width: Option<usize>,
+    /// Output height in pixels; `None` takes the world's default.
     pub height: Option<usize>,
     /// Render only the first frames; `None` renders all (procedural: 1000 car frames,
     /// 1200 drone frames, two laps of a loop).

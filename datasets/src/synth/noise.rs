@@ -42,7 +42,9 @@ pub fn value2(x: f32, y: f32, seed: u32) -> f32 {
 /// filtered patterns of a pixel multiply instead of divide.
 #[derive(Clone, Copy, Debug)]
 pub struct Fp {
+    /// The footprint (kept at least 1e-5 by [`Fp::new`]).
     pub m: f32,
+    /// `1 / m`.
     pub inv: f32,
 }
 

@@ -13,11 +13,15 @@ pub const NEAR: f64 = 0.05;
 /// `a x + b y + c` are >= 0; its depth is `1 / (iz[0] x + iz[1] y + iz[2])`.
 #[derive(Clone, Copy, Debug)]
 pub struct ScreenTri {
+    /// Coefficients `[a, b, c]` of each edge function, oriented so that inside is positive.
     pub edges: [[f64; 3]; 3],
     /// 1 / `a` of each edge (0 where `a` is), so a row's span needs no division.
     pub inv_a: [f64; 3],
+    /// Plane coefficients of `1/z` over pixel coordinates, so `1/z = iz[0] x + iz[1] y + iz[2]`.
     pub iz: [f64; 3],
+    /// First and last pixel row of the bounding box (inclusive), clipped to the image.
     pub rows: [i32; 2],
+    /// First and last pixel column of the bounding box (inclusive), clipped to the image.
     pub cols: [i32; 2],
     /// Index of the face the triangle lies on (the world's numbering).
     pub face: u32,
@@ -28,6 +32,7 @@ pub struct ScreenTri {
 /// The triangles of one frame, ready to rasterise.
 #[derive(Default)]
 pub struct Setup {
+    /// The triangles, in the order they were added.
     pub tris: Vec<ScreenTri>,
 }
 
