@@ -9,7 +9,7 @@ use datasets::kitti::KittiSource;
 use datasets::schedule::{Schedule, ScheduledFrames};
 use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};
 use tensor::Threads;
-use vio_data::DataSource;
+use vio_model::train::DataSource;
 
 fn source(kind: Option<Kind>) -> KittiSource {
     let opts = SynthOptions::new(World::Street, DriveSpec::Procedural(1), "unused");

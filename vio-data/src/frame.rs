@@ -379,7 +379,11 @@ pub fn to_network(
 }
 
 /// `src` resized as [`Resizer::resize`] does, into a new buffer.
-pub fn resize(src: &[u8], (width, height, ch): (usize, usize, usize), to: (usize, usize)) -> Vec<u8> {
+pub fn resize(
+    src: &[u8],
+    (width, height, ch): (usize, usize, usize),
+    to: (usize, usize),
+) -> Vec<u8> {
     Resizer::new().resize(src, (width, height, ch), to).to_vec()
 }
 
@@ -405,11 +409,20 @@ mod tests {
     }
 
     fn resize_bilinear_antialias(a: &Image, w: usize, h: usize) -> Image {
-        img(w, h, a.channels, resize(&a.data, (a.width, a.height, a.channels), (w, h)))
+        img(
+            w,
+            h,
+            a.channels,
+            resize(&a.data, (a.width, a.height, a.channels), (w, h)),
+        )
     }
 
     fn frame(a: &Image) -> Frame<'_> {
-        let f = if a.channels == 3 { PixelFormat::Rgb8 } else { PixelFormat::Grey8 };
+        let f = if a.channels == 3 {
+            PixelFormat::Rgb8
+        } else {
+            PixelFormat::Grey8
+        };
         Frame::new(a.width, a.height, f, &a.data).unwrap()
     }
 
@@ -544,7 +557,11 @@ mod tests {
         );
         assert!(matches!(
             to_network(&frame(&g), (1, 2), &mut out[..5]),
-            Err(FrameError::Output { want: 6, got: 5, .. })
+            Err(FrameError::Output {
+                want: 6,
+                got: 5,
+                ..
+            })
         ));
     }
 
@@ -569,9 +586,22 @@ mod tests {
 
     #[test]
     fn frames_are_checked() {
-        assert!(matches!(Frame::rgb8(2, 2, &[0; 11]), Err(FrameError::Bytes { want: 12, got: 11, .. })));
-        assert!(matches!(Frame::grey8(0, 2, &[]), Err(FrameError::Size { .. })));
-        assert!(matches!(Frame::grey8(MAX_SIDE + 1, 1, &[]), Err(FrameError::Size { .. })));
+        assert!(matches!(
+            Frame::rgb8(2, 2, &[0; 11]),
+            Err(FrameError::Bytes {
+                want: 12,
+                got: 11,
+                ..
+            })
+        ));
+        assert!(matches!(
+            Frame::grey8(0, 2, &[]),
+            Err(FrameError::Size { .. })
+        ));
+        assert!(matches!(
+            Frame::grey8(MAX_SIDE + 1, 1, &[]),
+            Err(FrameError::Size { .. })
+        ));
         let f = Frame::grey8(3, 2, &[1, 2, 3, 4, 5, 6]).unwrap();
         assert_eq!((f.width(), f.height(), f.format().channels()), (3, 2, 1));
     }

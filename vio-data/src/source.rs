@@ -126,7 +126,11 @@ impl DataSource for InMemorySource {
         target: &mut [f32],
     ) -> Result<(), SourceError> {
         check_sample_buffers((self.h, self.w), pair, imu, target)?;
-        let len = self.pairs.len().min(self.imus.len()).min(self.targets.len());
+        let len = self
+            .pairs
+            .len()
+            .min(self.imus.len())
+            .min(self.targets.len());
         if i >= len {
             return Err(SampleError::Index { index: i, len }.into());
         }
@@ -163,9 +167,15 @@ mod tests {
         s.fill(0, &mut p, &mut i, &mut t).unwrap();
         assert_eq!((p[11], i[65], t[5]), (11.0, 0.5, 6.0));
         let e = s.fill(1, &mut p, &mut i, &mut t).unwrap_err();
-        assert_eq!(e.downcast_ref(), Some(&SampleError::Index { index: 1, len: 1 }));
+        assert_eq!(
+            e.downcast_ref(),
+            Some(&SampleError::Index { index: 1, len: 1 })
+        );
         let e = s.fill(0, &mut p[..11], &mut i, &mut t).unwrap_err();
-        assert!(matches!(e.downcast_ref(), Some(SampleError::Buffers { pair: 11, .. })));
+        assert!(matches!(
+            e.downcast_ref(),
+            Some(SampleError::Buffers { pair: 11, .. })
+        ));
         // The default fill_motion goes through fill.
         let (mut i2, mut t2) = (vec![0.0; IMU_VALUES], vec![0.0; 6]);
         s.fill_motion(0, &mut i2, &mut t2).unwrap();
