@@ -96,10 +96,9 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
         ("corrupted-source", Method::Source, &corrupted),
         ("corrupted-tta", Method::Tta, &corrupted),
     ];
-    let bar = indicatif::ProgressBar::new((3 * corrupted.pairs()) as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:18} [{bar:30}] {pos}/{len} pairs ({eta})")?
-            .progress_chars("=> "),
+    let bar = crate::out::progress_bar(
+        (3 * corrupted.pairs()) as u64,
+        "{msg:18} [{bar:30}] {pos}/{len} pairs ({eta})",
     );
     let phase = |k: usize| -> Vec<usize> {
         (0..corrupted.pairs())

@@ -290,13 +290,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             if let Some((h, w)) = size {
                 (o.height, o.width) = (Some(h), Some(w));
             }
-            let bar = indicatif::ProgressBar::new(0);
-            bar.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "rendering [{bar:30}] {pos}/{len} frames ({eta})",
-                )?
-                .progress_chars("=> "),
-            );
+            let bar = out::progress_bar(0, "rendering [{bar:30}] {pos}/{len} frames ({eta})");
             synth_to_folder(&o, |done, total| {
                 bar.set_length(total as u64);
                 bar.set_position(done as u64);

@@ -72,3 +72,13 @@ pub fn exit_code(e: &(dyn Error + 'static)) -> ExitCode {
     err_line(format_args!("ulvio: {e}"));
     ExitCode::from(1)
 }
+
+/// A progress bar on standard error of `len` steps drawn with indicatif's `template` (the
+/// bar's characters `=> `); hidden when standard error is not a terminal.
+pub fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    let style = indicatif::ProgressStyle::with_template(template)
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+    bar.set_style(style.progress_chars("=> "));
+    bar
+}

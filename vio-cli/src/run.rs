@@ -163,10 +163,9 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
     );
     let (mut fused, mut inertial, mut targets) = (Vec::new(), Vec::new(), Vec::new());
     let mut session = Session::new();
-    let bar = indicatif::ProgressBar::new((end - start - 1) as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("running [{bar:30}] {pos}/{len} pairs ({eta})")?
-            .progress_chars("=> "),
+    let bar = crate::out::progress_bar(
+        (end - start - 1) as u64,
+        "running [{bar:30}] {pos}/{len} pairs ({eta})",
     );
     for i in start..end - 1 {
         src.fill(i, &mut pair, &mut imu, &mut target)?;

@@ -156,10 +156,23 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
     cfg.alpha = a.alpha;
     cfg.max_steps = a.max_steps;
     cfg.seed = a.seed;
-    cfg.progress = true;
     cfg.checkpoint_dir = Some(a.out.clone());
     let stage = cfg.stage;
     let mut trainer = Trainer::new(cfg, &mut model)?;
+    let bar = crate::out::progress_bar(0, "epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({eta})");
+    let b = bar.clone();
+    trainer.on_step(move |p| {
+        if p.done == 1 {
+            b.reset();
+            b.set_length(p.batches as u64);
+            b.set_prefix(p.epoch.to_string());
+        }
+        b.set_position(p.done as u64);
+        b.set_message(format!("loss {:.5}", p.loss));
+        if p.done == p.batches {
+            b.finish_and_clear();
+        }
+    });
     if a.resume {
         trainer.resume(&mut model, &a.out)?;
         errln!("resumed at epoch {}, step {}", trainer.epoch, trainer.step);

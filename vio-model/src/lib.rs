@@ -4,8 +4,10 @@
 //!   checkpoint ([`UlVio::from_checkpoint`], [`weights`]), and the forward on a tape, stage by
 //!   stage, so that the adaptation can read conv1's output and swap BatchNorm rows mid-way.
 //! - [`infer::Session`]: the per-frame inference path, no tape, no allocation once warm.
-//! - [`pth`]: reading PyTorch `.pth` checkpoints (zip + pickle) without Python.
-//! - [`train`]: the loss, stage 1 and 2, checkpoints and resumption, over a [`train::DataSource`].
+//! - `pth` (feature `pth`, default): reading PyTorch `.pth` checkpoints (zip + pickle) without
+//!   Python.
+//! - `train` (feature `training`, default): the loss, stage 1 and 2, checkpoints and
+//!   resumption, over a `DataSource`.
 //! - [`weights`]: safetensors (f32 or f16) load and save.
 //! - `embedded` (feature `embedded-weights`, default): the default weights compiled in,
 //!   [`UlVio::embedded`].
@@ -15,7 +17,9 @@ pub mod embedded;
 mod error;
 pub mod infer;
 pub mod net;
+#[cfg(feature = "pth")]
 pub mod pth;
+#[cfg(feature = "training")]
 pub mod train;
 pub mod weights;
 

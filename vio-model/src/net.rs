@@ -357,6 +357,22 @@ impl UlVio {
         }
     }
 
+    /// The model in a weights file, `.safetensors` (f32, f16 or bf16) or PyTorch `.pth`
+    /// (feature `pth`), told apart by their first bytes: every tensor of the network under
+    /// its PyTorch name, the inertial decoder if the file has one (the released checkpoint
+    /// has none). Subnormal values are flushed to zero ([`UlVio::from_checkpoint`] reports
+    /// how many).
+    pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, ModelError> {
+        let ck = crate::weights::read_checkpoint(path.as_ref())?;
+        Ok(Self::from_checkpoint(&ck, InertialDecoderPolicy::Absent)?.0)
+    }
+
+    /// [`UlVio::load`] of a weights file's bytes (e.g. from `include_bytes!`).
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, ModelError> {
+        let ck = crate::weights::parse_checkpoint(bytes, "<weights bytes>")?;
+        Ok(Self::from_checkpoint(&ck, InertialDecoderPolicy::Absent)?.0)
+    }
+
     /// A model with the values of `ck`. Every tensor must be present with its shape, except the
     /// inertial decoder's, which `policy` decides about; anything else in `ck` is an error.
     /// Subnormal values are flushed to zero (counted in the report).

@@ -68,8 +68,19 @@ pub struct TrainConfig {
     pub checkpoint_dir: Option<PathBuf>,
     /// Stop after this many steps in all (tests and smoke runs).
     pub max_steps: Option<usize>,
-    /// Show a progress bar on stderr.
-    pub progress: bool,
+}
+
+/// Where an epoch is, for a progress display ([`Trainer::on_step`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepProgress {
+    /// The epoch (counting from 0).
+    pub epoch: usize,
+    /// Batches done in this epoch.
+    pub done: usize,
+    /// Batches in this epoch.
+    pub batches: usize,
+    /// The loss of the batch just done.
+    pub loss: f32,
 }
 
 impl TrainConfig {
@@ -89,7 +100,6 @@ impl TrainConfig {
             seed: 0,
             checkpoint_dir: None,
             max_steps: None,
-            progress: false,
         }
     }
 
@@ -149,6 +159,17 @@ pub struct Trainer {
     pair: Vec<f32>,
     imu: Vec<f32>,
     target: Vec<f32>,
+    on_step: Option<Box<dyn FnMut(&StepProgress) + Send>>,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer")
+            .field("cfg", &self.cfg)
+            .field("epoch", &self.epoch)
+            .field("step", &self.step)
+            .finish_non_exhaustive()
+    }
 }
 
 impl Trainer {
@@ -188,7 +209,13 @@ impl Trainer {
             pair: vec![],
             imu: vec![],
             target: vec![],
+            on_step: None,
         })
+    }
+
+    /// Calls `f` after every batch (for a progress bar: the library draws nothing itself).
+    pub fn on_step(&mut self, f: impl FnMut(&StepProgress) + Send + 'static) {
+        self.on_step = Some(Box::new(f));
     }
 
     /// One optimisation step on samples `idx` of `data`; returns the batch loss.
@@ -290,11 +317,8 @@ impl Trainer {
             .chunks(self.cfg.batch)
             .filter(|b| b.len() > 1 || order.len() == 1)
             .collect();
-        let bar = self
-            .cfg
-            .progress
-            .then(|| progress_bar(batches.len() as u64, self.epoch));
         let (mut sum, mut count) = (0.0f64, 0);
+        let total = batches.len();
         for b in batches {
             if self.cfg.max_steps.is_some_and(|m| self.step >= m) {
                 break;
@@ -302,13 +326,14 @@ impl Trainer {
             let l = self.step_on(model, train, b)?;
             sum += l as f64;
             count += 1;
-            if let Some(bar) = &bar {
-                bar.set_message(format!("loss {l:.5}"));
-                bar.inc(1);
+            if let Some(f) = &mut self.on_step {
+                f(&StepProgress {
+                    epoch: self.epoch,
+                    done: count,
+                    batches: total,
+                    loss: l,
+                });
             }
-        }
-        if let Some(bar) = bar {
-            bar.finish_and_clear();
         }
         let val_poses = match val {
             Some(v) => evaluate_poses(model, v, self.cfg.stage)?,
@@ -428,17 +453,6 @@ impl Trainer {
         self.opt.set_state(state);
         Ok(())
     }
-}
-
-fn progress_bar(len: u64, epoch: usize) -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::new(len);
-    let style = indicatif::ProgressStyle::with_template(
-        "epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({eta})",
-    )
-    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
-    bar.set_style(style.progress_chars("=> "));
-    bar.set_prefix(epoch.to_string());
-    bar
 }
 
 /// Translation RMSE (m) and rotation RMSE (degrees) of the model's eval-mode poses over every

@@ -307,19 +307,60 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     Ok(())
 }
 
-/// Reads a checkpoint in either format: PyTorch `.pth` (by extension) or safetensors.
+/// The first bytes of a zip archive, which a PyTorch `.pth` file is.
+const ZIP_MAGIC: &[u8] = b"PK\x03\x04";
+
+/// Reads a checkpoint in either format, told apart by their first bytes: a PyTorch `.pth`
+/// (a zip archive; feature `pth`) or safetensors.
 pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, ModelError> {
-    if path.extension().is_some_and(|e| e == "pth" || e == "pt") {
+    let mut head = [0u8; 4];
+    let n = std::fs::File::open(path)
+        .and_then(|mut f| std::io::Read::read(&mut f, &mut head))
+        .map_err(|e| ModelError::io(path, e))?;
+    if head[..n] == *ZIP_MAGIC {
         read_pth_checkpoint(path)
     } else {
         read_safetensors(path)
     }
 }
 
+/// [`read_checkpoint`] of a file's bytes; `label` names it in errors.
+pub fn parse_checkpoint(bytes: &[u8], label: &str) -> Result<Checkpoint, ModelError> {
+    if bytes.starts_with(ZIP_MAGIC) {
+        #[cfg(feature = "pth")]
+        {
+            let list = crate::pth::read_pth_bytes(bytes, label)
+                .map_err(|e| format_err(Path::new(label), e.to_string()))?;
+            return pth_checkpoint(list, Path::new(label));
+        }
+        #[cfg(not(feature = "pth"))]
+        return Err(no_pth(Path::new(label)));
+    }
+    parse_safetensors(bytes, Path::new(label))
+}
+
+#[cfg(not(feature = "pth"))]
+fn no_pth(path: &Path) -> ModelError {
+    format_err(
+        path,
+        "a PyTorch .pth file, and this build has no .pth reader (cargo feature `pth`)",
+    )
+}
+
 /// A `.pth` state_dict as a [`Checkpoint`]: floats widened or narrowed to f32, integers kept.
 pub fn read_pth_checkpoint(path: &Path) -> Result<Checkpoint, ModelError> {
-    use crate::pth::{read_pth, PthData};
-    let list = read_pth(path).map_err(|e| format_err(path, e.to_string()))?;
+    #[cfg(feature = "pth")]
+    {
+        let list = crate::pth::read_pth(path).map_err(|e| format_err(path, e.to_string()))?;
+        pth_checkpoint(list, path)
+    }
+    #[cfg(not(feature = "pth"))]
+    Err(no_pth(path))
+}
+
+#[cfg(feature = "pth")]
+fn pth_checkpoint(list: Vec<crate::pth::PthTensor>, path: &Path) -> Result<Checkpoint, ModelError> {
+    use crate::pth::PthData;
     let mut ck = Checkpoint::default();
     for t in list {
         let bytes;
@@ -384,6 +425,7 @@ pub fn read_pth_checkpoint(path: &Path) -> Result<Checkpoint, ModelError> {
     Ok(ck)
 }
 
+#[cfg(feature = "pth")]
 fn floats(path: &Path, name: &str, shape: &[usize], v: Vec<f32>) -> Result<Value, ModelError> {
     let s = Shape::new(shape).map_err(|e| format_err(path, format!("tensor `{name}`: {e}")))?;
     Tensor::from_vec(s, v)
