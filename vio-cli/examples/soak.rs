@@ -91,7 +91,7 @@ fn clean_pass(o: &mut Odometry, drive: &Drive, t0: f64) -> Result<(f64, f64), Er
             let g = &drive.targets[i - 1];
             let d = |a: usize| {
                 (0..3)
-                    .map(|k| f64::from(e.fused[a + k] - g[a + k]).powi(2))
+                    .map(|k| f64::from(e.fused.to_array()[a + k] - g[a + k]).powi(2))
                     .sum::<f64>()
                     .sqrt()
             };

@@ -4,6 +4,8 @@
 //! - [`frame`]: [`Frame`], an 8-bit RGB or grey camera image of any size, and how it becomes
 //!   the network's input: resized exactly as Pillow's `Image.resize(..., BILINEAR)` (the
 //!   reference pipeline's), then each value `v / 255 - 0.5`, channel-major.
+//! - [`pose`]: [`RelativePose`], the network's output with named fields, and the transforms
+//!   trajectories are chained from.
 //! - [`source`]: [`DataSource`], where training reads frame pairs, IMU windows and targets.
 //!
 //! Layouts (spec section 2): an IMU window is [`IMU_LEN`] samples of [`IMU_CH`] values
@@ -15,9 +17,11 @@
 #![warn(missing_docs)]
 
 pub mod frame;
+pub mod pose;
 pub mod source;
 
 pub use frame::{Frame, FrameError, PixelFormat, Resizer};
+pub use pose::{Pose, RelativePose};
 pub use source::{check_sample_buffers, DataSource, InMemorySource, SampleError, SourceError};
 
 /// IMU samples in the network's window: one frame interval, both ends included.

@@ -20,6 +20,25 @@ impl ImuSample {
     pub fn new(time: f64, values: [f32; IMU_CH]) -> Self {
         ImuSample { time, values }
     }
+
+    /// A sample at `time` (s) from its two sensors, body frame (x forward, y left, z up):
+    /// `accel`, the accelerometer's specific force with gravity in m/s^2 (`[0, 0, 9.81]` at
+    /// rest on level ground), and `gyro`, the angular rate in rad/s.
+    pub fn from_parts(time: f64, accel: [f32; 3], gyro: [f32; 3]) -> Self {
+        let [ax, ay, az] = accel;
+        let [wx, wy, wz] = gyro;
+        ImuSample::new(time, [ax, ay, az, wx, wy, wz])
+    }
+
+    /// The specific force `[ax, ay, az]`, m/s^2.
+    pub fn accel(&self) -> [f32; 3] {
+        [self.values[0], self.values[1], self.values[2]]
+    }
+
+    /// The angular rate `[wx, wy, wz]`, rad/s.
+    pub fn gyro(&self) -> [f32; 3] {
+        [self.values[3], self.values[4], self.values[5]]
+    }
 }
 
 /// The network's IMU window: `11 x 6`, sample-major, `[ax, ay, az, wx, wy, wz]` each.

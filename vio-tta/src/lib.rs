@@ -38,7 +38,6 @@ mod error;
 pub mod imu;
 pub mod matching;
 pub mod odometry;
-pub mod pose;
 pub mod store;
 
 pub use adapter::{Adapter, Conv1Out, Optimizer, StepResult, Update};
@@ -48,4 +47,5 @@ pub use error::{DictionaryProblem, TtaError};
 pub use imu::{ImuSample, ImuWindow};
 pub use matching::{Domains, Match, OpenSet, Origin, Proxy, CALIBRATION_FRAMES};
 pub use odometry::{Config, Estimate, LossGuard, Odometry, DEFAULT_BETA, DEFAULT_LR};
-pub use pose::Pose;
+pub use vio_data::pose::{self, Pose, RelativePose};
+pub use vio_data::{Frame, FrameError, PixelFormat};

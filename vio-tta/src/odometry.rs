@@ -7,11 +7,12 @@ use crate::ddf::{ddf_from_conv1, Ddf, SourceNorm};
 use crate::dictionary::BnDictionary;
 use crate::imu::{check_samples, flat, ImuHistory, ImuSample, ImuWindow, Seq};
 use crate::matching::{Domains, Match, OpenSet, Proxy};
-use crate::pose::{compose, from_relative, Pose, IDENTITY};
 use crate::TtaError;
 use std::path::Path;
 use std::time::{Duration, Instant};
 use tensor::Shape;
+use vio_data::pose::{compose, from_relative, Pose, RelativePose, IDENTITY};
+use vio_data::{Frame, Resizer};
 use vio_model::net::{ALPHA, IMU_CH, IMU_LEN};
 use vio_model::UlVio;
 
@@ -144,9 +145,9 @@ pub struct Estimate {
     /// Euler angles in radians (`R = Rz(rz) Ry(ry) Rx(rx)`) and translation in metres, in the
     /// camera frame (x right, y down, z forward). Output before this frame's update, as in the
     /// paper's Algorithm 1.
-    pub fused: [f32; 6],
+    pub fused: RelativePose,
     /// The inertial-only pose `y_i`, the pseudo-label, same layout.
-    pub inertial: [f32; 6],
+    pub inertial: RelativePose,
     /// This frame's pose relative to the first frame's, `P_(i+1) = P_i [R(y_f) | t(y_f)]` from
     /// the identity (camera frame, metres). A non-finite `fused` (only from extreme inputs) is
     /// not chained: the pose then stays where it was.
@@ -196,6 +197,9 @@ pub struct Odometry {
     imu: ImuHistory,
     pose: Pose,
     frames: u64,
+    /// A camera frame resized and normalised for [`Odometry::push_frame`].
+    resized: Vec<f32>,
+    resizer: Resizer,
 }
 
 /// Checks a frame buffer: its length, then that every value is finite.
@@ -259,6 +263,8 @@ impl Odometry {
             imu: ImuHistory::default(),
             pose: IDENTITY,
             frames: 0,
+            resized: Vec::new(),
+            resizer: Resizer::new(),
             cfg,
         })
     }
@@ -333,8 +339,8 @@ impl Odometry {
         }
         Ok(Some(Estimate {
             time,
-            fused: r.pose_fused,
-            inertial: r.pose_inertial,
+            fused: r.pose_fused.into(),
+            inertial: r.pose_inertial.into(),
             pose: self.pose,
             domain: m,
             ddf,
@@ -342,6 +348,27 @@ impl Odometry {
             update: r.update,
             elapsed: start.elapsed(),
         }))
+    }
+
+    /// [`Odometry::push`] of an 8-bit camera frame of any size, RGB or grey: resized to the
+    /// configured `H x W` exactly as the reference pipeline does (Pillow's bilinear,
+    /// antialiased) and normalised inside. Once a frame size has been seen, this allocates
+    /// nothing either.
+    pub fn push_frame(
+        &mut self,
+        frame: &Frame,
+        time: f64,
+        imu: &[ImuSample],
+    ) -> Result<Option<Estimate>, TtaError> {
+        let mut buf = std::mem::take(&mut self.resized);
+        buf.resize(self.frame_len(), 0.0);
+        let size = (self.cfg.height, self.cfg.width);
+        let r = match self.resizer.to_network(frame, size, &mut buf) {
+            Ok(()) => self.push(&buf, time, imu),
+            Err(e) => Err(vio_model::ModelError::from(e).into()),
+        };
+        self.resized = buf;
+        r
     }
 
     /// The online step on the pair in `next` (spec section 4): conv1 -> ddf -> match k -> load

@@ -126,7 +126,13 @@ fn a_source_frame_changes_no_bit_and_a_domain_frame_takes_exactly_one_sgd_step()
         assert_eq!(e.update, Update::Applied);
         let (f, yi, loss, g) =
             tape_gradient(seed, &row1, &pair(&dark(200), &dark(201)), &window(0));
-        for (a, b) in e.fused.iter().zip(&f).chain(e.inertial.iter().zip(&yi)) {
+        for (a, b) in e
+            .fused
+            .to_array()
+            .iter()
+            .zip(&f)
+            .chain(e.inertial.to_array().iter().zip(&yi))
+        {
             assert!(
                 (a - b).abs() < 1e-5,
                 "{:?} {:?} vs the tape's {f:?} {yi:?}",
@@ -288,7 +294,7 @@ fn the_pose_chains_the_fused_relative_poses_from_the_identity() {
                 .unwrap()
                 .unwrap();
             // P_(i+1) = P_i [R | t] with R = Rz Ry Rx, multiplied out by hand.
-            let [rx, ry, rz, tx, ty, tz] = e.fused.map(|v| v as f64);
+            let [rx, ry, rz, tx, ty, tz] = e.fused.to_array().map(|v| v as f64);
             let rxm = [
                 [1.0, 0.0, 0.0],
                 [0.0, rx.cos(), -rx.sin()],
@@ -624,4 +630,45 @@ fn a_loss_far_above_the_rows_level_is_skipped_unless_the_guard_is_off() {
             assert_eq!(e.update, Update::Applied);
         });
     }
+}
+
+/// `clean(seed)` as the 8-bit interleaved RGB image it could have come from, and those bytes'
+/// network values (`v / 255 - 0.5`, channel-major), computed here by hand.
+fn clean_rgb8(seed: u64) -> (Vec<u8>, Vec<f32>) {
+    let f = clean(seed);
+    let bytes: Vec<u8> = (0..H * W)
+        .flat_map(|p| (0..3).map(move |c| (c, p)))
+        .map(|(c, p)| ((f[c * H * W + p] + 0.5) * 255.0).round() as u8)
+        .collect();
+    let values = (0..3 * H * W)
+        .map(|i| bytes[(i % (H * W)) * 3 + i / (H * W)] as f32 / 255.0 - 0.5)
+        .collect();
+    (bytes, values)
+}
+
+#[test]
+fn an_8_bit_frame_is_normalised_and_resized_inside() {
+    pooled(|| {
+        let mut a = calibrated(9, Config::new(H, W));
+        let mut b = calibrated(9, Config::new(H, W));
+        for i in 0..4 {
+            let (bytes, values) = clean_rgb8(40 + i as u64);
+            let frame = vio_tta::Frame::rgb8(W, H, &bytes).unwrap();
+            let t = i as f64 * DT;
+            let x = a.push_frame(&frame, t, &imu_for_frame(i)).unwrap();
+            let y = b.push(&values, t, &imu_for_frame(i)).unwrap();
+            assert_eq!(x.map(|e| e.fused), y.map(|e| e.fused), "frame {i}");
+        }
+        // A grey frame twice the size each way: resized and spread over R, G and B inside. A
+        // flat frame resizes to the same flat value (the filter's weights sum to one), so
+        // the answer is known without the resize.
+        let grey = vec![77u8; 4 * H * W];
+        let big = vio_tta::Frame::grey8(2 * W, 2 * H, &grey).unwrap();
+        let flat = vec![77.0 / 255.0 - 0.5; 3 * H * W];
+        let t = 4.0 * DT;
+        let x = a.push_frame(&big, t, &imu_for_frame(4)).unwrap().unwrap();
+        let y = b.push(&flat, t, &imu_for_frame(4)).unwrap().unwrap();
+        assert_eq!(x.fused, y.fused);
+        assert_eq!(x.pose, y.pose);
+    });
 }

@@ -43,13 +43,38 @@ fn warm_frames_allocate_nothing() {
             fewest = fewest.min(tensor::alloc::allocations() - n0);
             assert_eq!(kinds, [true, true], "round {round} has both kinds of frame");
         }
+        // 8-bit RGB camera frames twice the network's size, resized inside: once the resizer
+        // has seen the size, no more allocation either.
+        let bytes: Vec<Vec<u8>> = (0..8u8)
+            .map(|k| {
+                (0..12 * H * W)
+                    .map(|i| (i as u8).wrapping_mul(31) ^ k)
+                    .collect()
+            })
+            .collect();
+        let frame = |k: usize| vio_tta::Frame::rgb8(2 * W, 2 * H, &bytes[k]).unwrap();
+        let t = |k: usize| (24 + k) as f64 * DT;
+        let imus: Vec<_> = (24..32).map(imu_for_frame).collect();
+        for k in 0..2 {
+            o.push_frame(&frame(k), t(k), &imus[k]).unwrap();
+        }
+        let n0 = tensor::alloc::allocations();
+        for k in 2..8 {
+            o.push_frame(&frame(k), t(k), &imus[k]).unwrap();
+        }
+        let resized = tensor::alloc::allocations() - n0;
         if cfg!(target_arch = "x86_64") {
             assert_eq!(fewest, 0, "four warm frames allocated {fewest} times");
+            assert_eq!(resized, 0, "six resized frames allocated {resized} times");
         } else {
             // Known gap (aarch64): faer's generic GEMM (gemm-common 0.19) allocates its packing
             // buffers on every call; our own kernels allocate nothing. Bounded so more shows.
             println!("four warm frames allocated {fewest} times (faer's GEMM packing)");
             assert!(fewest <= 256, "four warm frames allocated {fewest} times");
+            assert!(
+                resized <= 512,
+                "six resized frames allocated {resized} times"
+            );
         }
     });
 }

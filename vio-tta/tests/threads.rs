@@ -19,7 +19,7 @@ fn drive(o: &mut Odometry, look: u64) -> (Vec<[u32; 6]>, Snapshot) {
             dark(400 + f as u64)
         };
         if let Some(e) = o.push(&frame, f as f64 * DT, &imu_for_frame(f)).unwrap() {
-            poses.push(e.fused.map(f32::to_bits));
+            poses.push(e.fused.to_array().map(f32::to_bits));
         }
     }
     (poses, snapshot(o))

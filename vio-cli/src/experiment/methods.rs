@@ -206,7 +206,7 @@ fn tta(
         let e = odo.push(&frame, stream.times[f], &imu)?;
         secs += t.elapsed().as_secs_f64();
         if let Some(e) = e {
-            out.push(to_f64(&e.fused));
+            out.push(to_f64(&e.fused.to_array()));
             ks.push(e.domain.k);
             tick();
         }
