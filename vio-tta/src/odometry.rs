@@ -423,6 +423,38 @@ impl Odometry {
         Proxy::calibrate(&ddfs)
     }
 
+    /// Consecutive camera frames as network pairs `[f_j | f_(j+1)]` (resized and normalised as
+    /// [`Odometry::push_frame`] does).
+    fn frame_pairs(&mut self, frames: &[Frame]) -> Result<Vec<Vec<f32>>, TtaError> {
+        let n3 = self.frame_len();
+        let size = (self.cfg.height, self.cfg.width);
+        let mut planes = vec![0.0; frames.len() * n3];
+        for (f, out) in frames.iter().zip(planes.chunks_exact_mut(n3)) {
+            self.resizer
+                .to_network(f, size, out)
+                .map_err(vio_model::ModelError::from)?;
+        }
+        Ok(planes
+            .windows(2 * n3)
+            .step_by(n3)
+            .map(<[f32]>::to_vec)
+            .collect())
+    }
+
+    /// [`Odometry::calibrate_source`] from consecutive clean camera frames (8-bit, any size:
+    /// `n` frames give `n - 1` pairs; default [`crate::CALIBRATION_FRAMES`] pairs).
+    pub fn calibrate_source_frames(&mut self, frames: &[Frame]) -> Result<Proxy, TtaError> {
+        let pairs = self.frame_pairs(frames)?;
+        self.calibrate_source(&pairs)
+    }
+
+    /// [`Odometry::add_domain`] from consecutive camera frames of that domain (8-bit, any
+    /// size: `n` frames give `n - 1` pairs).
+    pub fn add_domain_frames(&mut self, frames: &[Frame]) -> Result<usize, TtaError> {
+        let pairs = self.frame_pairs(frames)?;
+        self.add_domain(&pairs)
+    }
+
     /// Records (or re-records) the source proxy `d^0` from clean frame pairs (`6 x H x W`
     /// each; default [`crate::CALIBRATION_FRAMES`] of them): their mean ddf and spread.
     pub fn calibrate_source<I>(&mut self, pairs: I) -> Result<Proxy, TtaError>
