@@ -12,6 +12,9 @@
 //! - `embedded` (feature `embedded-weights`, default): the default weights compiled in,
 //!   [`UlVio::embedded`].
 
+
+#![warn(missing_docs)]
+
 #[cfg(feature = "embedded-weights")]
 pub mod embedded;
 mod error;

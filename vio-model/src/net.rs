@@ -98,13 +98,26 @@ pub struct LoadReport {
 /// The network: parameters (inside the tape's [`Graph`]) and where each layer's are.
 #[derive(Debug)]
 pub struct UlVio {
+    // The layers are for the crates of this project that drive the tape themselves (the
+    // adaptation, the benches); applications use the methods. Hidden rather than private so
+    // that those crates need no accessor per split borrow.
     /// The tape and the parameters; the per-layer ids below index `graph.params`.
+    #[doc(hidden)]
     pub graph: Graph,
+    /// The visual encoder's layers.
+    #[doc(hidden)]
     pub visual: VisualEncoder,
+    /// The inertial encoder's layers.
+    #[doc(hidden)]
     pub inertial: InertialEncoder,
+    /// The fused decoder `D_f`.
+    #[doc(hidden)]
     pub pose_net: Mlp,
+    /// The inertial decoder `D_i`, when the weights have one.
+    #[doc(hidden)]
     pub inertial_decoder: Option<Mlp>,
     /// BatchNorm `num_batches_tracked` counters, by the BatchNorm's name prefix.
+    #[doc(hidden)]
     pub bn_counters: Vec<(String, i64)>,
 }
 
@@ -371,6 +384,22 @@ impl UlVio {
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, ModelError> {
         let ck = crate::weights::parse_checkpoint(bytes, "<weights bytes>")?;
         Ok(Self::from_checkpoint(&ck, InertialDecoderPolicy::Absent)?.0)
+    }
+
+    /// Whether the model has the inertial decoder `D_i`, whose inertial-only pose the
+    /// adaptation learns from (the released checkpoint has none; the embedded weights do).
+    pub fn has_inertial_decoder(&self) -> bool {
+        self.inertial_decoder.is_some()
+    }
+
+    /// Learnt parameters (weights, biases, BatchNorm gamma/beta; not the running
+    /// statistics): 944,286 with the inertial decoder, 893,976 without.
+    pub fn parameter_count(&self) -> usize {
+        self.params()
+            .iter()
+            .filter(|(_, p)| !p.name.contains(".running_"))
+            .map(|(_, p)| p.value.numel())
+            .sum()
     }
 
     /// A model with the values of `ck`. Every tensor must be present with its shape, except the
