@@ -15,8 +15,9 @@ pub const BN_MOMENTUM: f32 = 0.1;
 /// The fused decoder's dropout probability.
 pub const DROPOUT: f32 = 0.2;
 pub use vio_data::{IMU_CH, IMU_LEN};
-/// Smallest accepted input side.
-pub const MIN_SIDE: usize = 64;
+/// Smallest accepted input side: any non-empty frame runs, as in PyTorch (each stride-2 layer
+/// maps a side n to ceil(n / 2), so the global pool always has a pixel).
+pub const MIN_SIDE: usize = 1;
 
 /// The visual encoder's layers: name, input and output channels, kernel, stride.
 pub const VISUAL_LAYERS: [(&str, usize, usize, usize, usize); 8] = [

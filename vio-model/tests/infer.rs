@@ -50,7 +50,7 @@ fn other_sizes_and_batches_run_and_agree_with_the_tape() {
     // (the spec: every pair is independent).
     let mut m = UlVio::new(7, true);
     let mut rng = SplitMix64(1);
-    for (n, h, w) in [(1, 64, 64), (2, 190, 510), (1, 97, 131)] {
+    for (n, h, w) in [(1, 64, 64), (2, 190, 510), (1, 97, 131), (1, 47, 127), (2, 5, 9), (1, 1, 1)] {
         let pair = Tensor::from_vec(
             [n, 6, h, w],
             (0..n * 6 * h * w).map(|_| rng.uniform() - 0.5).collect(),
@@ -97,14 +97,11 @@ fn other_sizes_and_batches_run_and_agree_with_the_tape() {
             }
         }
     }
+    // Any side PyTorch's network takes (each stride-2 layer maps n to ceil(n / 2) >= 1); an
+    // empty side is refused.
     let mut s = Session::new();
     let err = s
-        .run(
-            &m,
-            &[0.0; 6 * 32 * 32],
-            Shape::from([1, 6, 32, 32]),
-            &[0.0; 66],
-        )
+        .run(&m, &[], Shape::from([1, 6, 0, 32]), &[0.0; 66])
         .unwrap_err();
-    assert!(err.to_string().contains("H, W >= 64"), "{err}");
+    assert!(err.to_string().contains("H, W >= 1"), "{err}");
 }

@@ -29,9 +29,9 @@ pub const DEFAULT_BETA: f32 = 0.01;
 /// How an [`Odometry`] runs.
 #[derive(Clone, Debug)]
 pub struct Config {
-    /// Frame height in pixels (at least 64; 256 for the released model).
+    /// Frame height in pixels (any from 1; the models were trained at 256).
     pub height: usize,
-    /// Frame width in pixels (at least 64; 512 for the released model).
+    /// Frame width in pixels (any from 1; the models were trained at 512).
     pub width: usize,
     /// The optimizer of each dictionary row, as a fresh template: every row gets its own copy,
     /// so that Adam's moments (or SGD momentum) of one domain never mix with another's.
