@@ -537,7 +537,8 @@ fn construction_checks_its_arguments() {
         Odometry::new(UlVio::new(1, false), Config::new(H, W)),
         Err(TtaError::Model(_))
     ));
-    assert!(Odometry::new(model(1), Config::new(32, W)).is_err());
+    assert!(Odometry::new(model(1), Config::new(0, W)).is_err());
+    assert!(Odometry::new(model(1), Config::new(32, W)).is_ok());
     let mut c = Config::new(H, W);
     c.optimizer = Optimizer::sgd(f32::NAN);
     assert!(matches!(Odometry::new(model(1), c), Err(TtaError::Arg(_))));
