@@ -41,7 +41,11 @@ pub struct Session {
 /// The poses of one run, `[N, 6]` each, borrowed from the session.
 #[derive(Debug)]
 pub struct Poses<'a> {
+    /// `y_f`, `N * 6` values row-major: per pair `[rx, ry, rz, tx, ty, tz]`, Euler angles in
+    /// radians and translation in metres, frame t to t+1 in the camera frame.
     pub fused: &'a [f32],
+    /// `y_i`, the inertial-only pose in the same layout; `None` when the model has no
+    /// inertial decoder.
     pub inertial: Option<&'a [f32]>,
 }
 

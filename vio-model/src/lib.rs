@@ -12,7 +12,6 @@
 //! - `embedded` (feature `embedded-weights`, default): the default weights compiled in,
 //!   [`UlVio::embedded`].
 
-
 #![warn(missing_docs)]
 
 #[cfg(feature = "embedded-weights")]

@@ -9,8 +9,10 @@ use tensor::{Shape, Tensor};
 
 /// LeakyReLU's negative slope, everywhere in the network.
 pub const LEAKY: f32 = 0.1;
-/// BatchNorm's epsilon and momentum (PyTorch's defaults).
+/// BatchNorm's epsilon, added to the variance (PyTorch's default).
 pub const BN_EPS: f32 = 1e-5;
+/// BatchNorm's momentum, the batch statistics' weight in the running update (PyTorch's
+/// default).
 pub const BN_MOMENTUM: f32 = 0.1;
 /// The fused decoder's dropout probability.
 pub const DROPOUT: f32 = 0.2;
@@ -29,40 +31,55 @@ pub const VISUAL_LAYERS: [(&str, usize, usize, usize, usize); 8] = [
     ("conv5_1", 192, 64, 3, 1),
     ("conv6", 64, 378, 3, 2),
 ];
-/// Visual and inertial feature sizes.
+/// Size of the visual feature (conv6's channels, and `visual_head`'s output).
 pub const VISUAL_DIM: usize = 378;
+/// Size of the inertial feature (`inertial_encoder.proj`'s output).
 pub const INERTIAL_DIM: usize = 128;
 
 /// A convolution (no bias) followed by BatchNorm and LeakyReLU.
 #[derive(Clone, Copy, Debug)]
 pub struct ConvBn {
+    /// `<layer>.conv.weight`, `[out, in, k, k]`.
     pub w: ParamId,
+    /// `<layer>.norm.*`, `[out]` each.
     pub bn: BnParams,
+    /// The convolution's stride, in both directions (1 or 2).
     pub stride: usize,
+    /// Zero padding on every side, `k / 2`.
     pub pad: usize,
 }
 
 /// `E_v`: eight conv layers, global average pooling, and `visual_head`.
 #[derive(Clone, Debug)]
 pub struct VisualEncoder {
+    /// conv1 .. conv6 in the order of [`VISUAL_LAYERS`].
     pub layers: Vec<ConvBn>,
+    /// `visual_encoder.visual_head.weight`, `[378, 378]` (`[out, in]`).
     pub head_w: ParamId,
+    /// `visual_encoder.visual_head.bias`, `[378]`.
     pub head_b: ParamId,
 }
 
 /// A Conv1d (with bias) followed by BatchNorm1d and LeakyReLU.
 #[derive(Clone, Copy, Debug)]
 pub struct Conv1dBn {
+    /// `inertial_encoder.encoder_conv.{0,4,8}.weight`, `[out, in, 3]`.
     pub w: ParamId,
+    /// `inertial_encoder.encoder_conv.{0,4,8}.bias`, `[out]`.
     pub b: ParamId,
+    /// `inertial_encoder.encoder_conv.{1,5,9}.*`, `[out]` each.
     pub bn: BnParams,
 }
 
 /// `E_i`: three Conv1d layers over the IMU window, then `proj`.
 #[derive(Clone, Debug)]
 pub struct InertialEncoder {
+    /// The three Conv1d layers, 6 -> 32 -> 64 -> 64 channels (kernel 3, padding 1).
     pub convs: Vec<Conv1dBn>,
+    /// `inertial_encoder.proj.weight`, `[128, 704]`: over the last conv's output flattened
+    /// channel-major (index `c * 11 + l`).
     pub proj_w: ParamId,
+    /// `inertial_encoder.proj.bias`, `[128]`.
     pub proj_b: ParamId,
 }
 
@@ -70,6 +87,8 @@ pub struct InertialEncoder {
 /// `regressor.2`; each entry is a Linear's (weight, bias).
 #[derive(Clone, Copy, Debug)]
 pub struct Mlp {
+    /// `mlp.0`, `mlp.2`, `regressor.0`, `regressor.2` in that order: weights `[out, in]`
+    /// (in -> 128 -> 128 -> 128 -> 6), biases `[out]`.
     pub layers: [(ParamId, ParamId); 4],
 }
 

@@ -48,21 +48,32 @@ pub enum Stage {
 /// spec's.
 #[derive(Clone, Debug)]
 pub struct TrainConfig {
+    /// Which parameters are trained, on which pose.
     pub stage: Stage,
+    /// Epochs to train in all; a resumed trainer runs only those not yet done.
     pub epochs: usize,
+    /// Samples per batch (must be positive); an epoch's last batch may be smaller, and is
+    /// skipped if it holds a single sample (unless the set has only one).
     pub batch: usize,
-    /// Learning rate, and `(epoch, rate)` steps that replace it from that epoch on.
+    /// Learning rate from epoch 0 (until a step in `lr_steps` replaces it).
     pub lr: f32,
+    /// `(epoch, rate)` steps: from that epoch (counting from 0) on, the learning rate is
+    /// `rate`; the latest step at or before the epoch wins.
     pub lr_steps: Vec<(usize, f32)>,
+    /// Adam's L2 penalty: `weight_decay * p` added to each gradient (not decoupled).
     pub weight_decay: f32,
+    /// Weight of the rotation error against the translation error in the loss (spec: 100).
     pub alpha: f32,
     /// **\[ours\]** Stage 1 only: also train the inertial decoder on `y_i`, adding this weight
     /// times its loss, so that the inertial encoder learns what an inertial-only pose needs
     /// (over the encoder stage 1 trains for the fused pose alone, a stage-2 decoder cannot
     /// tell speed: see training/README). 0 (the spec's stage 1) leaves `D_i` out.
     pub inertial_weight: f32,
+    /// Dropout (p = 0.2) in the decoders during training.
     pub dropout: bool,
+    /// Mirror each sample left to right with probability 0.5 ([`hflip`]).
     pub flip: bool,
+    /// Seed of the sample order, the flips and the dropout masks: a run is reproducible.
     pub seed: u64,
     /// Where to write `model.safetensors` and `trainer.safetensors` after each epoch.
     pub checkpoint_dir: Option<PathBuf>,
@@ -124,9 +135,13 @@ impl TrainConfig {
 /// What one epoch did.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EpochLog {
+    /// The epoch (counting from 0).
     pub epoch: usize,
+    /// Steps (batches) taken since the run began, this epoch included.
     pub steps: usize,
+    /// The mean of this epoch's batch losses.
     pub mean_loss: f32,
+    /// The learning rate this epoch used.
     pub lr: f32,
     /// Validation translation RMSE (m) and rotation RMSE (degrees), when a set was given.
     pub val: Option<(f32, f32)>,
@@ -151,10 +166,13 @@ impl std::fmt::Display for EpochLog {
 
 /// Runs training: owns the optimizer, the sample order and the batch buffers.
 pub struct Trainer {
+    /// The run's settings.
     pub cfg: TrainConfig,
+    /// The optimizer and its moments, one per parameter (saved in `trainer.safetensors`).
     pub opt: Adam,
-    /// Epochs finished and steps taken so far (restored on resume).
+    /// Epochs finished so far (restored on resume).
     pub epoch: usize,
+    /// Steps (batches) taken so far, over all epochs (restored on resume).
     pub step: usize,
     pair: Vec<f32>,
     imu: Vec<f32>,

@@ -17,13 +17,21 @@ use tensor::{Shape, Tensor};
 /// `num_batches_tracked`) keep their values.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Value {
+    /// A float tensor, converted to f32 whatever precision it was stored in.
     F32(Tensor),
-    I64 { shape: Vec<usize>, data: Vec<i64> },
+    /// An integer tensor (stored as i64 or i32).
+    I64 {
+        /// Its dimensions; empty for a scalar such as `num_batches_tracked`.
+        shape: Vec<usize>,
+        /// Its values in row-major order.
+        data: Vec<i64>,
+    },
 }
 
 /// How floats are stored in a saved file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum StoreAs {
+    /// Single precision: the values exactly.
     #[default]
     F32,
     /// Half precision: half the bytes, poses within about 1e-3 of f32.
@@ -33,7 +41,11 @@ pub enum StoreAs {
 /// Named tensors in file order, plus the file's metadata.
 #[derive(Clone, Debug, Default)]
 pub struct Checkpoint {
+    /// `(state_dict name, value)` pairs, in file order when read (state_dict order for a
+    /// `.pth`).
     pub tensors: Vec<(String, Value)>,
+    /// The safetensors header's `__metadata__` strings (e.g. a trainer's `epoch` and
+    /// `step`); empty when the file has none (always, for a `.pth`).
     pub metadata: HashMap<String, String>,
     /// Bytes each tensor took in the file it was read from (empty for a built checkpoint).
     pub stored_bytes: HashMap<String, usize>,

@@ -41,7 +41,10 @@ fn either_format_from_a_path_or_bytes_gives_the_same_model() {
         .all(|(n, _)| !n.starts_with("inertial_decoder.")));
     let learnt = want.iter().filter(|(n, _)| !n.contains(".running_"));
     assert_eq!(learnt.map(|(_, v)| v.len()).sum::<usize>(), 893_976);
-    assert_eq!((b.parameter_count(), b.has_inertial_decoder()), (893_976, false));
+    assert_eq!(
+        (b.parameter_count(), b.has_inertial_decoder()),
+        (893_976, false)
+    );
     let embedded = UlVio::embedded().unwrap();
     assert_eq!(embedded.parameter_count(), 944_286);
     assert!(embedded.has_inertial_decoder());

@@ -108,7 +108,9 @@ pub enum PthError {
     /// The file could not be read from disk.
     #[error("{file}: cannot read: {source}")]
     Io {
+        /// The file: its path, or the label given to [`read_pth_bytes`].
         file: String,
+        /// The operating system's error.
         #[source]
         source: std::io::Error,
     },
@@ -117,57 +119,89 @@ pub enum PthError {
         "{file}: legacy (pre-1.6, non-zip) torch.save format is not supported; \
          re-save it with a current torch"
     )]
-    Legacy { file: String },
+    Legacy {
+        /// The file: its path, or the label given to [`read_pth_bytes`].
+        file: String,
+    },
     /// The zip structure is broken or truncated.
     #[error("{file}: bad zip: {what}")]
-    Zip { file: String, what: String },
+    Zip {
+        /// The file: its path, or the label given to [`read_pth_bytes`].
+        file: String,
+        /// What is wrong, e.g. which central directory entry is truncated.
+        what: String,
+    },
     /// A needed entry is compressed; torch never does this, so the file was repacked.
     #[error(
         "{file}: zip entry `{entry}` is compressed (method {method}); only STORED entries \
          are supported"
     )]
     Compressed {
+        /// The file: its path, or the label given to [`read_pth_bytes`].
         file: String,
+        /// The entry's name in the archive, e.g. `archive/data/0`.
         entry: String,
+        /// The zip compression method number (8 is deflate; STORED is 0).
         method: u16,
     },
     /// A needed entry's bytes do not match its CRC-32: the file is corrupt.
     #[error("{file}: zip entry `{entry}` is corrupt: CRC-32 is {actual:#010x}, expected {expected:#010x}")]
     Crc {
+        /// The file: its path, or the label given to [`read_pth_bytes`].
         file: String,
+        /// The entry's name in the archive.
         entry: String,
+        /// The CRC-32 the central directory records for the entry.
         expected: u32,
+        /// The CRC-32 of the bytes actually in the file.
         actual: u32,
     },
     /// An entry the checkpoint refers to is not in the archive.
     #[error("{file}: missing record `{record}`")]
-    MissingRecord { file: String, record: String },
+    MissingRecord {
+        /// The file: its path, or the label given to [`read_pth_bytes`].
+        file: String,
+        /// The entry sought, e.g. `<archive>/data.pkl` or `archive/data/3`.
+        record: String,
+    },
     /// The pickle uses an opcode outside the set `torch.save` emits.
     #[error("{file}: data.pkl offset {pos}: unsupported pickle opcode {opcode:#04x}")]
     UnsupportedOpcode {
+        /// The file: its path, or the label given to [`read_pth_bytes`].
         file: String,
+        /// Byte offset of the opcode in `data.pkl`.
         pos: usize,
+        /// The opcode byte.
         opcode: u8,
     },
     /// The pickle is malformed (truncated, stack underflow, wrong argument types, ...).
     #[error("{file}: data.pkl offset {pos}: {what}")]
     Pickle {
+        /// The file: its path, or the label given to [`read_pth_bytes`].
         file: String,
+        /// Byte offset in `data.pkl` of the opcode that failed.
         pos: usize,
+        /// What is wrong, e.g. a stack underflow.
         what: String,
     },
     /// A tensor's storage class is one this reader does not decode (complex, quantized, ...).
     #[error("{file}: tensor `{tensor}` has unsupported storage type `{storage}`")]
     UnsupportedDtype {
+        /// The file: its path, or the label given to [`read_pth_bytes`].
         file: String,
+        /// The tensor's state_dict key.
         tensor: String,
+        /// The storage class as `module.Class`, e.g. `torch.ComplexFloatStorage`.
         storage: String,
     },
     /// A tensor's size, stride or offset is invalid.
     #[error("{file}: tensor `{tensor}`: {what}")]
     Tensor {
+        /// The file: its path, or the label given to [`read_pth_bytes`].
         file: String,
+        /// The tensor's state_dict key.
         tensor: String,
+        /// What is invalid, e.g. its size or stride, or the size budget exceeded.
         what: String,
     },
     /// A tensor addresses bytes past the end of its storage.
@@ -175,15 +209,25 @@ pub enum PthError {
         "{file}: tensor `{tensor}` needs {needed} bytes but storage `{record}` has {available}"
     )]
     StorageTooSmall {
+        /// The file: its path, or the label given to [`read_pth_bytes`].
         file: String,
+        /// The tensor's state_dict key.
         tensor: String,
+        /// The storage's entry in the archive, `<archive>/data/<key>`.
         record: String,
+        /// Bytes the tensor's offset, size and stride reach, from the storage's start.
         needed: u128,
+        /// Bytes the entry holds.
         available: usize,
     },
     /// The pickled object is not a state_dict, nor a dict wrapping one.
     #[error("{file}: no state_dict found: {what}")]
-    NoStateDict { file: String, what: String },
+    NoStateDict {
+        /// The file: its path, or the label given to [`read_pth_bytes`].
+        file: String,
+        /// Why none was found, e.g. `no dict of tensors in the checkpoint`.
+        what: String,
+    },
 }
 
 /// Reads every tensor of the state_dict saved in `path`, in the state_dict's order.
