@@ -10,7 +10,7 @@
 //!   resumption, over a `DataSource`.
 //! - [`weights`]: safetensors (f32 or f16) load and save.
 //! - `embedded` (feature `embedded-weights`, default): the default weights compiled in,
-//!   [`UlVio::embedded`].
+//!   `UlVio::embedded`.
 
 #![warn(missing_docs)]
 

@@ -177,8 +177,11 @@ pub struct Trainer {
     pair: Vec<f32>,
     imu: Vec<f32>,
     target: Vec<f32>,
-    on_step: Option<Box<dyn FnMut(&StepProgress) + Send>>,
+    on_step: Option<StepHook>,
 }
+
+/// What [`Trainer::on_step`] keeps.
+type StepHook = Box<dyn FnMut(&StepProgress) + Send>;
 
 impl std::fmt::Debug for Trainer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {

@@ -50,7 +50,14 @@ fn other_sizes_and_batches_run_and_agree_with_the_tape() {
     // (the spec: every pair is independent).
     let mut m = UlVio::new(7, true);
     let mut rng = SplitMix64(1);
-    for (n, h, w) in [(1, 64, 64), (2, 190, 510), (1, 97, 131), (1, 47, 127), (2, 5, 9), (1, 1, 1)] {
+    for (n, h, w) in [
+        (1, 64, 64),
+        (2, 190, 510),
+        (1, 97, 131),
+        (1, 47, 127),
+        (2, 5, 9),
+        (1, 1, 1),
+    ] {
         let pair = Tensor::from_vec(
             [n, 6, h, w],
             (0..n * 6 * h * w).map(|_| rng.uniform() - 0.5).collect(),

@@ -45,9 +45,12 @@ fn either_format_from_a_path_or_bytes_gives_the_same_model() {
         (b.parameter_count(), b.has_inertial_decoder()),
         (893_976, false)
     );
-    let embedded = UlVio::embedded().unwrap();
-    assert_eq!(embedded.parameter_count(), 944_286);
-    assert!(embedded.has_inertial_decoder());
+    #[cfg(feature = "embedded-weights")]
+    {
+        let embedded = UlVio::embedded().unwrap();
+        assert_eq!(embedded.parameter_count(), 944_286);
+        assert!(embedded.has_inertial_decoder());
+    }
     for m in [&a, &c, &d] {
         assert!(
             values(m) == want,

@@ -2,6 +2,8 @@
 //! here by hand) as the independent answer; against damaged copies of it, which must fail
 //! cleanly; and against tiny hand-built archives for strides, offsets, dtypes and errors.
 
+#![cfg(feature = "pth")]
+
 use std::collections::HashMap;
 use std::path::PathBuf;
 use vio_model::pth::{read_pth, read_pth_bytes, PthData, PthError, PthTensor};

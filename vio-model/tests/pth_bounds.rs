@@ -6,6 +6,8 @@
 //! a constant times the input plus the documented output budget. Before the fix these inputs
 //! allocated gigabytes: each reuse copied the value.
 
+#![cfg(feature = "pth")]
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use vio_model::pth::{read_pth_bytes, PthData, PthError, PthTensor};

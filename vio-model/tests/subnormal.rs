@@ -2,6 +2,8 @@
 //! flush them, the poses do not change, and the caller's floating-point mode is left alone (the
 //! adaptation step's check is in vio-tta's tests).
 
+#![cfg(feature = "training")]
+
 use tensor::{FloatMode, Shape};
 use vio_model::infer::Session;
 use vio_model::train::{InMemorySource, TrainConfig, Trainer};

@@ -1,6 +1,8 @@
 //! Training: the loss falls on a small fixed set, stage 2 touches only the inertial decoder,
 //! a resumed run continues exactly where it stopped, and the flip augmentation mirrors.
 
+#![cfg(feature = "training")]
+
 use tensor::dropout::SplitMix64;
 use tensor::Threads;
 use vio_model::train::{hflip, InMemorySource, Stage, TrainConfig, Trainer};

@@ -55,12 +55,12 @@ fn warm_frames_allocate_nothing() {
         let frame = |k: usize| vio_tta::Frame::rgb8(2 * W, 2 * H, &bytes[k]).unwrap();
         let t = |k: usize| (24 + k) as f64 * DT;
         let imus: Vec<_> = (24..32).map(imu_for_frame).collect();
-        for k in 0..2 {
-            o.push_frame(&frame(k), t(k), &imus[k]).unwrap();
+        for (k, imu) in imus.iter().enumerate().take(2) {
+            o.push_frame(&frame(k), t(k), imu).unwrap();
         }
         let n0 = tensor::alloc::allocations();
-        for k in 2..8 {
-            o.push_frame(&frame(k), t(k), &imus[k]).unwrap();
+        for (k, imu) in imus.iter().enumerate().skip(2) {
+            o.push_frame(&frame(k), t(k), imu).unwrap();
         }
         let resized = tensor::alloc::allocations() - n0;
         if cfg!(target_arch = "x86_64") {
