@@ -92,7 +92,7 @@ pub struct Adapter {
     pub opt: Optimizer,
     /// The rotation weight of `L_TTA` (spec: 100).
     pub alpha: f32,
-    /// The translation weight of `L_TTA` (spec: 1). **[ours]**: the loss is
+    /// The translation weight of `L_TTA` (spec: 1). **\[ours\]**: the loss is
     /// `beta ||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2`, the spec's `beta = 1`. See
     /// [`crate::Config::beta`] for why it is a parameter.
     pub beta: f32,

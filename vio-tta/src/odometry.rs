@@ -22,7 +22,7 @@ use vio_model::UlVio;
 /// 1e-4..1e-3, beta 1..0 that lowered t_rmse on every drive and kind (`results/tuning/`).
 pub const DEFAULT_LR: f32 = 1e-3;
 
-/// The default translation weight `beta` of `L_TTA` (**[ours]**; the spec's loss is 1): see
+/// The default translation weight `beta` of `L_TTA` (**\[ours\]**; the spec's loss is 1): see
 /// [`Config::beta`] and [`DEFAULT_LR`].
 pub const DEFAULT_BETA: f32 = 0.01;
 
@@ -39,7 +39,7 @@ pub struct Config {
     pub optimizer: Optimizer,
     /// The rotation weight of `L_TTA` (default 100).
     pub alpha: f32,
-    /// The translation weight of `L_TTA` (default [`DEFAULT_BETA`]). **[ours]**: the spec's loss
+    /// The translation weight of `L_TTA` (default [`DEFAULT_BETA`]). **\[ours\]**: the spec's loss
     /// is `||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2`, i.e. `beta = 1`; we write
     /// `L_TTA = beta ||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2`.
     ///
@@ -58,7 +58,7 @@ pub struct Config {
     pub loss_guard: Option<LossGuard>,
 }
 
-/// **[ours]** A row's step is skipped ([`Update::Skipped`], the row keeps its values) when its
+/// **\[ours\]** A row's step is skipped ([`Update::Skipped`], the row keeps its values) when its
 /// loss exceeds `factor` times the row's recent level, once the row has taken `warmup` steps:
 /// one pair with a broken pseudo-label (an IMU glitch, a mismatched domain) cannot throw a
 /// row far from where its frames had brought it. The level is a running mean of the row's
