@@ -13,7 +13,7 @@ WHAT=${1:-all}
 KITTI=${KITTI:-../shared/data/kitti}
 
 if [ "$WHAT" != arm ]; then
-  cargo build --release -p vio-cli
+  cargo build --release -p ulvio-cli
   BIN=target/release/ulvio
   echo "native: $($BIN env | tail -1)"
   echo "qemu Nehalem: $(qemu-x86_64 -cpu Nehalem $BIN env | tail -1)"
@@ -31,5 +31,5 @@ if [ "$WHAT" != x86 ]; then
   export CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_LINKER=aarch64-linux-gnu-gcc
   export CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_RUNNER="qemu-aarch64 -L /usr/aarch64-linux-gnu"
   export CARGO_TARGET_DIR=${ARM_TARGET_DIR:-target/aarch64-check}
-  cargo test --no-fail-fast --release --target aarch64-unknown-linux-gnu -p tensor -p vio-model -p vio-tta
+  cargo test --no-fail-fast --release --target aarch64-unknown-linux-gnu -p ulvio-tensor -p ulvio-model -p ulvio-tta
 fi

@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-target/release/ulvio}
 W=${1:-}
-[ -x "$BIN" ] || cargo build --release -p vio-cli
+[ -x "$BIN" ] || cargo build --release -p ulvio-cli
 mkdir -p docs/source
 : > training/results.jsonl
 for s in 05 07 10; do

@@ -6,5 +6,5 @@ set -e
 FRAMES=${1:-20000}
 SIZE=${2:-128x256}
 mkdir -p target/soak
-nice -n 19 cargo run --release -p vio-cli --example soak -- "$FRAMES" "$SIZE" \
+nice -n 19 cargo run --release -p ulvio-cli --example soak -- "$FRAMES" "$SIZE" \
     | tee "target/soak/soak-$FRAMES-$SIZE.log"

@@ -15,7 +15,7 @@ THREADS=${THREADS:-2}
 DRIVES=kitti:00,kitti:01,kitti:02,kitti:04,kitti:06,kitti:08,kitti:09,procedural:101,procedural:102,procedural:103
 VAL=kitti:05,kitti:07,kitti:10
 mkdir -p training/logs "$OUT"
-[ -x "$BIN" ] || cargo build --release -p vio-cli
+[ -x "$BIN" ] || cargo build --release -p ulvio-cli
 
 resume() { [ -f "$1/trainer.safetensors" ] && echo --resume || true; }
 
@@ -52,7 +52,7 @@ export_weights() {
   "$BIN" convert "$OUT/stage2/model.safetensors" "$tmp/f16.safetensors" --dtype f16 >/dev/null
   local meta=()
   while IFS= read -r l; do meta+=(--meta "$l"); done < <(
-    cargo run --release -q -p vio-cli --example window_metrics -- "$tmp/f16.safetensors")
+    cargo run --release -q -p ulvio-cli --example window_metrics -- "$tmp/f16.safetensors")
   "$BIN" convert "$tmp/f16.safetensors" "$dst" --dtype f16 "${meta[@]}" \
     --meta "command=training/source.sh all" \
     --meta "commit=$(git rev-parse --short HEAD)" \

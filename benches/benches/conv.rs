@@ -3,7 +3,7 @@
 //! batch 1, on 2 threads (`ULVIO_THREADS` to change), in GFLOP/s; and the
 //! whole encoder's conv + BatchNorm + LeakyReLU chain.
 //!
-//! `cargo bench -p benches --bench conv`; criterion's "elem/s" is FLOP/s (2 per MAC). A table
+//! `cargo bench -p ulvio-benches --bench conv`; criterion's "elem/s" is FLOP/s (2 per MAC). A table
 //! of medians is printed first.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};

@@ -1,7 +1,7 @@
 //! The data pipeline that feeds training and adaptation: render a synthetic street frame,
 //! corrupt it, resize and normalise it into the network's input, pair by pair in order (each
 //! frame is rendered once and serves two pairs). Reports frame pairs a second at 256 x 512 on
-//! 2 threads (`ULVIO_THREADS` to change). `cargo bench -p benches --bench data`.
+//! 2 threads (`ULVIO_THREADS` to change). `cargo bench -p ulvio-benches --bench data`.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use datasets::corrupt::{Corruption, Kind};

@@ -4,7 +4,7 @@
 //! BatchNorm, dropout, Adam on everything). Trained weights (`ULVIO_WEIGHTS`, default the
 //! embedded ones) on rendered street frames, as users run it.
 //!
-//! `cargo bench -p benches --bench model`. Compare with `../shared/peers/bench_torch.py` and
+//! `cargo bench -p ulvio-benches --bench model`. Compare with `../shared/peers/bench_torch.py` and
 //! `bench_torch_train.py` run in the same minute.
 
 use autograd_lite::Sgd;

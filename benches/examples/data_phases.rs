@@ -1,7 +1,7 @@
 //! Where a data-pipeline pair's time goes: rendering a street frame, each corruption (severity
 //! 3, u8 in and out) and the conversion to the network's input, median ms of each over the
 //! same frames, on 2 threads at 256 x 512 (`ULVIO_THREADS` to change).
-//! `cargo run --release -p benches --example data_phases`.
+//! `cargo run --release -p ulvio-benches --example data_phases`.
 
 use datasets::corrupt::{Corruption, Kind};
 use datasets::resize::to_network_input;

@@ -1,5 +1,5 @@
 //! Where an adaptation step's time goes: forward, backward and update, median ms of each, on
-//! 2 threads at 256 x 512. `cargo run --release -p benches --example tta_phases`.
+//! 2 threads at 256 x 512. `cargo run --release -p ulvio-benches --example tta_phases`.
 
 use std::time::Instant;
 use tensor::dropout::SplitMix64;

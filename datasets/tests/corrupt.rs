@@ -681,7 +681,7 @@ fn corrupt_png_writes_the_corrupted_frame() {
 }
 
 /// Times every kind on a 256 x 512 RGB frame (median of 31 frames; the f32 path excludes the
-/// copy of the input): `cargo test --release -p datasets --test corrupt -- --ignored
+/// copy of the input): `cargo test --release -p ulvio-datasets --test corrupt -- --ignored
 /// --nocapture timing` (`RAYON_NUM_THREADS=1` for one core; `ULVIO_KINDS=blur,snow` to pick).
 #[test]
 #[ignore]

@@ -1,7 +1,7 @@
 //! The metrics against independent reference tools, on the real KITTI 07 ground truth and an
 //! estimate made from it by a fixed formula ([`perturbed`]).
 //!
-//! To remake the reference files: `ULVIO_REFERENCE_OUT=DIR cargo test -p datasets --release
+//! To remake the reference files: `ULVIO_REFERENCE_OUT=DIR cargo test -p ulvio-datasets --release
 //! --test metrics_reference` writes `07_gt.txt`, `07_est.txt` (KITTI) and `07_gt_tum.txt`,
 //! `07_est_tum.txt` (TUM) into DIR, byte for byte what the tests read; the commands by each
 //! number below then reproduce it.

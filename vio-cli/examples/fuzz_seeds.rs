@@ -3,7 +3,7 @@
 //! is derived from the KITTI data under `../shared` (non-commercial), so the corpus can be
 //! committed.
 //!
-//! `cargo run --release -p vio-cli --example fuzz_seeds -- fuzz/corpus`
+//! `cargo run --release -p ulvio-cli --example fuzz_seeds -- fuzz/corpus`
 
 use std::path::{Path, PathBuf};
 use tensor::Tensor;

@@ -9,7 +9,7 @@
 //! start is never taken for motion, while the dictionary and proxies carry over. The domains
 //! are photometric shifts of the rendered frames, chosen to look nothing like each other.
 //!
-//! `cargo run --release -p vio-cli --example soak -- [FRAMES] [HxW]` (default 20000 128x256)
+//! `cargo run --release -p ulvio-cli --example soak -- [FRAMES] [HxW]` (default 20000 128x256)
 
 use datasets::synth::{street_samples, DriveSpec};
 use std::time::Instant;

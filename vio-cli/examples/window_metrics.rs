@@ -2,7 +2,7 @@
 //! of the fused and the inertial-only poses over the first N pairs of a synthetic street drive
 //! along a real KITTI trajectory (`vio-cli/tests/embedded.rs` recomputes them).
 //!
-//! `cargo run --release -p vio-cli --example window_metrics -- WEIGHTS [DRIVE] [N]`
+//! `cargo run --release -p ulvio-cli --example window_metrics -- WEIGHTS [DRIVE] [N]`
 //! (default `kitti:07`, 64 pairs; needs `../shared`). Prints `KEY=VALUE` lines, the form
 //! `ulvio convert --meta` takes.
 
