@@ -4,7 +4,8 @@
 #     plain-Rust kernels and writes the same trajectory (4 frames of KITTI 07's street world)
 #     as natively, to 1e-6 (our kernels give the same bits at every level, see
 #     tensor/tests/simd.rs; faer's GEMM and glibc's libm pick their own paths per CPU);
-#  2. aarch64: the tests of tensor, vio-model and vio-tta, cross-compiled, under qemu-aarch64.
+#  2. aarch64: the tests of tensor, vio-data, vio-model and vio-tta, cross-compiled, under
+#     qemu-aarch64.
 # Needs: apt-get install qemu-user gcc-aarch64-linux-gnu libc6-dev-arm64-cross;
 #        rustup target add aarch64-unknown-linux-gnu. Usage: scripts/any-cpu.sh [x86|arm|all]
 set -euo pipefail
@@ -31,5 +32,5 @@ if [ "$WHAT" != x86 ]; then
   export CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_LINKER=aarch64-linux-gnu-gcc
   export CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_RUNNER="qemu-aarch64 -L /usr/aarch64-linux-gnu"
   export CARGO_TARGET_DIR=${ARM_TARGET_DIR:-target/aarch64-check}
-  cargo test --no-fail-fast --release --target aarch64-unknown-linux-gnu -p ulvio-tensor -p ulvio-model -p ulvio-tta
+  cargo test --no-fail-fast --release --target aarch64-unknown-linux-gnu -p ulvio-tensor -p ulvio-data -p ulvio-model -p ulvio-tta
 fi
