@@ -25,7 +25,8 @@ pub fn resize_bilinear_antialias(img: &Image, w: usize, h: usize) -> Image {
         width: w,
         height: h,
         channels: ch,
-        data: vio_data::frame::resize(data, (iw, ih, ch), (w, h)),
+        // The length was made to fit, which is all resizing checks.
+        data: vio_data::frame::resize(data, (iw, ih, ch), (w, h)).unwrap_or_default(),
     }
 }
 

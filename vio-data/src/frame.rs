@@ -68,6 +68,18 @@ pub enum FrameError {
         /// Bytes the size and format need.
         want: usize,
     },
+    /// Interleaved bytes to resize whose length is not `width * height * channels`.
+    #[error("{width} x {height} x {channels} bytes to resize, got {got}")]
+    Buffer {
+        /// Width in pixels.
+        width: usize,
+        /// Height in pixels.
+        height: usize,
+        /// Bytes a pixel.
+        channels: usize,
+        /// Bytes given.
+        got: usize,
+    },
     /// The output buffer does not hold `3 x H x W` values.
     #[error("network input of {height} x {width} needs {want} values, the buffer holds {got}")]
     Output {
@@ -294,11 +306,19 @@ impl Resizer {
         src: &[u8],
         (width, height, ch): (usize, usize, usize),
         (ow, oh): (usize, usize),
-    ) -> &[u8] {
-        debug_assert_eq!(src.len(), width * height * ch);
-        if ow == 0 || oh == 0 {
+    ) -> Result<&[u8], FrameError> {
+        if width.checked_mul(height).and_then(|n| n.checked_mul(ch)) != Some(src.len()) {
+            return Err(FrameError::Buffer {
+                width,
+                height,
+                channels: ch,
+                got: src.len(),
+            });
+        }
+        if ow == 0 || oh == 0 || width == 0 || height == 0 {
             self.resized.clear();
-            return &self.resized;
+            self.resized.resize(ow * oh * ch, 0);
+            return Ok(&self.resized);
         }
         let (cur, cw): (&[u8], usize) = if ow != width {
             let c = self.horizontal.ensure(width, ow);
@@ -314,7 +334,7 @@ impl Resizer {
             self.resized.clear();
             self.resized.extend_from_slice(cur);
         }
-        &self.resized
+        Ok(&self.resized)
     }
 
     /// Writes `frame` as the network reads it at `height x width` (see the module docs):
@@ -339,7 +359,7 @@ impl Resizer {
         let px = if (frame.width, frame.height) == (width, height) {
             frame.data
         } else {
-            self.resize(frame.data, (frame.width, frame.height, ch), (width, height))
+            self.resize(frame.data, (frame.width, frame.height, ch), (width, height))?
         };
         normalise(px, (width, height, ch), out);
         Ok(())
@@ -383,8 +403,10 @@ pub fn resize(
     src: &[u8],
     (width, height, ch): (usize, usize, usize),
     to: (usize, usize),
-) -> Vec<u8> {
-    Resizer::new().resize(src, (width, height, ch), to).to_vec()
+) -> Result<Vec<u8>, FrameError> {
+    Ok(Resizer::new()
+        .resize(src, (width, height, ch), to)?
+        .to_vec())
 }
 
 #[cfg(test)]
@@ -413,7 +435,7 @@ mod tests {
             w,
             h,
             a.channels,
-            resize(&a.data, (a.width, a.height, a.channels), (w, h)),
+            resize(&a.data, (a.width, a.height, a.channels), (w, h)).unwrap(),
         )
     }
 
@@ -598,6 +620,12 @@ mod tests {
             Frame::grey8(0, 2, &[]),
             Err(FrameError::Size { .. })
         ));
+        assert!(matches!(
+            resize(&[1, 2, 3], (2, 2, 1), (1, 1)),
+            Err(FrameError::Buffer { got: 3, .. })
+        ));
+        // An empty source resizes to black of the asked size.
+        assert_eq!(resize(&[], (0, 3, 1), (2, 1)).unwrap(), [0, 0]);
         assert!(matches!(
             Frame::grey8(MAX_SIDE + 1, 1, &[]),
             Err(FrameError::Size { .. })
