@@ -274,13 +274,16 @@ fn the_forward_is_bitwise_the_same_on_any_thread_count() {
                 );
             } else {
                 // faer's GEMM kernels elsewhere (aarch64) sum in an order that follows the
-                // block's shape, and bands follow the thread count: equal to rounding only.
+                // block's shape, and bands follow the thread count: equal to rounding only. A
+                // 576-term dot product (64 channels x 3 x 3) of values in [-1, 1] summed in
+                // another order differs by about sqrt(576) 2^-24 sum|terms| ~ 2e-4 (seen under
+                // qemu-aarch64: 1.4e-5).
                 let d = one
                     .iter()
                     .zip(&other)
                     .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
                     .fold(0.0, f32::max);
-                assert!(d < 1e-5, "{g:?} on {threads} threads: {d}");
+                assert!(d < 2e-4, "{g:?} on {threads} threads: {d}");
             }
         }
     }
