@@ -2,11 +2,12 @@
 //! content, checked against the released checkpoint's two files (PyTorch's own `.pth` and its
 //! safetensors twin, written by a different program).
 
-use std::path::PathBuf;
 use vio_model::{ModelError, UlVio};
 
-fn weights() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/weights")
+mod common;
+
+fn weights() -> std::path::PathBuf {
+    common::shared().join("weights")
 }
 
 #[test]

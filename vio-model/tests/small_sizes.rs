@@ -3,10 +3,11 @@
 //! poses PyTorch 2.15 gives for the same inputs (`../shared/peers/torch_ulvio.py`, eval mode,
 //! the script in the test's comment below), through both forward paths.
 
-use std::path::PathBuf;
 use tensor::{Shape, Tensor};
 use vio_model::infer::Session;
 use vio_model::{ForwardOpts, UlVio};
+
+mod common;
 
 // import sys, torch; sys.path.insert(0, "../shared/peers")
 // from torch_ulvio import ULVIO, load_weights
@@ -24,8 +25,7 @@ const TORCH: [((usize, usize, usize), &[f32]); 3] = [
 
 #[test]
 fn small_frames_match_pytorch() {
-    let w =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/weights/ulvio_v1.safetensors");
+    let w = common::shared().join("weights/ulvio_v1.safetensors");
     if !w.exists() {
         println!("skipping: {} is absent", w.display());
         return;
