@@ -15,8 +15,13 @@ mod common;
 // pair = torch.tensor([((i * 7919) % 1000) / 1000.0 - 0.5 for i in range(n*6*h*w)]).reshape(n, 6, h, w)
 // imu = torch.tensor([((j * 31) % 97) / 97.0 - 0.5 for j in range(n * 66)]).reshape(n, 11, 6)
 // print(m(pair, imu)[0])
+/// `(N, H, W)` of a pair batch and PyTorch's fused poses for it, `N x 6`.
+type Case = ((usize, usize, usize), &'static [f32]);
+
+// PyTorch's printed digits, kept as printed.
+#[allow(clippy::excessive_precision)]
 #[rustfmt::skip]
-const TORCH: [((usize, usize, usize), &[f32]); 3] = [
+const TORCH: [Case; 3] = [
     ((1, 47, 127), &[6.8994509e-03, 3.4196102e-03, -2.0933766e-02, -2.6396494e-02, -2.7769713e-02, 9.0900528e-01]),
     ((2, 5, 9), &[3.1757690e-03, 9.7467368e-03, -2.0041067e-02, -1.8037405e-02, -2.2845758e-02, 9.9602425e-01,
                   5.9031816e-03, 9.4038686e-03, -9.7213872e-03, 8.3145685e-04, -2.1142285e-02, 1.0132655e+00]),
