@@ -147,3 +147,139 @@ pub fn over_time(
     };
     draw().map_err(|e| named(&e).into())
 }
+
+/// Draws named point clouds `(x, y)` into the SVG file `path`, one colour each, with a legend:
+/// e.g. the ddf of every pair projected to 2-D, by true domain.
+pub fn scatter(
+    path: &Path,
+    title: &str,
+    (x_desc, y_desc): (&str, &str),
+    groups: &[(&str, &[(f64, f64)])],
+) -> Result<(), Error> {
+    let named = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    let draw = || -> Result<(), Box<dyn std::error::Error>> {
+        let root = SVGBackend::new(path, SIZE).into_drawing_area();
+        root.fill(&WHITE)?;
+        let area = root.titled(title, ("sans-serif", 20))?;
+        let pts = groups
+            .iter()
+            .flat_map(|(_, p)| p.iter().copied())
+            .filter(|(x, y)| x.is_finite() && y.is_finite());
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for (x, y) in pts {
+            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+        }
+        let pad = |a: f64, b: f64| {
+            if a < b {
+                let m = 0.05 * (b - a);
+                a - m..b + m
+            } else {
+                -1.0..1.0
+            }
+        };
+        let mut chart = ChartBuilder::on(&area)
+            .margin(MARGIN)
+            .x_label_area_size(X_LABELS)
+            .y_label_area_size(Y_LABELS)
+            .build_cartesian_2d(pad(x0, x1), pad(y0, y1))?;
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc(y_desc)
+            .draw()?;
+        for (&(name, p), colour) in groups.iter().zip(COLOURS.iter().cycle()) {
+            let style = colour.mix(0.5).filled();
+            chart
+                .draw_series(p.iter().map(|&q| Circle::new(q, 2, style)))?
+                .label(name)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| named(&e).into())
+}
+
+/// The two leading principal axes of `points` (each of length `d`), found by power iteration
+/// on their covariance with deflation, and every point's coordinates along them (centred).
+pub fn project_2d<P: AsRef<[f32]>>(points: &[P]) -> Vec<(f64, f64)> {
+    let points: Vec<&[f32]> = points.iter().map(AsRef::as_ref).collect();
+    let (n, d) = (points.len(), points.first().map_or(0, |p| p.len()));
+    if n == 0 || d == 0 {
+        return Vec::new();
+    }
+    let mean: Vec<f64> = (0..d)
+        .map(|j| points.iter().map(|p| f64::from(p[j])).sum::<f64>() / n as f64)
+        .collect();
+    let mut cov = vec![vec![0.0f64; d]; d];
+    for p in &points {
+        for a in 0..d {
+            let pa = f64::from(p[a]) - mean[a];
+            for b in 0..d {
+                cov[a][b] += pa * (f64::from(p[b]) - mean[b]);
+            }
+        }
+    }
+    let mut axes: Vec<Vec<f64>> = Vec::new();
+    for _ in 0..2 {
+        let mut v: Vec<f64> = (0..d).map(|j| 1.0 + j as f64 / d as f64).collect();
+        for _ in 0..500 {
+            let mut w: Vec<f64> = (0..d)
+                .map(|a| (0..d).map(|b| cov[a][b] * v[b]).sum())
+                .collect();
+            for u in &axes {
+                let dot: f64 = w.iter().zip(u).map(|(x, y)| x * y).sum();
+                w.iter_mut().zip(u).for_each(|(x, y)| *x -= dot * y);
+            }
+            let norm = w.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm == 0.0 {
+                break;
+            }
+            v = w.into_iter().map(|x| x / norm).collect();
+        }
+        axes.push(v);
+    }
+    points
+        .iter()
+        .map(|p| {
+            let c = |u: &[f64]| {
+                (0..d)
+                    .map(|j| (f64::from(p[j]) - mean[j]) * u[j])
+                    .sum::<f64>()
+            };
+            (c(&axes[0]), c(&axes[1]))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn projection_finds_the_spread_axis_by_hand() {
+        // Points along (1, 1, 0) / sqrt 2 at -2, 0, 2, with a small spread along z: the first
+        // coordinate is the position on the line (up to sign), the second the z offset.
+        let pts = vec![
+            vec![-2.0f32.sqrt(), -2.0f32.sqrt(), 0.1],
+            vec![0.0, 0.0, -0.2],
+            vec![2.0f32.sqrt(), 2.0f32.sqrt(), 0.1],
+        ];
+        let p = project_2d(&pts);
+        let first: Vec<f64> = p.iter().map(|q| q.0.abs()).collect();
+        for (got, want) in first.iter().zip([2.0f64, 0.0, 2.0]) {
+            assert!((got - want).abs() < 1e-5, "{first:?}");
+        }
+        // z centred: 0.1, -0.2, 0.1 minus their mean 0 -> the second axis is z.
+        for (q, want) in p.iter().zip([0.1f64, -0.2, 0.1]) {
+            assert!((q.1.abs() - want.abs()).abs() < 1e-5, "{p:?}");
+        }
+        assert!(project_2d::<Vec<f32>>(&[]).is_empty());
+    }
+}

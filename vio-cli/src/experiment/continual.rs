@@ -72,6 +72,46 @@ pub fn plot_drive(
     Ok(())
 }
 
+/// Points drawn in the ddf plot at most.
+const MAX_DRAWN: usize = 1500;
+
+/// Writes `ddf-2d.svg` into `dir`: every pair's ddf, projected on the two leading principal
+/// axes of them all, coloured by the pair's true domain (`names[k]` for domain `k`); at most
+/// [`MAX_DRAWN`] of them, evenly spaced in time.
+pub fn plot_ddf(
+    dir: &Path,
+    title: &str,
+    points: &[(vio_tta::Ddf, usize)],
+    names: &[String],
+) -> Result<(), Error> {
+    let xy = crate::plot::project_2d(&points.iter().map(|p| p.0).collect::<Vec<_>>());
+    // The axes from every pair; every `step`-th pair drawn, to keep the file small.
+    let step = points.len().div_ceil(MAX_DRAWN).max(1);
+    let groups: Vec<(String, Vec<(f64, f64)>)> = names
+        .iter()
+        .enumerate()
+        .map(|(k, n)| {
+            let pts = points
+                .iter()
+                .zip(&xy)
+                .step_by(step)
+                .filter(|(p, _)| p.1 == k)
+                .map(|(_, q)| *q)
+                .collect();
+            (n.clone(), pts)
+        })
+        .filter(|(_, p): &(String, Vec<(f64, f64)>)| !p.is_empty())
+        .collect();
+    let series: Vec<(&str, &[(f64, f64)])> =
+        groups.iter().map(|(n, p)| (n.as_str(), &p[..])).collect();
+    crate::plot::scatter(
+        &dir.join("ddf-2d.svg"),
+        title,
+        ("first principal axis", "second principal axis"),
+        &series,
+    )
+}
+
 /// The shaded spans of the segments whose true domain is not 0, in seconds from the start.
 pub fn corrupted_spans(s: &Stream) -> Vec<(f64, f64)> {
     let t0 = s.times[0];
@@ -116,6 +156,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
         .collect();
     let nk = kinds.len() + 1;
     let mut confusion = vec![vec![0usize; nk]; nk];
+    let mut ddf_points = Vec::new();
     for seq in &c.seqs {
         let r = Rendered::render(DriveSpec::Kitti(seq.clone()), &c.data, c.frames)?;
         let s = r.stream(&schedule)?;
@@ -162,6 +203,9 @@ pub fn run(c: &Common) -> Result<(), Error> {
                     confusion[t][p.min(nk - 1)] += 1;
                 }
             }
+            if let Some(d) = &o.ddfs {
+                ddf_points.extend(d.iter().copied().zip(s.domain.iter().copied()));
+            }
             outs.push(o);
         }
         plot_drive(
@@ -173,6 +217,15 @@ pub fn run(c: &Common) -> Result<(), Error> {
             &[],
         )?;
     }
+    let names: Vec<String> = std::iter::once("clean".to_string())
+        .chain(KINDS.iter().map(|k| k.to_string()))
+        .collect();
+    plot_ddf(
+        &out,
+        &format!("ddf of every pair ({}), by true domain", c.seqs.join(", ")),
+        &ddf_points,
+        &names,
+    )?;
     let mut header = vec![
         "seq",
         "method",

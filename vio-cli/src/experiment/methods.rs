@@ -2,6 +2,7 @@
 //!
 //! - `source`: the source model, no adaptation (the inference path, [`Session`]);
 //! - `tta`: [`Odometry`] with the BN dictionary, its proxies calibrated on a training drive;
+//! - `tta-open`: `tta` with open-set row creation ([`OpenSet`]'s defaults);
 //! - `single-row`: one shared row (the model's own visual BatchNorm gamma/beta) stepped on every
 //!   pair, clean or corrupted, with no dictionary and no gating ([`Adapter::step`]);
 //! - `bn-stats`: BatchNorm-statistics adaptation. Per pair, a training-mode forward updates the
@@ -16,7 +17,7 @@ use std::time::Instant;
 use tensor::Shape;
 use vio_model::infer::Session;
 use vio_model::{ForwardOpts, InertialDecoderPolicy, UlVio};
-use vio_tta::{Adapter, Config, ImuSample, Odometry};
+use vio_tta::{Adapter, Config, Ddf, ImuSample, Odometry, OpenSet};
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
@@ -25,6 +26,7 @@ type Error = Box<dyn std::error::Error + Send + Sync>;
 pub enum Method {
     Source,
     Tta,
+    TtaOpen,
     SingleRow,
     BnStats,
 }
@@ -35,6 +37,7 @@ impl Method {
         match self {
             Method::Source => "source",
             Method::Tta => "tta",
+            Method::TtaOpen => "tta-open",
             Method::SingleRow => "single-row",
             Method::BnStats => "bn-stats",
         }
@@ -45,12 +48,15 @@ impl Method {
         [
             Method::Source,
             Method::Tta,
+            Method::TtaOpen,
             Method::SingleRow,
             Method::BnStats,
         ]
         .into_iter()
         .find(|m| m.name() == s)
-        .ok_or_else(|| format!("unknown method `{s}` (source, tta, single-row, bn-stats)"))
+        .ok_or_else(|| {
+            format!("unknown method `{s}` (source, tta, tta-open, single-row, bn-stats)")
+        })
     }
 }
 
@@ -68,6 +74,8 @@ pub struct Outcome {
     pub fused: Vec<[f64; 6]>,
     /// Per pair, the matched dictionary row (`tta` only).
     pub matched: Option<Vec<usize>>,
+    /// Per pair, the ddf the match was made on (`tta` only).
+    pub ddfs: Option<Vec<Ddf>>,
     /// Mean wall time per pair of the method's own call (frame conversion excluded), ms.
     pub ms_per_frame: f64,
 }
@@ -106,13 +114,21 @@ pub fn run_with(
     tick: &mut dyn FnMut(),
 ) -> Result<Outcome, Error> {
     let model = load(weights)?;
-    let (fused, matched, secs) = match method {
+    let (fused, tta_out, secs) = match method {
         Method::Source => {
             let (f, s) = source(stream, &model, tick)?;
             (f, None, s)
         }
         Method::Tta => {
             let (f, k, s) = tta(stream, model, calib, cfg, tick)?;
+            (f, Some(k), s)
+        }
+        Method::TtaOpen => {
+            let cfg = Config {
+                open_set: Some(OpenSet::default()),
+                ..cfg.clone()
+            };
+            let (f, k, s) = tta(stream, model, calib, &cfg, tick)?;
             (f, Some(k), s)
         }
         Method::SingleRow => {
@@ -124,11 +140,13 @@ pub fn run_with(
             (f, None, s)
         }
     };
+    let (matched, ddfs) = tta_out.unzip();
     Ok(Outcome {
         method,
         ms_per_frame: secs * 1e3 / stream.pairs().max(1) as f64,
         fused,
         matched,
+        ddfs,
     })
 }
 
@@ -187,7 +205,7 @@ pub fn calibrated_odometry(
     Ok(odo)
 }
 
-type TtaOut = (Vec<[f64; 6]>, Vec<usize>, f64);
+type TtaOut = (Vec<[f64; 6]>, (Vec<usize>, Vec<Ddf>), f64);
 
 fn tta(
     stream: &Stream,
@@ -198,7 +216,7 @@ fn tta(
 ) -> Result<TtaOut, Error> {
     let mut odo = calibrated_odometry(model, calib, cfg)?;
     let mut frame = vec![0.0; 3 * H * W];
-    let (mut out, mut ks, mut secs) = (Vec::new(), Vec::new(), 0.0);
+    let (mut out, mut ks, mut ddfs, mut secs) = (Vec::new(), Vec::new(), Vec::new(), 0.0);
     for f in 0..stream.frames.len() {
         stream.frame_into(f, &mut frame)?;
         let imu = grid_samples(stream, f);
@@ -208,10 +226,11 @@ fn tta(
         if let Some(e) = e {
             out.push(to_f64(&e.fused.to_array()));
             ks.push(e.domain.k);
+            ddfs.push(e.ddf);
             tick();
         }
     }
-    Ok((out, ks, secs))
+    Ok((out, (ks, ddfs), secs))
 }
 
 fn single_row(

@@ -6,6 +6,7 @@
 pub mod calib;
 pub mod continual;
 pub mod methods;
+pub mod open_set;
 pub mod score;
 pub mod single_shift;
 pub mod stationary;
@@ -37,6 +38,10 @@ pub enum Which {
     SingleShift(Common),
     /// Table 2: one kind throughout, for each of the seven kinds.
     Stationary(stationary::StationaryArgs),
+    /// A kind absent from the dictionary (contrast) cycling with three known ones: the fixed
+    /// dictionary against open-set row creation (runs source, tta and tta-open; `--methods`
+    /// is not read).
+    OpenSet(Common),
 }
 
 /// The adaptation's settings.
@@ -95,7 +100,7 @@ pub struct Common {
     /// Only the first N frames of each drive (quick runs).
     #[arg(long)]
     pub frames: Option<usize>,
-    /// The methods, comma-separated (source, tta, single-row, bn-stats).
+    /// The methods, comma-separated (source, tta, tta-open, single-row, bn-stats).
     #[arg(
         long,
         value_delimiter = ',',
@@ -150,5 +155,6 @@ pub fn run(a: &ExperimentArgs) -> Result<(), Error> {
         Which::Continual(c) => continual::run(c),
         Which::SingleShift(c) => single_shift::run(c),
         Which::Stationary(s) => stationary::run(s),
+        Which::OpenSet(c) => open_set::run(c),
     }
 }
