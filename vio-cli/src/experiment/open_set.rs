@@ -71,7 +71,10 @@ pub fn run(c: &Common) -> Result<(), Error> {
                     let ok = idx_known.iter().filter(|&&i| k[i] == s.domain[i]).count();
                     (
                         created.to_string(),
-                        format!("{:.1}", 100.0 * to_new as f64 / idx_unseen.len().max(1) as f64),
+                        format!(
+                            "{:.1}",
+                            100.0 * to_new as f64 / idx_unseen.len().max(1) as f64
+                        ),
                         format!("{:.1}", 100.0 * ok as f64 / idx_known.len().max(1) as f64),
                     )
                 }
