@@ -188,6 +188,37 @@ fn a_source_frame_changes_no_bit_and_a_domain_frame_takes_exactly_one_sgd_step()
 }
 
 #[test]
+fn a_source_frame_gives_the_poses_of_a_fresh_full_forward_to_the_bit() {
+    // Frames matched to row 0 are not stepped: their poses must be those of a full forward of
+    // a fresh copy of the model on the tape, to the bit, and the loss its loss.
+    let seed = 5;
+    let mut cfg = Config::new(H, W);
+    cfg.beta = 1.0;
+    pooled(|| {
+        let mut o = calibrated(seed, cfg);
+        let row0 = o.dictionary().row(0).to_vec();
+        for (f, j) in [(110, 0), (111, 1), (112, 2)] {
+            let e = o.push(&clean(f), DT * j as f64, &imu_for_frame(j)).unwrap();
+            let Some(e) = e else { continue };
+            assert_eq!((e.domain.k, e.update), (0, Update::Frozen));
+            let (fused, inertial, loss, _) =
+                tape_gradient(seed, &row0, &pair(&clean(f - 1), &clean(f)), &window(j - 1));
+            assert_eq!(bits(&e.fused.to_array()), bits(&fused), "fused, frame {f}");
+            assert_eq!(
+                bits(&e.inertial.to_array()),
+                bits(&inertial),
+                "inertial, frame {f}"
+            );
+            assert!(
+                (e.loss - loss).abs() <= 1e-6 * loss.max(1e-6),
+                "{} vs {loss}",
+                e.loss
+            );
+        }
+    });
+}
+
+#[test]
 fn rejected_inputs_leave_every_field_unchanged() {
     let cfg = Config::new(H, W);
     pooled(|| {
