@@ -75,12 +75,12 @@ pub fn plot_drive(
 /// Points drawn in the ddf plot at most.
 const MAX_DRAWN: usize = 1500;
 
-/// Writes `ddf-2d.svg` into `dir`: every pair's ddf, projected on the two leading principal
+/// Writes `ddf-2d.svg` into `dir`: every pair's ddf (of drives `seqs`), projected on the two leading principal
 /// axes of them all, coloured by the pair's true domain (`names[k]` for domain `k`); at most
 /// [`MAX_DRAWN`] of them, evenly spaced in time.
 pub fn plot_ddf(
     dir: &Path,
-    title: &str,
+    seqs: &[String],
     points: &[(vio_tta::Ddf, usize)],
     names: &[String],
 ) -> Result<(), Error> {
@@ -106,7 +106,7 @@ pub fn plot_ddf(
         groups.iter().map(|(n, p)| (n.as_str(), &p[..])).collect();
     crate::plot::scatter(
         &dir.join("ddf-2d.svg"),
-        title,
+        &format!("ddf of every pair ({}), by true domain", seqs.join(", ")),
         ("first principal axis", "second principal axis"),
         &series,
     )
@@ -131,10 +131,8 @@ pub fn corrupted_spans(s: &Stream) -> Vec<(f64, f64)> {
     spans
 }
 
-/// Runs the experiment.
-pub fn run(c: &Common) -> Result<(), Error> {
-    let out = c.out("continual");
-    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+/// [`KINDS`] at severity 3, and the schedule that cycles them in segments of [`SEGMENT`].
+pub fn cycle() -> Result<(Vec<Corruption>, Schedule), Error> {
     let kinds: Vec<Corruption> = KINDS
         .iter()
         .map(|&k| Corruption::new(k, 3, 0, false))
@@ -143,6 +141,14 @@ pub fn run(c: &Common) -> Result<(), Error> {
         kinds: kinds.clone(),
         segment: SEGMENT,
     };
+    Ok((kinds, schedule))
+}
+
+/// Runs the experiment.
+pub fn run(c: &Common) -> Result<(), Error> {
+    let out = c.out("continual");
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let (kinds, schedule) = cycle()?;
     let methods = c.methods()?;
     let weights = c.weights();
     let cfg = c.tta.config();
@@ -220,12 +226,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
     let names: Vec<String> = std::iter::once("clean".to_string())
         .chain(KINDS.iter().map(|k| k.to_string()))
         .collect();
-    plot_ddf(
-        &out,
-        &format!("ddf of every pair ({}), by true domain", c.seqs.join(", ")),
-        &ddf_points,
-        &names,
-    )?;
+    plot_ddf(&out, &c.seqs, &ddf_points, &names)?;
     let mut header = vec![
         "seq",
         "method",

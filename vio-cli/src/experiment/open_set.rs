@@ -8,13 +8,11 @@
 //! unseen pairs went.
 
 use super::calib::calibration;
-use super::continual::{plot_ddf, plot_drive, KINDS, SEGMENT};
+use super::continual::{cycle, plot_ddf, plot_drive, KINDS, SEGMENT};
 use super::methods::{run as run_method, Method};
 use super::score::{csv, markdown, scores, subset_t_rmse};
 use super::stream::Rendered;
 use super::{command_line, write, Common};
-use datasets::corrupt::Corruption;
-use datasets::schedule::Schedule;
 use datasets::synth::DriveSpec;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
@@ -27,14 +25,7 @@ const KNOWN: usize = 3;
 pub fn run(c: &Common) -> Result<(), Error> {
     let out = c.out("open-set");
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let kinds: Vec<Corruption> = KINDS
-        .iter()
-        .map(|&k| Corruption::new(k, 3, 0, false))
-        .collect::<Result<_, _>>()?;
-    let schedule = Schedule::Continual {
-        kinds: kinds.clone(),
-        segment: SEGMENT,
-    };
+    let (kinds, schedule) = cycle()?;
     let weights = c.weights();
     let cfg = c.tta.config();
     let calib = calibration(DriveSpec::Kitti(c.calib.clone()), &c.data, &kinds[..KNOWN])?;
@@ -120,12 +111,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
             }
         }))
         .collect();
-    plot_ddf(
-        &out,
-        &format!("ddf of every pair ({}), by true domain", c.seqs.join(", ")),
-        &ddf_points,
-        &names,
-    )?;
+    plot_ddf(&out, &c.seqs, &ddf_points, &names)?;
     let header = [
         "seq",
         "method",
