@@ -72,9 +72,9 @@ pub struct Outcome {
     pub method: Method,
     /// Per pair, the fused relative pose.
     pub fused: Vec<[f64; 6]>,
-    /// Per pair, the matched dictionary row (`tta` only).
+    /// Per pair, the matched dictionary row (`tta` and `tta-open` only).
     pub matched: Option<Vec<usize>>,
-    /// Per pair, the ddf the match was made on (`tta` only).
+    /// Per pair, the ddf the match was made on (`tta` and `tta-open` only).
     pub ddfs: Option<Vec<Ddf>>,
     /// Mean wall time per pair of the method's own call (frame conversion excluded), ms.
     pub ms_per_frame: f64,
