@@ -1,5 +1,6 @@
-//! 2-D convolution (and 1-D, as height 1), NCHW, no bias: forward as im2col + GEMM, backward
-//! as GEMMs over the same columns (dW = dY x Col^T; dX = col2im(W^T x dY)).
+//! 2-D convolution (and 1-D, as height 1), NCHW, no bias: forward as im2col + GEMM (or, for
+//! the shapes where that loses, directly: the crate's `thin` module), backward as GEMMs over
+//! the same columns (dW = dY x Col^T; dX = col2im(W^T x dY)).
 //!
 //! Work is tiled into bands of output rows (a few hundred pixels a band) so that a band's
 //! columns stay in cache; workers take contiguous runs of bands (see [`crate::scratch`]) and
@@ -268,10 +269,9 @@ fn im2col_phased(
 }
 }
 
-crate::multiversion! {
 /// `dst[j] = src[j * stride]`. The common strides get loops of their own, with the stride a
 /// constant, so that LLVM turns them into vector shuffles.
-#[inline]
+#[inline(always)]
 fn gather(dst: &mut [f32], src: &[f32], stride: usize) {
     match stride {
         1 => dst.copy_from_slice(&src[..dst.len()]),
@@ -296,7 +296,6 @@ fn gather(dst: &mut [f32], src: &[f32], stride: usize) {
             .zip(src.iter().step_by(stride))
             .for_each(|(o, &v)| *o = v),
     }
-}
 }
 
 crate::multiversion! {
@@ -352,6 +351,7 @@ unsafe fn col2im_add_phased(
     let wq = g.ow + (g.kw - 1) / g.sw;
     let rows = (oy1 - oy0 - 1) * g.sh + g.kh;
     let span = g.sw * wq;
+    let phases = crate::thin::Phases::new(g, wq);
     let slab = &mut slab[..g.cin * rows * span];
     slab.fill(0.0);
     for ci in 0..g.cin {
@@ -375,7 +375,7 @@ unsafe fn col2im_add_phased(
                 continue;
             };
             let row = std::slice::from_raw_parts_mut(dx.add((ci * g.h + iy) * g.w), g.w);
-            merge_row_add(&slab[(ci * rows + r) * span..][..span], g.sw, g.pw, wq, row);
+            phases.merge_add(&slab[(ci * rows + r) * span..][..span], row);
         }
     }
 }
@@ -384,40 +384,6 @@ unsafe fn col2im_add_phased(
 /// The slab floats [`col2im_add_phased`] needs for the tallest band.
 fn phased_slab_len(g: &Conv2dGeom) -> usize {
     g.cin * ((g.band_rows() - 1) * g.sh + g.kh) * g.sw * (g.ow + (g.kw - 1) / g.sw)
-}
-
-crate::multiversion! {
-/// `dst[j * sw + q - pw] += src[q * wq + j]` where inside `dst`: one slab row merged back,
-/// the adjoint of the thin forward's row split.
-fn merge_row_add(src: &[f32], sw: usize, pw: usize, wq: usize, dst: &mut [f32]) {
-    let w = dst.len();
-    let lo = pw.div_ceil(sw).min(wq);
-    let hi = ((w + pw) / sw).clamp(lo, wq);
-    for j in (0..lo).chain(hi..wq) {
-        for q in 0..sw {
-            let ix = j * sw + q;
-            if ix >= pw && ix - pw < w {
-                dst[ix - pw] += src[q * wq + j];
-            }
-        }
-    }
-    if lo < hi {
-        let out = dst[lo * sw - pw..].chunks_exact_mut(sw);
-        if sw == 2 {
-            let (even, odd) = src.split_at(wq);
-            for ((o, &e), &d) in out.zip(&even[lo..hi]).zip(&odd[lo..hi]) {
-                o[0] += e;
-                o[1] += d;
-            }
-        } else {
-            for (j, o) in (lo..hi).zip(out) {
-                for (q, v) in o.iter_mut().enumerate() {
-                    *v += src[q * wq + j];
-                }
-            }
-        }
-    }
-}
 }
 
 fn check_len(op: &'static str, what: &str, got: usize, want: usize) -> Result<()> {

@@ -1,11 +1,14 @@
-//! The forward of convolutions with few output channels (UL-VIO's conv1 and conv2: Cout 8
-//! and 16) or few input channels (conv3: 16), computed directly instead of through im2col.
+//! The forward of convolutions computed directly instead of through im2col: few output
+//! channels (UL-VIO's conv1 and conv2: Cout 8 and 16), few input channels (conv3: 16), and the
+//! deep layers with 64 outputs (conv4, conv4_1, conv5_1).
 //!
 //! With Cout = 8, im2col writes `Cin * kh * kw` column values for every 8 multiply-adds: the
 //! copy, not the arithmetic, sets the pace. Here each band of input rows is copied once into a
 //! zero-padded slab split by column phase (`ix mod stride`), so that the input values any tap
 //! needs for 8 consecutive output columns are 8 consecutive floats. A block of 8 output
 //! channels x 8 columns then lives in registers across all taps: one load feeds 8 FMAs.
+//! Every block shape sums each output over the taps in the same order, so the AVX-512, AVX2,
+//! NEON and scalar blocks give the same bits.
 
 use crate::conv::{Conv2dGeom, Epilogue};
 use crate::scratch::{Scratch, SyncPtr};
@@ -13,10 +16,18 @@ use crate::scratch::{Scratch, SyncPtr};
 /// Whether [`crate::conv::conv2d_forward`] takes this path: for few output channels, where
 /// im2col would write `K` values per 8 multiply-adds, and for strided layers with few input
 /// channels and rows of 64+ outputs (conv3: 16 -> 64, 5x5, stride 2), measured 6 % faster
-/// than im2col + GEMM at 256 x 512 and faster at 376 x 1241 too. With 64 input channels
-/// (conv4), or rows of 32 or fewer outputs, im2col + GEMM wins.
+/// than im2col + GEMM at 256 x 512 and faster at 376 x 1241 too; and the [`deep`] layers.
 pub(crate) fn takes(g: &Conv2dGeom) -> bool {
-    g.cout <= 16 || (g.sw >= 2 && g.ow >= 64 && g.cin <= 16)
+    g.cout <= 16 || (g.sw >= 2 && g.ow >= 64 && g.cin <= 16) || deep(g)
+}
+
+/// The deep layers with few output channels (conv4, conv4_1, conv5_1: 64 or 192 input
+/// channels, 3x3, 64 outputs), which take the direct kernel in blocks of 8 channels x 48
+/// pixels with AVX-512 ([`block_8xv`]), the pixels running on across output rows: no im2col
+/// and no per-call packing for a GEMM. With more output channels (conv5: 192, conv6: 378) on
+/// rows of 8-16 pixels, faer's GEMM over im2col columns measured twice as fast.
+fn deep(g: &Conv2dGeom) -> bool {
+    g.cin >= 32 && g.kh >= 3 && g.kw >= 3 && g.cout <= 64
 }
 
 /// Output channels of a register block.
@@ -59,11 +70,12 @@ pub(crate) fn fill_slab(
     slab: &mut [f32],
 ) {
     let span = g.sw * wq;
+    let phases = Phases::new(g, wq);
     for ci in 0..g.cin {
         for r in 0..rows {
             let dst = &mut slab[(ci * rows + r) * span..][..span];
             match (iy0 + r).checked_sub(g.ph).filter(|&iy| iy < g.h) {
-                Some(iy) => split_row(&x[(ci * g.h + iy) * g.w..][..g.w], g.sw, g.pw, wq, dst),
+                Some(iy) => phases.split(&x[(ci * g.h + iy) * g.w..][..g.w], dst),
                 None => dst.fill(0.0),
             }
         }
@@ -71,52 +83,129 @@ pub(crate) fn fill_slab(
 }
 }
 
-crate::multiversion! {
-/// `dst[q * wq + j] = src[j * sw + q - pw]` (zero outside `src`): one input row, zero-padded
-/// and split into its `sw` column phases.
-fn split_row(src: &[f32], sw: usize, pw: usize, wq: usize, dst: &mut [f32]) {
-    let w = src.len();
-    let at = |ix: usize| {
-        if ix >= pw && ix - pw < w {
-            src[ix - pw]
-        } else {
-            0.0
-        }
-    };
-    // Interior columns j, where every phase reads inside `src`: a plain deinterleave.
-    let lo = pw.div_ceil(sw).min(wq);
-    let hi = ((w + pw) / sw).clamp(lo, wq);
-    for j in (0..lo).chain(hi..wq) {
-        for q in 0..sw {
-            dst[q * wq + j] = at(j * sw + q);
+/// How one input row of `w` floats maps to its slab row of `sw` column phases of `wq` floats
+/// (`slab[q * wq + j] = row[j * sw + q - pw]`, zero outside the row), with the interior
+/// columns `lo..hi` (where every phase reads inside the row) worked out once per call, not
+/// per row (two divisions a row were a quarter of the deep layers' time).
+#[derive(Clone, Copy)]
+pub(crate) struct Phases {
+    sw: usize,
+    pw: usize,
+    w: usize,
+    wq: usize,
+    lo: usize,
+    hi: usize,
+}
+
+impl Phases {
+    pub(crate) fn new(g: &Conv2dGeom, wq: usize) -> Self {
+        let (sw, pw, w) = (g.sw, g.pw, g.w);
+        let lo = pw.div_ceil(sw).min(wq);
+        let hi = ((w + pw) / sw).clamp(lo, wq);
+        Phases {
+            sw,
+            pw,
+            w,
+            wq,
+            lo,
+            hi,
         }
     }
-    if lo < hi {
-        let chunks = src[lo * sw - pw..].chunks_exact(sw);
+
+    /// The border columns `j` (outside `lo..hi`), with each phase's input column if inside
+    /// the row.
+    #[inline(always)]
+    fn border(&self, mut f: impl FnMut(usize, Option<usize>)) {
+        let (sw, pw) = (self.sw, self.pw);
+        for j in (0..self.lo).chain(self.hi..self.wq) {
+            for q in 0..sw {
+                let ix = j * sw + q;
+                f(
+                    q * self.wq + j,
+                    (ix >= pw && ix - pw < self.w).then(|| ix - pw),
+                );
+            }
+        }
+    }
+
+    /// One input row split into its slab row.
+    #[inline(always)]
+    pub(crate) fn split(&self, src: &[f32], dst: &mut [f32]) {
+        let (sw, wq, lo, hi) = (self.sw, self.wq, self.lo, self.hi);
+        self.border(|d, s| dst[d] = s.map_or(0.0, |s| src[s]));
+        if lo >= hi {
+            return;
+        }
+        let src = &src[lo * sw - self.pw..];
+        match sw {
+            1 => dst[lo..hi].copy_from_slice(&src[..hi - lo]),
+            2 => {
+                let (even, odd) = dst.split_at_mut(wq);
+                let pairs = src.chunks_exact(2);
+                for ((e, o), c) in even[lo..hi].iter_mut().zip(&mut odd[lo..hi]).zip(pairs) {
+                    (*e, *o) = (c[0], c[1]);
+                }
+            }
+            _ => {
+                for (j, c) in (lo..hi).zip(src.chunks_exact(sw)) {
+                    for (q, &v) in c.iter().enumerate() {
+                        dst[q * wq + j] = v;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The adjoint of [`Phases::split`]: a slab row added back into its input row.
+    #[inline(always)]
+    pub(crate) fn merge_add(&self, src: &[f32], dst: &mut [f32]) {
+        let (sw, wq, lo, hi) = (self.sw, self.wq, self.lo, self.hi);
+        self.border(|s, d| {
+            if let Some(d) = d {
+                dst[d] += src[s];
+            }
+        });
+        if lo >= hi {
+            return;
+        }
+        let out = dst[lo * sw - self.pw..].chunks_exact_mut(sw);
         if sw == 2 {
-            let (even, odd) = dst.split_at_mut(wq);
-            for ((e, o), c) in even[lo..hi].iter_mut().zip(&mut odd[lo..hi]).zip(chunks) {
-                (*e, *o) = (c[0], c[1]);
+            let (even, odd) = src.split_at(wq);
+            for ((o, &e), &d) in out.zip(&even[lo..hi]).zip(&odd[lo..hi]) {
+                o[0] += e;
+                o[1] += d;
             }
         } else {
-            for (j, c) in (lo..hi).zip(chunks) {
-                for (q, &v) in c.iter().enumerate() {
-                    dst[q * wq + j] = v;
+            for (j, o) in (lo..hi).zip(out) {
+                for (q, v) in o.iter_mut().enumerate() {
+                    *v += src[q * wq + j];
                 }
             }
         }
     }
 }
-}
 
 /// Weights as `[block][tap][8 channels]`, zero past Cout: one contiguous row per tap.
+/// Written in order, eight rows of `w` read side by side.
 fn reorder_weights(g: &Conv2dGeom, w: &[f32], wt: &mut [f32]) {
+    let lanes = LANES;
     let k = g.k();
-    wt.fill(0.0);
-    for (co, wc) in w.chunks_exact(k).enumerate() {
-        let (blk, c) = (co / LANES, co % LANES);
-        for (tap, &v) in wc.iter().enumerate() {
-            wt[(blk * k + tap) * LANES + c] = v;
+    for (blk, out) in wt.chunks_exact_mut(k * lanes).enumerate() {
+        let rows = &w[blk * lanes * k..((blk + 1) * lanes).min(g.cout) * k];
+        if rows.len() == lanes * k {
+            for (tap, o) in out.chunks_exact_mut(lanes).enumerate() {
+                for (c, v) in o.iter_mut().enumerate() {
+                    *v = rows[c * k + tap];
+                }
+            }
+        } else {
+            // The last block, short of channels: zeros past Cout.
+            out.fill(0.0);
+            for (c, wc) in rows.chunks_exact(k).enumerate() {
+                for (tap, &v) in wc.iter().enumerate() {
+                    out[tap * lanes + c] = v;
+                }
+            }
         }
     }
 }
@@ -147,6 +236,7 @@ unsafe fn band(
     idx: &mut Vec<usize>,
     dst: Dst,
     ep: Option<&Epilogue>,
+    blks: std::ops::Range<usize>,
 ) {
     let k = g.k();
     let rows = lay.slab_rows(g, oy1 - oy0);
@@ -163,8 +253,13 @@ unsafe fn band(
     }
     let offs = &idx[..];
     let wide = wide();
+    #[cfg(target_arch = "x86_64")]
+    if wide && deep(g) {
+        band_deep(g, lay, wt, (oy0, oy1), slab, offs, dst, ep, blks);
+        return;
+    }
     for oy in oy0..oy1 {
-        for blk in 0..g.cout.div_ceil(LANES) {
+        for blk in blks.clone() {
             let wb = &wt[blk * k * LANES..][..k * LANES];
             let co0 = blk * LANES;
             let nco = (g.cout - co0).min(LANES);
@@ -240,7 +335,19 @@ pub(crate) fn thin_forward(
     wt.resize(g.cout.div_ceil(LANES) * g.k() * LANES, 0.0);
     reorder_weights(g, w, &mut wt);
     let (wt_ref, yp) = (&wt, SyncPtr(y.as_mut_ptr()));
-    scratch.run_dynamic(g.n * bands, slab_len, 0, |t, buf| {
+    // Too few bands to keep every thread busy twice over (the small late layers): split the
+    // channel blocks too (each part fills the band's slab for itself).
+    let nblk = g.cout.div_ceil(LANES);
+    let spatial = g.n * bands;
+    let want = 2 * rayon::current_num_threads();
+    let parts = if spatial >= want {
+        1
+    } else {
+        want.div_ceil(spatial).min(nblk)
+    };
+    scratch.run_dynamic(spatial * parts, slab_len, 0, |t, buf| {
+        let (t, part) = (t / parts, t % parts);
+        let blks = part * nblk / parts..(part + 1) * nblk / parts;
         let (ni, b) = (t / bands, t % bands);
         let oy0 = b * lay.band_rows;
         let oy1 = (oy0 + lay.band_rows).min(g.oh);
@@ -263,6 +370,7 @@ pub(crate) fn thin_forward(
                 &mut buf.idx,
                 dst,
                 ep,
+                blks,
             );
         }
     });
@@ -326,6 +434,7 @@ pub(crate) fn thin_chain_forward(
                 &mut buf.idx,
                 dst,
                 Some(ep1),
+                0..g1.cout.div_ceil(LANES),
             );
         }
         // conv2 reads `t1` as an image of rows r0..r1: its padding grows by r0, so that
@@ -353,10 +462,160 @@ pub(crate) fn thin_chain_forward(
                 &mut buf.idx,
                 dst,
                 Some(ep2),
+                0..g2.cout.div_ceil(LANES),
             );
         }
     });
     scratch.shared = wt;
+}
+
+/// [`band`] for the [`deep`] layers with AVX-512: the band's output pixels taken 16 at a
+/// time along each row (the last of a row masked), three such vectors a block whatever rows
+/// they fall in, so that rows of 8-32 outputs still fill the registers; each block runs over
+/// channel blocks `blks`, with the same multiply-adds in the same order as [`band`]'s blocks.
+///
+/// # Safety
+/// As [`band`]; the slab is filled and `offs` holds the tap offsets.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn band_deep(
+    g: &Conv2dGeom,
+    lay: &Layout,
+    wt: &[f32],
+    (oy0, oy1): (usize, usize),
+    slab: &[f32],
+    offs: &[usize],
+    dst: Dst,
+    ep: Option<&Epilogue>,
+    blks: std::ops::Range<usize>,
+) {
+    let k = g.k();
+    let xs = slab.as_ptr();
+    // The next vector: output row and first column.
+    let (mut oy, mut ox) = (oy0, 0);
+    while oy < oy1 {
+        let mut v = Vectors::default();
+        while v.n < 3 && oy < oy1 {
+            let width = (g.ow - ox).min(COLS);
+            v.x[v.n] = (oy - oy0) * g.sh * g.sw * lay.wq + ox;
+            v.y[v.n] = (oy - dst.row0) * g.ow + ox;
+            v.mask[v.n] = (u32::MAX >> (32 - width)) as u16;
+            v.n += 1;
+            ox += width;
+            if ox == g.ow {
+                (oy, ox) = (oy + 1, 0);
+            }
+        }
+        for blk in blks.clone() {
+            let wb = wt[blk * k * LANES..][..k * LANES].as_ptr();
+            let co0 = blk * LANES;
+            let nco = (g.cout - co0).min(LANES);
+            let out = dst.base.get().add(co0 * dst.cstride);
+            match v.n {
+                3 => store_8xv(
+                    block_8xv::<3>(offs, xs, &v, wb),
+                    &v,
+                    out,
+                    dst.cstride,
+                    nco,
+                    ep,
+                    co0,
+                ),
+                2 => store_8xv(
+                    block_8xv::<2>(offs, xs, &v, wb),
+                    &v,
+                    out,
+                    dst.cstride,
+                    nco,
+                    ep,
+                    co0,
+                ),
+                _ => store_8xv(
+                    block_8xv::<1>(offs, xs, &v, wb),
+                    &v,
+                    out,
+                    dst.cstride,
+                    nco,
+                    ep,
+                    co0,
+                ),
+            }
+        }
+    }
+}
+
+/// Up to three pixel vectors of a [`band_deep`] block: where each starts in the slab and in a
+/// channel's output plane, and which of its 16 lanes are pixels.
+#[derive(Default)]
+struct Vectors {
+    n: usize,
+    x: [usize; 3],
+    y: [usize; 3],
+    mask: [u16; 3],
+}
+
+/// `a[c][v] = sum_t w[t][c] x[off_t + v.x[v]]` over every tap, for 8 channels and `V` pixel
+/// vectors, in `8 V` AVX-512 accumulators: each tap's `V` loads and 8 broadcasts feed `8 V` FMAs.
+///
+/// # Safety
+/// AVX-512F must be available; the slab at `xs` must hold each vector's lanes at every offset
+/// in `offs`, and `w` 8 weights per tap.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn block_8xv<const V: usize>(
+    offs: &[usize],
+    xs: *const f32,
+    v: &Vectors,
+    w: *const f32,
+) -> [[std::arch::x86_64::__m512; V]; LANES] {
+    use std::arch::x86_64::*;
+    let mut a = [[_mm512_setzero_ps(); V]; LANES];
+    let mut base = [xs; V];
+    for (b, &x) in base.iter_mut().zip(&v.x) {
+        *b = xs.add(x);
+    }
+    for (t, &off) in offs.iter().enumerate() {
+        let mut xv = [_mm512_setzero_ps(); V];
+        for j in 0..V {
+            xv[j] = _mm512_maskz_loadu_ps(v.mask[j], base[j].add(off));
+        }
+        let wt = w.add(t * LANES);
+        for (c, ac) in a.iter_mut().enumerate() {
+            let wc = _mm512_set1_ps(*wt.add(c));
+            for j in 0..V {
+                ac[j] = _mm512_fmadd_ps(wc, xv[j], ac[j]);
+            }
+        }
+    }
+    a
+}
+
+/// Stores a [`block_8xv`] block's first `nco` channels, channel `c` at `out + c * cstride`,
+/// with their epilogue applied in registers.
+///
+/// # Safety
+/// AVX-512F must be available; each vector's lanes must be inside every channel's plane.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+unsafe fn store_8xv<const V: usize>(
+    a: [[std::arch::x86_64::__m512; V]; LANES],
+    v: &Vectors,
+    out: *mut f32,
+    cstride: usize,
+    nco: usize,
+    ep: Option<&Epilogue>,
+    co0: usize,
+) {
+    use std::arch::x86_64::*;
+    for (c, ac) in a.iter().enumerate().take(nco) {
+        for ((&a, &y), &m) in ac.iter().zip(&v.y).zip(&v.mask) {
+            let r = epilogue_16(a, ep, co0 + c);
+            _mm512_mask_storeu_ps(out.add(c * cstride + y), m, r);
+        }
+    }
 }
 
 /// Whether the 16- and 32-column AVX-512 blocks can run here.

@@ -185,6 +185,11 @@ fn many_bands_and_batch() {
     // channel counts that are not multiples of its 8-channel blocks.
     check(geom(2, 3, 20, 140, 40, 5, 2, 2), 10, 2);
     check(geom(1, 5, 9, 131, 19, 3, 2, 1), 11, 3);
+    // Many input channels, 3x3 (the direct kernel's pixel vectors running across rows, as
+    // conv4-conv6): rows of 42 outputs (16 + 16 + 10 lanes), 21 output channels, a batch of
+    // two; and rows of 7 at stride 1 on three threads.
+    check(geom(2, 40, 13, 83, 21, 3, 2, 1), 12, 2);
+    check(geom(1, 33, 9, 7, 10, 3, 1, 1), 13, 3);
 }
 
 #[test]
