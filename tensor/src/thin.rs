@@ -22,9 +22,9 @@ pub(crate) fn takes(g: &Conv2dGeom) -> bool {
 }
 
 /// The deep layers with few output channels (conv4, conv4_1, conv5_1: 64 or 192 input
-/// channels, 3x3, 64 outputs), which take the direct kernel in blocks of 8 channels x 48
-/// pixels with AVX-512 ([`block_8xv`]), the pixels running on across output rows: no im2col
-/// and no per-call packing for a GEMM. With more output channels (conv5: 192, conv6: 378) on
+/// channels, 3x3, 64 outputs), which take the direct kernel (with AVX-512 in blocks of 8
+/// channels x 48 pixels running on across output rows, [`band_wide`]): no im2col and no
+/// per-call packing for a GEMM. With more output channels (conv5: 192, conv6: 378) on
 /// rows of 8-16 pixels, faer's GEMM over im2col columns measured twice as fast.
 fn deep(g: &Conv2dGeom) -> bool {
     g.cin >= 32 && g.kh >= 3 && g.kw >= 3 && g.cout <= 64
@@ -32,7 +32,7 @@ fn deep(g: &Conv2dGeom) -> bool {
 
 /// Output channels of a register block.
 const LANES: usize = 8;
-/// Output columns of a register block at most (16 with AVX-512, else 8).
+/// Pixels of an AVX-512 vector.
 const COLS: usize = 16;
 /// Floats of slab a band aims at.
 const SLAB_FLOATS: usize = 64 * 1024;
@@ -252,10 +252,9 @@ unsafe fn band(
         }
     }
     let offs = &idx[..];
-    let wide = wide();
     #[cfg(target_arch = "x86_64")]
-    if wide && deep(g) {
-        band_deep(g, lay, wt, (oy0, oy1), slab, offs, dst, ep, blks);
+    if wide() {
+        band_wide(g, lay, wt, (oy0, oy1), slab, offs, dst, ep, blks);
         return;
     }
     for oy in oy0..oy1 {
@@ -264,37 +263,13 @@ unsafe fn band(
             let co0 = blk * LANES;
             let nco = (g.cout - co0).min(LANES);
             let row0 = (oy - oy0) * g.sh * g.sw * lay.wq;
-            let at = |c: usize, ox: usize| {
-                dst.base
-                    .get()
-                    .add((co0 + c) * dst.cstride + (oy - dst.row0) * g.ow + ox)
-            };
             let mut ox0 = 0;
             while ox0 < g.ow {
-                // The widest block that fits: 16 columns with AVX-512 (fewer, masked, at the
-                // end of a row), 8 with AVX2.
-                let rest = g.ow - ox0;
-                let width = match rest {
-                    COLS.. if wide => COLS,
-                    LANES.. if !wide => LANES,
-                    _ => rest,
-                };
+                let width = (g.ow - ox0).min(LANES);
+                // Every tap reads `width` floats at a column below ow + (kw - 1) / sw = wq.
                 let xs = &slab[row0 + ox0..];
-                // Every tap reads `width` floats at a column below ow + (kw - 1) / sw = wq,
-                // and the features were detected.
-                if wide && rest >= 2 * COLS && nco == LANES {
-                    block_32_store(offs, xs, wb, at(0, ox0), dst.cstride, ep, co0);
-                    ox0 += 2 * COLS;
-                    continue;
-                }
-                if width == COLS && nco == LANES {
-                    block_16_store(offs, xs, wb, at(0, ox0), dst.cstride, ep, co0);
-                    ox0 += width;
-                    continue;
-                }
-                let mut acc = [[0f32; COLS]; LANES];
+                let mut acc = [[0f32; LANES]; LANES];
                 match width {
-                    _ if wide => block_16(offs, xs, wb, width, &mut acc),
                     LANES => block_8(offs, xs, wb, &mut acc),
                     _ => block_scalar(offs, xs, wb, width, &mut acc),
                 }
@@ -302,12 +277,15 @@ unsafe fn band(
                     if let Some(ep) = ep {
                         ep.apply(co0 + c, &mut a[..width]);
                     }
-                    // Constant lengths for the full blocks, so the copy is two vector moves
-                    // instead of a call to memcpy.
+                    let at = (co0 + c) * dst.cstride + (oy - dst.row0) * g.ow + ox0;
+                    // A constant length for the full blocks: a vector move, not a memcpy call.
                     match width {
-                        COLS => std::ptr::copy_nonoverlapping(a.as_ptr(), at(c, ox0), COLS),
-                        LANES => std::ptr::copy_nonoverlapping(a.as_ptr(), at(c, ox0), LANES),
-                        _ => std::ptr::copy_nonoverlapping(a.as_ptr(), at(c, ox0), width),
+                        LANES => {
+                            std::ptr::copy_nonoverlapping(a.as_ptr(), dst.base.get().add(at), LANES)
+                        }
+                        _ => {
+                            std::ptr::copy_nonoverlapping(a.as_ptr(), dst.base.get().add(at), width)
+                        }
                     }
                 }
                 ox0 += width;
@@ -469,17 +447,19 @@ pub(crate) fn thin_chain_forward(
     scratch.shared = wt;
 }
 
-/// [`band`] for the [`deep`] layers with AVX-512: the band's output pixels taken 16 at a
-/// time along each row (the last of a row masked), three such vectors a block whatever rows
-/// they fall in, so that rows of 8-32 outputs still fill the registers; each block runs over
-/// channel blocks `blks`, with the same multiply-adds in the same order as [`band`]'s blocks.
+/// [`band`] with AVX-512: the band's output pixels taken 16 at a time along each row (the
+/// last of a row masked), three such vectors a block whatever rows they fall in, so that the
+/// deep layers' rows of 8-32 outputs still fill the registers; each block runs over channel
+/// blocks `blks`, with the same multiply-adds in the same order as [`band`]'s 8-column blocks.
+/// (Three vectors of 24 accumulators measured 3.4 % faster on the whole network than the
+/// 8 x 32 blocks they replaced, paired frame by frame.)
 ///
 /// # Safety
 /// As [`band`]; the slab is filled and `offs` holds the tap offsets.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn band_deep(
+unsafe fn band_wide(
     g: &Conv2dGeom,
     lay: &Layout,
     wt: &[f32],
@@ -545,7 +525,7 @@ unsafe fn band_deep(
     }
 }
 
-/// Up to three pixel vectors of a [`band_deep`] block: where each starts in the slab and in a
+/// Up to three pixel vectors of a [`band_wide`] block: where each starts in the slab and in a
 /// channel's output plane, and which of its 16 lanes are pixels.
 #[derive(Default)]
 struct Vectors {
@@ -623,136 +603,6 @@ fn wide() -> bool {
     crate::simd::level() >= crate::simd::Level::Avx512
 }
 
-/// The sums of one 8-channel x 16-column block over every tap,
-/// `a[c][l] = sum_t w[t][c] x[off_t + l]`, in AVX-512 registers: one load feeds 8 FMAs of
-/// 16 lanes.
-///
-/// # Safety
-/// AVX-512F must be available; `x` must hold 16 floats at every offset in `offs`, `w` 8 per tap.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-#[inline]
-unsafe fn taps_16(offs: &[usize], x: &[f32], w: &[f32]) -> [std::arch::x86_64::__m512; LANES] {
-    taps_16_masked(offs, x, w, u16::MAX)
-}
-
-/// [`taps_16`] reading only the columns whose bit is set in `mask` (zero elsewhere): the
-/// last, narrower block of a row, which would otherwise take the scalar path.
-///
-/// # Safety
-/// AVX-512F must be available; `x` must hold the masked floats at every offset in `offs`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-#[inline]
-unsafe fn taps_16_masked(
-    offs: &[usize],
-    x: &[f32],
-    w: &[f32],
-    mask: u16,
-) -> [std::arch::x86_64::__m512; LANES] {
-    use std::arch::x86_64::*;
-    let (xp, wp) = (x.as_ptr(), w.as_ptr());
-    let mut a = [_mm512_setzero_ps(); LANES];
-    for (t, &off) in offs.iter().enumerate() {
-        let xv = if mask == u16::MAX {
-            _mm512_loadu_ps(xp.add(off))
-        } else {
-            _mm512_maskz_loadu_ps(mask, xp.add(off))
-        };
-        let wt = wp.add(t * LANES);
-        for (c, ac) in a.iter_mut().enumerate() {
-            *ac = _mm512_fmadd_ps(_mm512_set1_ps(*wt.add(c)), xv, *ac);
-        }
-    }
-    a
-}
-
-/// The first `width` (1 to 16) columns of [`taps_16`] into `acc`.
-///
-/// # Safety
-/// AVX-512F must be available; `x` must hold `width` floats at every offset in `offs`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn block_16(
-    offs: &[usize],
-    x: &[f32],
-    w: &[f32],
-    width: usize,
-    acc: &mut [[f32; COLS]; LANES],
-) {
-    use std::arch::x86_64::*;
-    let mask = (u32::MAX >> (32 - width.clamp(1, COLS))) as u16;
-    for (c, ac) in taps_16_masked(offs, x, w, mask).iter().enumerate() {
-        _mm512_storeu_ps(acc[c].as_mut_ptr(), *ac);
-    }
-}
-
-/// [`taps_16`] with the epilogue of channels `co0..co0 + 8` applied in registers (the same
-/// operations, in the same order, as [`Epilogue::apply`]), stored straight to
-/// `dst + c * stride`: no round trip through a buffer.
-///
-/// # Safety
-/// As [`taps_16`]; `dst + c * stride` must be valid for 16 floats for each `c < 8`, and `ep`
-/// must hold channels up to `co0 + 8`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn block_16_store(
-    offs: &[usize],
-    x: &[f32],
-    w: &[f32],
-    dst: *mut f32,
-    stride: usize,
-    ep: Option<&Epilogue>,
-    co0: usize,
-) {
-    use std::arch::x86_64::*;
-    for (c, v) in taps_16(offs, x, w).into_iter().enumerate() {
-        _mm512_storeu_ps(dst.add(c * stride), epilogue_16(v, ep, co0 + c));
-    }
-}
-
-/// [`block_16_store`] for 32 columns: two column vectors share each tap's 8 weight
-/// broadcasts, so a tap costs 10 loads for 16 FMAs (the FMAs, not the loads, set the pace).
-///
-/// # Safety
-/// As [`block_16_store`], with 32 floats at every offset and at `dst + c * stride`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn block_32_store(
-    offs: &[usize],
-    x: &[f32],
-    w: &[f32],
-    dst: *mut f32,
-    stride: usize,
-    ep: Option<&Epilogue>,
-    co0: usize,
-) {
-    use std::arch::x86_64::*;
-    let (xp, wp) = (x.as_ptr(), w.as_ptr());
-    let mut lo = [_mm512_setzero_ps(); LANES];
-    let mut hi = [_mm512_setzero_ps(); LANES];
-    for (t, &off) in offs.iter().enumerate() {
-        let (x0, x1) = (
-            _mm512_loadu_ps(xp.add(off)),
-            _mm512_loadu_ps(xp.add(off + COLS)),
-        );
-        let wt = wp.add(t * LANES);
-        for c in 0..LANES {
-            let wc = _mm512_set1_ps(*wt.add(c));
-            lo[c] = _mm512_fmadd_ps(wc, x0, lo[c]);
-            hi[c] = _mm512_fmadd_ps(wc, x1, hi[c]);
-        }
-    }
-    for c in 0..LANES {
-        for (half, v) in [lo[c], hi[c]].into_iter().enumerate() {
-            _mm512_storeu_ps(
-                dst.add(c * stride + half * COLS),
-                epilogue_16(v, ep, co0 + c),
-            );
-        }
-    }
-}
-
 /// Channel `c`'s epilogue on 16 lanes in registers: the same operations, in the same order,
 /// as [`Epilogue::apply`].
 ///
@@ -779,60 +629,13 @@ unsafe fn epilogue_16(
     v
 }
 
-#[cfg(not(target_arch = "x86_64"))]
-#[allow(clippy::too_many_arguments)]
-unsafe fn block_32_store(
-    offs: &[usize],
-    x: &[f32],
-    w: &[f32],
-    dst: *mut f32,
-    stride: usize,
-    ep: Option<&Epilogue>,
-    co0: usize,
-) {
-    block_16_store(offs, x, w, dst, stride, ep, co0);
-    block_16_store(offs, &x[COLS..], w, dst.add(COLS), stride, ep, co0);
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-#[allow(clippy::too_many_arguments)]
-unsafe fn block_16_store(
-    offs: &[usize],
-    x: &[f32],
-    w: &[f32],
-    dst: *mut f32,
-    stride: usize,
-    ep: Option<&Epilogue>,
-    co0: usize,
-) {
-    let mut acc = [[0f32; COLS]; LANES];
-    block_scalar(offs, x, w, COLS, &mut acc);
-    for (c, a) in acc.iter_mut().enumerate() {
-        if let Some(ep) = ep {
-            ep.apply(co0 + c, a);
-        }
-        std::ptr::copy_nonoverlapping(a.as_ptr(), dst.add(c * stride), COLS);
-    }
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-unsafe fn block_16(
-    offs: &[usize],
-    x: &[f32],
-    w: &[f32],
-    width: usize,
-    acc: &mut [[f32; COLS]; LANES],
-) {
-    block_scalar(offs, x, w, width, acc)
-}
-
 /// The 8-column block in AVX2 registers where the CPU has them (and AVX-512 is missing),
 /// else [`block_scalar`].
 ///
 /// # Safety
 /// `x` must hold 8 floats at every offset in `offs`, and `w` 8 per tap.
 #[inline]
-unsafe fn block_8(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
+unsafe fn block_8(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; LANES]; LANES]) {
     #[cfg(target_arch = "x86_64")]
     if crate::simd::level() >= crate::simd::Level::Avx2 {
         return block_8_avx2(offs, x, w, acc);
@@ -849,7 +652,7 @@ unsafe fn block_8(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; 
 /// # Safety
 /// As [`block_8`].
 #[cfg(target_arch = "aarch64")]
-unsafe fn block_8_neon(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
+unsafe fn block_8_neon(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; LANES]; LANES]) {
     use std::arch::aarch64::*;
     let (xp, wp) = (x.as_ptr(), w.as_ptr());
     let mut lo = [vdupq_n_f32(0.0); LANES];
@@ -887,7 +690,7 @@ unsafe fn block_8_neon(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; CO
 /// AVX2 and FMA must be available; as [`block_8`] otherwise.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn block_8_avx2(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; COLS]; LANES]) {
+unsafe fn block_8_avx2(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; LANES]; LANES]) {
     use std::arch::x86_64::*;
     let (xp, wp) = (x.as_ptr(), w.as_ptr());
     let mut a = [_mm256_setzero_ps(); LANES];
@@ -904,14 +707,14 @@ unsafe fn block_8_avx2(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; CO
 }
 
 crate::multiversion! {
-/// The same block for any width up to 16, in plain Rust (the last columns of a row, and
-/// targets without AVX2).
+/// The same block for any width up to 8, in plain Rust (the last columns of a row, and
+/// targets without AVX2 or NEON).
 fn block_scalar(
     offs: &[usize],
     x: &[f32],
     w: &[f32],
     width: usize,
-    acc: &mut [[f32; COLS]; LANES],
+    acc: &mut [[f32; LANES]; LANES],
 ) {
     for (t, &off) in offs.iter().enumerate() {
         let xr = &x[off..][..width];
