@@ -112,3 +112,45 @@ pub fn linear_backward_params(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dropout::SplitMix64;
+
+    #[test]
+    fn one_row_and_batches_match_an_f64_reference() {
+        let mut r = SplitMix64(5);
+        for (n, fin, fout) in [
+            (1, 378, 378),
+            (1, 13, 5),
+            (1, 7, 3),
+            (3, 378, 20),
+            (16, 9, 4),
+        ] {
+            let mut v = |len: usize| (0..len).map(|_| r.uniform() - 0.5).collect::<Vec<f32>>();
+            let (x, w, b) = (v(n * fin), v(fout * fin), v(fout));
+            let mut y = vec![f32::NAN; n * fout];
+            linear_forward(&x, n, fin, &w, fout, Some(&b), &mut y).unwrap();
+            for (i, yi) in y.chunks_exact(fout).enumerate() {
+                for (o, &got) in yi.iter().enumerate() {
+                    let want = b[o] as f64
+                        + (0..fin)
+                            .map(|j| x[i * fin + j] as f64 * w[o * fin + j] as f64)
+                            .sum::<f64>();
+                    // Rounding of a `fin`-term sum of products below 0.25 in size.
+                    let tol = 1e-6 * (fin as f64).sqrt().max(1.0);
+                    assert!(
+                        (got as f64 - want).abs() < tol,
+                        "{n}x{fin}->{fout} [{i},{o}]: {got} vs {want}"
+                    );
+                }
+            }
+            let mut nb = vec![f32::NAN; n * fout];
+            linear_forward(&x, n, fin, &w, fout, None, &mut nb).unwrap();
+            for (a, (c, o)) in y.iter().zip(nb.iter().zip(b.iter().cycle())) {
+                assert!((a - (c + o)).abs() < 1e-6, "without bias: {c} + {o} vs {a}");
+            }
+        }
+    }
+}

@@ -185,17 +185,38 @@ impl Phases {
     }
 }
 
-/// Weights as `[block][tap][8 channels]`, zero past Cout: one contiguous row per tap.
-/// Written in order, eight rows of `w` read side by side.
-fn reorder_weights(g: &Conv2dGeom, w: &[f32], wt: &mut [f32]) {
-    let lanes = LANES;
+/// Weights as `[block][tap][8 channels]`, zero past Cout: one contiguous row per tap. The
+/// large ones (conv4 and on: 37-110 K floats) are reordered by the team, a run of blocks a
+/// task, rather than by the leader alone while the other threads wait.
+fn reorder_weights(g: &Conv2dGeom, w: &[f32], wt: &mut [f32], scratch: &mut Scratch) {
+    let (k, nblk) = (g.k(), g.cout.div_ceil(LANES));
+    if w.len() < 16 * 1024 {
+        return reorder_blocks(g, w, wt, 0);
+    }
+    let tasks = nblk.min(2 * rayon::current_num_threads());
+    let out = SyncPtr(wt.as_mut_ptr());
+    scratch.run_dynamic(tasks, 0, 0, |t, _| {
+        let (b0, b1) = (t * nblk / tasks, (t + 1) * nblk / tasks);
+        // SAFETY: task t alone writes blocks b0..b1 of `wt`, which holds `nblk` blocks.
+        let part = unsafe {
+            std::slice::from_raw_parts_mut(out.get().add(b0 * k * LANES), (b1 - b0) * k * LANES)
+        };
+        reorder_blocks(g, w, part, b0);
+    });
+}
+
+/// Blocks `first..` of [`reorder_weights`] into `wt`: written in order, eight rows of `w`
+/// read side by side.
+fn reorder_blocks(g: &Conv2dGeom, w: &[f32], wt: &mut [f32], first: usize) {
     let k = g.k();
-    for (blk, out) in wt.chunks_exact_mut(k * lanes).enumerate() {
-        let rows = &w[blk * lanes * k..((blk + 1) * lanes).min(g.cout) * k];
-        if rows.len() == lanes * k {
-            for (tap, o) in out.chunks_exact_mut(lanes).enumerate() {
-                for (c, v) in o.iter_mut().enumerate() {
-                    *v = rows[c * k + tap];
+    for (b, out) in wt.chunks_exact_mut(k * LANES).enumerate() {
+        let blk = first + b;
+        let rows = &w[blk * LANES * k..((blk + 1) * LANES).min(g.cout) * k];
+        if rows.len() == LANES * k {
+            let r: [&[f32]; LANES] = std::array::from_fn(|c| &rows[c * k..][..k]);
+            for (tap, o) in out.chunks_exact_mut(LANES).enumerate() {
+                for (v, rc) in o.iter_mut().zip(&r) {
+                    *v = rc[tap];
                 }
             }
         } else {
@@ -203,7 +224,7 @@ fn reorder_weights(g: &Conv2dGeom, w: &[f32], wt: &mut [f32]) {
             out.fill(0.0);
             for (c, wc) in rows.chunks_exact(k).enumerate() {
                 for (tap, &v) in wc.iter().enumerate() {
-                    out[tap * lanes + c] = v;
+                    out[tap * LANES + c] = v;
                 }
             }
         }
@@ -311,7 +332,7 @@ pub(crate) fn thin_forward(
     // scratch meanwhile).
     let mut wt = std::mem::take(&mut scratch.shared);
     wt.resize(g.cout.div_ceil(LANES) * g.k() * LANES, 0.0);
-    reorder_weights(g, w, &mut wt);
+    reorder_weights(g, w, &mut wt, scratch);
     let (wt_ref, yp) = (&wt, SyncPtr(y.as_mut_ptr()));
     // Too few bands to keep every thread busy twice over (the small late layers): split the
     // channel blocks too (each part fills the band's slab for itself).
@@ -377,8 +398,8 @@ pub(crate) fn thin_chain_forward(
     let n1 = g1.cout.div_ceil(LANES) * g1.k() * LANES;
     wt.resize(n1 + g2.cout.div_ceil(LANES) * g2.k() * LANES, 0.0);
     let (wt1, wt2) = wt.split_at_mut(n1);
-    reorder_weights(g1, w1, wt1);
-    reorder_weights(g2, w2, wt2);
+    reorder_weights(g1, w1, wt1, scratch);
+    reorder_weights(g2, w2, wt2, scratch);
     let (wt1, wt2) = (&*wt1, &*wt2);
     let yp = SyncPtr(y2.as_mut_ptr());
     scratch.run_dynamic(g1.n * bands, slab1 + slab2, t1_len, |t, buf| {
@@ -487,39 +508,19 @@ unsafe fn band_wide(
                 (oy, ox) = (oy + 1, 0);
             }
         }
+        // The group's slab stays in cache across the channel blocks (the other order, each
+        // block's weights kept across the groups, measured the same).
         for blk in blks.clone() {
             let wb = wt[blk * k * LANES..][..k * LANES].as_ptr();
             let co0 = blk * LANES;
             let nco = (g.cout - co0).min(LANES);
             let out = dst.base.get().add(co0 * dst.cstride);
+            let c = dst.cstride;
+            let v = &v;
             match v.n {
-                3 => store_8xv(
-                    block_8xv::<3>(offs, xs, &v, wb),
-                    &v,
-                    out,
-                    dst.cstride,
-                    nco,
-                    ep,
-                    co0,
-                ),
-                2 => store_8xv(
-                    block_8xv::<2>(offs, xs, &v, wb),
-                    &v,
-                    out,
-                    dst.cstride,
-                    nco,
-                    ep,
-                    co0,
-                ),
-                _ => store_8xv(
-                    block_8xv::<1>(offs, xs, &v, wb),
-                    &v,
-                    out,
-                    dst.cstride,
-                    nco,
-                    ep,
-                    co0,
-                ),
+                3 => store_8xv(block_8xv::<3>(offs, xs, v, wb), v, out, c, nco, ep, co0),
+                2 => store_8xv(block_8xv::<2>(offs, xs, v, wb), v, out, c, nco, ep, co0),
+                _ => store_8xv(block_8xv::<1>(offs, xs, v, wb), v, out, c, nco, ep, co0),
             }
         }
     }
