@@ -599,7 +599,7 @@ unsafe fn store_8xv<const V: usize>(
     }
 }
 
-/// Whether the 16- and 32-column AVX-512 blocks can run here.
+/// Whether the AVX-512 blocks ([`band_wide`]) can run here.
 fn wide() -> bool {
     crate::simd::level() >= crate::simd::Level::Avx512
 }

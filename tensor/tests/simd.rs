@@ -32,7 +32,7 @@ fn geom(cin: usize, h: usize, w: usize, cout: usize, k: usize, s: usize) -> Conv
 fn outputs() -> Vec<f32> {
     let mut s = Scratch::new();
     let mut all = Vec::new();
-    // The chained direct pair, 100 output columns: 32-column blocks and a masked rest.
+    // The chained direct pair, 100 output columns: 16-pixel vectors and a masked rest.
     let g1 = geom(6, 64, 200, 8, 5, 2);
     let g2 = geom(8, g1.oh, g1.ow, 16, 3, 2);
     let x = rand_vec(6 * 64 * 200, 1);
@@ -56,11 +56,14 @@ fn outputs() -> Vec<f32> {
     let mut y2 = vec![0.0; 16 * g2.oh * g2.ow];
     conv2d_chain_forward_fused((&g1, &w1, &e1), (&g2, &w2, &e2), &x, &mut y2, &mut s).unwrap();
     all.extend_from_slice(&y2);
-    // im2col + GEMM at strides 2 and 1, the direct kernel at few input channels, and both
-    // gradients.
+    // The direct kernel's deep layers at strides 2 and 1 (rows of 20 and 10: vectors across
+    // rows), im2col + GEMM at strides 2 and 1 (more than 64 outputs), the direct kernel at few
+    // input channels, and both gradients of each.
     for (i, g) in [
         geom(64, 16, 40, 64, 3, 2),
         geom(64, 9, 20, 32, 3, 1),
+        geom(64, 9, 20, 96, 3, 2),
+        geom(48, 7, 12, 80, 3, 1),
         geom(16, 20, 70, 24, 5, 2),
     ]
     .into_iter()
