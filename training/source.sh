@@ -6,7 +6,7 @@
 # Each stage resumes from its checkpoint folder when one is there, so the run can span sittings
 # (resuming from a full checkpoint is exact). Logs go to training/logs/; `export` writes the
 # embedded default weights.
-# Usage: training/source.sh [stage1|stage2|export|all]   (OUT=dir to move the checkpoints)
+# Usage: training/source.sh [stage1|stage2|export|all|swa [FROM]]   (OUT=dir to move the checkpoints)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-target/source-model}
@@ -43,6 +43,18 @@ stage2() {
     --keep-frames-gb 9 --out "$OUT/stage2" $(resume "$OUT/stage2") | tee -a training/logs/stage2.log
 }
 
+# Session 7's continuation (a candidate, not yet the embedded weights): from the embedded
+# weights ($1, default the committed file), 4 more stage-1 epochs at a constant lr 1e-5 with the
+# inertial loss, each epoch's weights kept, then the mean of the starting weights and those
+# epochs (stochastic weight averaging). Adam starts afresh: the embedded file holds no moments.
+swa() {
+  local from=${1:-vio-model/weights/ulvio-source.safetensors}
+  "$BIN" --threads "$THREADS" train --stage 1 --drives "$DRIVES" --val "$VAL" \
+    --init "$from" --lr 1e-5 --inertial-weight 1 --keep-epochs --epochs 4 --seed 7 \
+    --keep-frames-gb 9 --out "$OUT/swa" $(resume "$OUT/swa") | tee -a training/logs/swa.log
+  "$BIN" average "$from" "$OUT"/swa/epoch{0,1,2,3}.safetensors --out "$OUT/swa/average.safetensors"
+}
+
 # The stage-2 model as the embedded default weights: f16, with a metadata record of how it was
 # made and the check numbers (computed on the f16 values) that vio-cli/tests/embedded.rs
 # reproduces.
@@ -68,6 +80,7 @@ case "${1:-all}" in
   stage1) stage1 ;;
   stage2) stage2 ;;
   export) export_weights ;;
+  swa) swa "${2:-}" ;;
   all) stage1; stage2; export_weights ;;
-  *) echo "usage: $0 [stage1|stage2|export|all]" >&2; exit 2 ;;
+  *) echo "usage: $0 [stage1|stage2|export|all|swa [FROM]]" >&2; exit 2 ;;
 esac
