@@ -45,14 +45,18 @@ stage2() {
 
 # Session 7's continuation (a candidate, not yet the embedded weights): from the embedded
 # weights ($1, default the committed file), 4 more stage-1 epochs at a constant lr 1e-5 with the
-# inertial loss, each epoch's weights kept, then the mean of the starting weights and those
-# epochs (stochastic weight averaging). Adam starts afresh: the embedded file holds no moments.
+# inertial loss, each epoch's weights kept, then the mean of the starting weights and epochs
+# 0-2 (stochastic weight averaging; epoch 3 drifted, see training/README.md), in f16 as
+# training/candidates/swa-e012.safetensors. Adam starts afresh: the embedded file holds no
+# moments.
 swa() {
   local from=${1:-vio-model/weights/ulvio-source.safetensors}
   "$BIN" --threads "$THREADS" train --stage 1 --drives "$DRIVES" --val "$VAL" \
     --init "$from" --lr 1e-5 --inertial-weight 1 --keep-epochs --epochs 4 --seed 7 \
     --keep-frames-gb 9 --out "$OUT/swa" $(resume "$OUT/swa") | tee -a training/logs/swa.log
-  "$BIN" average "$from" "$OUT"/swa/epoch{0,1,2,3}.safetensors --out "$OUT/swa/average.safetensors"
+  "$BIN" average "$from" "$OUT"/swa/epoch{0,1,2}.safetensors --out "$OUT/swa/average.safetensors"
+  mkdir -p training/candidates
+  "$BIN" convert "$OUT/swa/average.safetensors" training/candidates/swa-e012.safetensors --dtype f16
 }
 
 # The stage-2 model as the embedded default weights: f16, with a metadata record of how it was
