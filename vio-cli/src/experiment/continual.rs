@@ -6,9 +6,9 @@
 
 use super::calib::calibration;
 use super::methods::{run as run_method, Method, Outcome};
-use super::score::{csv, markdown, opt, per_pair_t_err, scores, subset_t_rmse, windowed_mean};
+use super::score::{markdown, opt, per_pair_t_err, scores, subset_t_rmse, windowed_mean};
 use super::stream::{Rendered, Stream};
-use super::{command_line, write, Common};
+use super::{command_line, publish, Common};
 use datasets::corrupt::{Corruption, Kind};
 use datasets::geometry::chain;
 use datasets::schedule::Schedule;
@@ -298,26 +298,22 @@ pub fn run(c: &Common) -> Result<(), Error> {
         markdown(&header, &main_rows),
         markdown(&ch, &conf_rows),
     );
-    write(&out, "README.md", &md)?;
-    write(&out, "continual.csv", &csv(&header, &main_rows))?;
-    write(&out, "summary.csv", &csv(&sum_header, &sum_rows))?;
-    write(
+    let seg_header = [
+        "seq",
+        "segment",
+        "from pair",
+        "to pair",
+        "kind",
+        "ddf acc (%)",
+    ];
+    publish(
         &out,
-        "ddf-segments.csv",
-        &csv(
-            &[
-                "seq",
-                "segment",
-                "from pair",
-                "to pair",
-                "kind",
-                "ddf acc (%)",
-            ],
-            &seg_rows,
-        ),
-    )?;
-    write(&out, "confusion.csv", &csv(&ch, &conf_rows))?;
-    write(&out, "COMMAND", &(command_line() + "\n"))?;
-    outln!("{md}")?;
-    Ok(())
+        &md,
+        &[
+            ("continual.csv", &header, &main_rows),
+            ("summary.csv", &sum_header, &sum_rows),
+            ("ddf-segments.csv", &seg_header, &seg_rows),
+            ("confusion.csv", &ch, &conf_rows),
+        ],
+    )
 }

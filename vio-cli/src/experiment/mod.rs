@@ -142,6 +142,23 @@ pub fn write(dir: &Path, name: &str, text: &str) -> Result<(), Error> {
     Ok(())
 }
 
+/// An experiment's results: `README.md` (the markdown `md`, also printed), each table of
+/// `tables` as its CSV file (name, header, rows), and `COMMAND`, the command line that made
+/// them, all in `dir`.
+pub fn publish(
+    dir: &Path,
+    md: &str,
+    tables: &[(&str, &[&str], &[Vec<String>])],
+) -> Result<(), Error> {
+    write(dir, "README.md", md)?;
+    for &(name, header, rows) in tables {
+        write(dir, name, &score::csv(header, rows))?;
+    }
+    write(dir, "COMMAND", &(command_line() + "\n"))?;
+    outln!("{md}")?;
+    Ok(())
+}
+
 /// The command line that is running, for the COMMAND file beside the results.
 pub fn command_line() -> String {
     let args: Vec<String> = std::env::args().skip(1).collect();

@@ -10,9 +10,9 @@
 use super::calib::calibration;
 use super::continual::{cycle, plot_ddf, plot_drive, KINDS, SEGMENT};
 use super::methods::{run as run_method, Method};
-use super::score::{csv, markdown, scores, subset_t_rmse};
+use super::score::{markdown, scores, subset_t_rmse};
 use super::stream::Rendered;
-use super::{command_line, write, Common};
+use super::{command_line, publish, Common};
 use datasets::synth::DriveSpec;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
@@ -152,10 +152,12 @@ pub fn run(c: &Common) -> Result<(), Error> {
         markdown(&sum_header, &sum_rows),
         markdown(&header, &rows),
     );
-    write(&out, "README.md", &md)?;
-    write(&out, "open-set.csv", &csv(&header, &rows))?;
-    write(&out, "summary.csv", &csv(&sum_header, &sum_rows))?;
-    write(&out, "COMMAND", &(command_line() + "\n"))?;
-    outln!("{md}")?;
-    Ok(())
+    publish(
+        &out,
+        &md,
+        &[
+            ("open-set.csv", &header, &rows),
+            ("summary.csv", &sum_header, &sum_rows),
+        ],
+    )
 }

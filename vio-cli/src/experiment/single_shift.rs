@@ -6,9 +6,9 @@
 use super::calib::calibration;
 use super::continual::{corrupted_spans, plot_drive};
 use super::methods::{run as run_method, Method};
-use super::score::{csv, markdown, opt, per_pair_t_err, scores, subset_t_rmse, windowed_mean};
+use super::score::{markdown, opt, per_pair_t_err, scores, subset_t_rmse, windowed_mean};
 use super::stream::Rendered;
-use super::{command_line, write, Common};
+use super::{command_line, publish, Common};
 use datasets::corrupt::{Corruption, Kind};
 use datasets::schedule::Schedule;
 use datasets::synth::DriveSpec;
@@ -152,10 +152,12 @@ pub fn run(c: &Common) -> Result<(), Error> {
         command_line(),
         markdown(&header, &table)
     );
-    write(&out, "README.md", &md)?;
-    write(&out, "single-shift.csv", &csv(&header, &table))?;
-    write(&out, "per-pair.csv", &csv(&chs, &curve_rows))?;
-    write(&out, "COMMAND", &(command_line() + "\n"))?;
-    outln!("{md}")?;
-    Ok(())
+    publish(
+        &out,
+        &md,
+        &[
+            ("single-shift.csv", &header, &table),
+            ("per-pair.csv", &chs, &curve_rows),
+        ],
+    )
 }

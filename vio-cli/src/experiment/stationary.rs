@@ -5,9 +5,9 @@
 
 use super::calib::calibration;
 use super::methods::{run as run_method, Calibration, Method};
-use super::score::{csv, markdown, opt, scores};
+use super::score::{markdown, opt, scores};
 use super::stream::Rendered;
-use super::{command_line, write, Common};
+use super::{command_line, publish, Common};
 use datasets::corrupt::{Corruption, Kind};
 use datasets::schedule::Schedule;
 use datasets::synth::DriveSpec;
@@ -132,10 +132,12 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
         markdown(&sh, &sum_rows),
         markdown(&header, &rows)
     );
-    write(&out, "README.md", &md)?;
-    write(&out, "stationary.csv", &csv(&header, &rows))?;
-    write(&out, "summary.csv", &csv(&sh, &sum_rows))?;
-    write(&out, "COMMAND", &(command_line() + "\n"))?;
-    outln!("{md}")?;
-    Ok(())
+    publish(
+        &out,
+        &md,
+        &[
+            ("stationary.csv", &header, &rows),
+            ("summary.csv", &sh, &sum_rows),
+        ],
+    )
 }
