@@ -142,14 +142,13 @@ pub fn write(dir: &Path, name: &str, text: &str) -> Result<(), Error> {
     Ok(())
 }
 
+/// A results table to write as CSV: file name, header, rows.
+pub type Table<'a> = (&'a str, &'a [&'a str], &'a [Vec<String>]);
+
 /// An experiment's results: `README.md` (the markdown `md`, also printed), each table of
 /// `tables` as its CSV file (name, header, rows), and `COMMAND`, the command line that made
 /// them, all in `dir`.
-pub fn publish(
-    dir: &Path,
-    md: &str,
-    tables: &[(&str, &[&str], &[Vec<String>])],
-) -> Result<(), Error> {
+pub fn publish(dir: &Path, md: &str, tables: &[Table]) -> Result<(), Error> {
     write(dir, "README.md", md)?;
     for &(name, header, rows) in tables {
         write(dir, name, &score::csv(header, rows))?;
