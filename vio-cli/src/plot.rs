@@ -45,14 +45,50 @@ fn centred(mid: f64, span: f64) -> std::ops::Range<f64> {
     mid - span / 2.0..mid + span / 2.0
 }
 
+type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+/// The SVG file `path` of `size` pixels, white, titled: `body` draws below the title; an error
+/// names the file.
+fn svg(
+    path: &Path,
+    size: (u32, u32),
+    title: &str,
+    body: impl FnOnce(&DrawingArea<SVGBackend, plotters::coord::Shift>) -> DrawResult,
+) -> Result<(), Error> {
+    let draw = || -> DrawResult {
+        let root = SVGBackend::new(path, size).into_drawing_area();
+        root.fill(&WHITE)?;
+        body(&root.titled(title, ("sans-serif", 20))?)?;
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| format!("{}: {e}", path.display()).into())
+}
+
+/// A chart on `area` over `x` by `y`, with this module's margins and its mesh labelled.
+fn chart<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    (x_desc, y_desc): (&str, &str),
+) -> Result<Chart<'a, 'b>, Box<dyn std::error::Error>> {
+    let mut chart = ChartBuilder::on(area)
+        .margin(MARGIN)
+        .x_label_area_size(X_LABELS)
+        .y_label_area_size(Y_LABELS)
+        .build_cartesian_2d(x, y)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .draw()?;
+    Ok(chart)
+}
+
 /// Draws each named trajectory's positions in the x-z plane into the SVG file `path`, with a
 /// legend, axis labels in metres and a circle at the first frame.
 pub fn top_view(path: &Path, title: &str, series: &[(&str, &[Pose])]) -> Result<(), Error> {
-    let named = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let draw = || -> Result<(), Box<dyn std::error::Error>> {
-        let root = SVGBackend::new(path, SIZE).into_drawing_area();
-        root.fill(&WHITE)?;
-        let area = root.titled(title, ("sans-serif", 20))?;
+    svg(path, SIZE, title, |area| {
         // Ranges in proportion to the plotting area, so a metre is as long across as up.
         let (w, h) = area.dim_in_pixel();
         let (pw, ph) = (
@@ -67,19 +103,12 @@ pub fn top_view(path: &Path, title: &str, series: &[(&str, &[Pose])]) -> Result<
             (x0, x1, z0, z1) = (x0.min(x), x1.max(x), z0.min(z), z1.max(z));
         }
         let per_px = ((x1 - x0) / pw).max((z1 - z0) / ph).max(1e-3) * 1.1;
-        let mut chart = ChartBuilder::on(&area)
-            .margin(MARGIN)
-            .x_label_area_size(X_LABELS)
-            .y_label_area_size(Y_LABELS)
-            .build_cartesian_2d(
-                centred((x0 + x1) / 2.0, per_px * pw),
-                centred((z0 + z1) / 2.0, per_px * ph),
-            )?;
-        chart
-            .configure_mesh()
-            .x_desc("x (m)")
-            .y_desc("z (m)")
-            .draw()?;
+        let mut chart = chart(
+            area,
+            centred((x0 + x1) / 2.0, per_px * pw),
+            centred((z0 + z1) / 2.0, per_px * ph),
+            ("x (m)", "z (m)"),
+        )?;
         for (&(name, poses), colour) in series.iter().zip(COLOURS.iter().cycle()) {
             let style = colour.stroke_width(2);
             let line = poses.iter().map(|p| (p.t[0], p.t[2]));
@@ -95,11 +124,8 @@ pub fn top_view(path: &Path, title: &str, series: &[(&str, &[Pose])]) -> Result<
                 BLACK.stroke_width(2),
             )))?;
         }
-        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
-        root.present()?;
-        Ok(())
-    };
-    draw().map_err(|e| named(&e).into())
+        legend(&mut chart, SeriesLabelPosition::UpperLeft)
+    })
 }
 
 /// Draws named curves `(x, y)` (time or frame across, an error up) into the SVG file `path`,
@@ -107,15 +133,11 @@ pub fn top_view(path: &Path, title: &str, series: &[(&str, &[Pose])]) -> Result<
 pub fn over_time(
     path: &Path,
     title: &str,
-    (x_desc, y_desc): (&str, &str),
+    axes: (&str, &str),
     series: &[(&str, &[(f64, f64)])],
     spans: &[(f64, f64)],
 ) -> Result<(), Error> {
-    let named = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let draw = || -> Result<(), Box<dyn std::error::Error>> {
-        let root = SVGBackend::new(path, (1000, 450)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let area = root.titled(title, ("sans-serif", 20))?;
+    svg(path, (1000, 450), title, |area| {
         let pts = || series.iter().flat_map(|(_, p)| p.iter());
         let fin = |v: f64| v.is_finite();
         let x0 = pts()
@@ -129,16 +151,7 @@ pub fn over_time(
         let y1 = pts().map(|p| p.1).filter(|v| fin(*v)).fold(0.0, f64::max);
         let (x0, x1) = if x0 < x1 { (x0, x1) } else { (0.0, 1.0) };
         let y1 = if y1 > 0.0 { y1 * 1.05 } else { 1.0 };
-        let mut chart = ChartBuilder::on(&area)
-            .margin(MARGIN)
-            .x_label_area_size(X_LABELS)
-            .y_label_area_size(Y_LABELS)
-            .build_cartesian_2d(x0..x1, 0.0..y1)?;
-        chart
-            .configure_mesh()
-            .x_desc(x_desc)
-            .y_desc(y_desc)
-            .draw()?;
+        let mut chart = chart(area, x0..x1, 0.0..y1, axes)?;
         chart.draw_series(spans.iter().map(|&(a, b)| {
             Rectangle::new([(a, 0.0), (b, y1)], RGBColor(220, 220, 220).filled())
         }))?;
@@ -149,11 +162,8 @@ pub fn over_time(
                 .label(name)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         }
-        legend(&mut chart, SeriesLabelPosition::UpperRight)?;
-        root.present()?;
-        Ok(())
-    };
-    draw().map_err(|e| named(&e).into())
+        legend(&mut chart, SeriesLabelPosition::UpperRight)
+    })
 }
 
 /// Draws named point clouds `(x, y)` into the SVG file `path`, one colour each, with a legend:
@@ -161,14 +171,10 @@ pub fn over_time(
 pub fn scatter(
     path: &Path,
     title: &str,
-    (x_desc, y_desc): (&str, &str),
+    axes: (&str, &str),
     groups: &[(&str, &[(f64, f64)])],
 ) -> Result<(), Error> {
-    let named = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let draw = || -> Result<(), Box<dyn std::error::Error>> {
-        let root = SVGBackend::new(path, SIZE).into_drawing_area();
-        root.fill(&WHITE)?;
-        let area = root.titled(title, ("sans-serif", 20))?;
+    svg(path, SIZE, title, |area| {
         let pts = groups
             .iter()
             .flat_map(|(_, p)| p.iter().copied())
@@ -185,16 +191,7 @@ pub fn scatter(
                 -1.0..1.0
             }
         };
-        let mut chart = ChartBuilder::on(&area)
-            .margin(MARGIN)
-            .x_label_area_size(X_LABELS)
-            .y_label_area_size(Y_LABELS)
-            .build_cartesian_2d(pad(x0, x1), pad(y0, y1))?;
-        chart
-            .configure_mesh()
-            .x_desc(x_desc)
-            .y_desc(y_desc)
-            .draw()?;
+        let mut chart = chart(area, pad(x0, x1), pad(y0, y1), axes)?;
         for (&(name, p), colour) in groups.iter().zip(COLOURS.iter().cycle()) {
             let style = colour.mix(0.5).filled();
             chart
@@ -202,11 +199,8 @@ pub fn scatter(
                 .label(name)
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
         }
-        legend(&mut chart, SeriesLabelPosition::UpperRight)?;
-        root.present()?;
-        Ok(())
-    };
-    draw().map_err(|e| named(&e).into())
+        legend(&mut chart, SeriesLabelPosition::UpperRight)
+    })
 }
 
 /// The two leading principal axes of `points` (each of length `d`), found by power iteration
