@@ -208,6 +208,17 @@ pub(crate) fn balanced_rows(total: usize, want: usize, min: usize) -> usize {
     (lo..=hi).rev().min_by_key(|&r| busiest(r)).unwrap_or(hi)
 }
 
+/// Parts to split the output channels into (at most `blocks` of them) when `spatial` tasks
+/// cannot give each thread of the pool `per_thread` tasks: 1 when they can.
+pub(crate) fn channel_parts(spatial: usize, blocks: usize, per_thread: usize) -> usize {
+    let want = per_thread * rayon::current_num_threads();
+    if spatial >= want {
+        1
+    } else {
+        want.div_ceil(spatial.max(1)).min(blocks).max(1)
+    }
+}
+
 crate::multiversion! {
 /// Unfolds output rows `oy0..oy1` of one image `x [Cin, H, W]` into `col [K, P]`: row
 /// `(ci, ky, kx)` holds, for each output pixel, the input value it multiplies. Copies row
@@ -512,13 +523,8 @@ fn forward(
     }
     let bands = g.bands();
     // Too few bands to keep every thread busy (the small late layers): split output channels.
-    let threads = rayon::current_num_threads();
     let spatial = g.n * bands;
-    let co_chunks = if spatial >= threads {
-        1
-    } else {
-        threads.div_ceil(spatial).min(g.cout.div_ceil(8)).max(1)
-    };
+    let co_chunks = channel_parts(spatial, g.cout.div_ceil(8), 1);
     let co_per = g.cout.div_ceil(co_chunks);
     let yp = SyncPtr(y.as_mut_ptr());
     let col_len = k * g.band_rows() * g.ow;

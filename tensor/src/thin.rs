@@ -338,12 +338,7 @@ pub(crate) fn thin_forward(
     // channel blocks too (each part fills the band's slab for itself).
     let nblk = g.cout.div_ceil(LANES);
     let spatial = g.n * bands;
-    let want = 2 * rayon::current_num_threads();
-    let parts = if spatial >= want {
-        1
-    } else {
-        want.div_ceil(spatial).min(nblk)
-    };
+    let parts = crate::conv::channel_parts(spatial, nblk, 2);
     scratch.run_dynamic(spatial * parts, slab_len, 0, |t, buf| {
         let (t, part) = (t / parts, t % parts);
         let blks = part * nblk / parts..(part + 1) * nblk / parts;
