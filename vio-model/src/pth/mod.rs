@@ -246,6 +246,12 @@ pub fn read_pth(path: &Path) -> Result<Vec<PthTensor>, PthError> {
 
 /// [`read_pth`] on a checkpoint already in memory; `label` names it in error messages.
 pub fn read_pth_bytes(bytes: &[u8], label: &str) -> Result<Vec<PthTensor>, PthError> {
+    read_counting(bytes, label, &mut 0)
+}
+
+/// [`read_pth_bytes`], setting `work` to how many times the pickle's values were looked at (the
+/// measure the linear-work tests hold to).
+fn read_counting(bytes: &[u8], label: &str, work: &mut u64) -> Result<Vec<PthTensor>, PthError> {
     if !bytes.starts_with(b"PK") && bytes.first() == Some(&0x80) {
         return Err(PthError::Legacy {
             file: label.to_string(),
@@ -275,16 +281,18 @@ pub fn read_pth_bytes(bytes: &[u8], label: &str) -> Result<Vec<PthTensor>, PthEr
     };
     let pickle = archive.record(&pkl_name)?;
     let mut vm = Vm::new(pickle, label);
-    let root = vm.run()?;
+    let root = vm.run();
     let heap = &vm.heap;
-    let dict = heap.find_state_dict(root, label)?;
+    let dict = root.and_then(|root| heap.find_state_dict(root, label));
+    *work = heap.visits();
+    let dict = dict?;
     let mut b = Builder::new(archive, heap, prefix, big_endian);
     let mut out = Vec::new();
     for &(k, v) in &dict.items {
-        let Obj::Tensor(spec) = &heap.objs[v] else {
+        let Obj::Tensor(spec) = heap.get(v) else {
             continue;
         };
-        let name = match &heap.objs[k] {
+        let name = match heap.get(k) {
             Obj::Str(s) => heap.str(*s),
             other => {
                 return Err(PthError::NoStateDict {
@@ -295,5 +303,93 @@ pub fn read_pth_bytes(bytes: &[u8], label: &str) -> Result<Vec<PthTensor>, PthEr
         };
         out.push(b.tensor(name, spec)?);
     }
+    *work = heap.visits();
     Ok(out)
+}
+
+/// The tests' zip and pickle writer, shared with the integration tests.
+#[cfg(test)]
+#[path = "../../tests/pth_writer/mod.rs"]
+mod pth_writer;
+
+#[cfg(test)]
+mod tests {
+    use super::pth_writer::*;
+
+    /// The reader's work (values looked at) on the pickle built for `n`, and on the one for 4n.
+    fn work_at(n: usize, build: impl Fn(usize) -> Vec<u8>) -> (u64, u64) {
+        let work = |n| {
+            let z = zip(&[
+                ("archive/data.pkl", &build(n), 0),
+                ("archive/data/0", &ten_floats(), 0),
+            ]);
+            let mut w = 0;
+            let _ = super::read_counting(&z, "crafted.pth", &mut w);
+            w
+        };
+        (work(n), work(4 * n))
+    }
+
+    /// Linear work: four times the input costs about four times the work (a reader comparing
+    /// every entry with every entry would cost sixteen).
+    fn assert_linear(what: &str, (small, large): (u64, u64)) {
+        let ratio = large as f64 / small as f64;
+        println!("{what}: work {small} -> {large} for 4x the input ({ratio:.2}x)");
+        assert!(small > 0 && ratio < 5.0, "{what}: work grew {ratio:.2}x");
+    }
+
+    #[test]
+    fn a_state_dict_of_many_tensors_is_read_in_linear_work() {
+        assert_linear(
+            "state_dict",
+            work_at(500, |n| {
+                let names: Vec<String> = (0..n).map(|i| format!("layer{i}.weight")).collect();
+                state_dict(
+                    names
+                        .iter()
+                        .map(|k| {
+                            let t =
+                                Pickle::default().tensor("FloatStorage", "0", 10, 0, &[10], &[1]);
+                            (k.as_str(), t)
+                        })
+                        .collect(),
+                )
+            }),
+        );
+    }
+
+    #[test]
+    fn a_dict_shared_by_every_item_is_searched_in_linear_work() {
+        // d = {k0: None, ...}; root = {j0: d, j1: d, ...}: no tensors anywhere, so the search
+        // for a state_dict looks at every item of the root (and must not look into d each time).
+        assert_linear(
+            "shared dict",
+            work_at(1000, |n| {
+                let mut p = Pickle::default().op(b"\x80\x02}").op(b"q\x00(");
+                for i in 0..n {
+                    p = p.str(&format!("k{i}")).op(b"N");
+                }
+                p = p.op(b"u0}(");
+                for i in 0..n {
+                    p = p.str(&format!("j{i}")).op(b"h\x00");
+                }
+                p.op(b"u.").0
+            }),
+        );
+    }
+
+    #[test]
+    fn a_key_set_over_and_over_is_linear_work() {
+        // {x: t} with x set n times over: each SETITEM finds the slot by its index.
+        assert_linear(
+            "repeated key",
+            work_at(1000, |n| {
+                let mut p = Pickle::default().op(b"\x80\x02").ordered_dict().op(b"(");
+                for _ in 0..n {
+                    p = p.str("x").tensor("FloatStorage", "0", 10, 0, &[10], &[1]);
+                }
+                p.op(b"u.").0
+            }),
+        );
+    }
 }

@@ -11,6 +11,7 @@
 //! bounded to [`MAX_DIMS`], once per tensor of the state_dict).
 
 use super::PthError;
+use std::cell::Cell;
 use std::collections::HashMap;
 use std::rc::Rc;
 
@@ -103,12 +104,36 @@ impl Obj {
 /// Every value a pickle built, and its strings.
 #[derive(Default)]
 pub(super) struct Heap {
-    pub(super) objs: Vec<Obj>,
+    objs: Vec<Obj>,
     pub(super) strs: Vec<Rc<str>>,
     interned: HashMap<Rc<str>, Sid>,
+    /// How many times a value was looked at: every reading of a value goes through [`Heap::get`]
+    /// or [`Heap::get_mut`], so this is a measure of the reader's work that the tests hold to
+    /// linear in the input (timings would be flaky).
+    visits: Cell<u64>,
 }
 
 impl Heap {
+    pub(super) fn get(&self, id: Id) -> &Obj {
+        self.visits.set(self.visits.get() + 1);
+        &self.objs[id]
+    }
+
+    fn get_mut(&mut self, id: Id) -> &mut Obj {
+        *self.visits.get_mut() += 1;
+        &mut self.objs[id]
+    }
+
+    fn add(&mut self, o: Obj) -> Id {
+        self.objs.push(o);
+        self.objs.len() - 1
+    }
+
+    /// See [`Heap::visits`].
+    pub(super) fn visits(&self) -> u64 {
+        self.visits.get()
+    }
+
     /// The index of `s`, adding it if it is new.
     fn intern(&mut self, s: &str) -> Sid {
         if let Some(&sid) = self.interned.get(s) {
@@ -131,7 +156,7 @@ impl Heap {
 
     /// `module.name` of a global, for messages.
     pub(super) fn global_name(&self, id: Id) -> Option<(&str, &str)> {
-        match &self.objs[id] {
+        match self.get(id) {
             Obj::Global { module, name } => Some((self.str(*module), self.str(*name))),
             _ => None,
         }
@@ -139,7 +164,7 @@ impl Heap {
 
     /// The kind, with the class name for opaque objects.
     pub(super) fn describe(&self, id: Id) -> String {
-        match &self.objs[id] {
+        match self.get(id) {
             Obj::Opaque(Some(class)) => match self.global_name(*class) {
                 Some((m, n)) => format!("an object of `{m}.{n}`"),
                 None => "an object".to_string(),
@@ -150,7 +175,7 @@ impl Heap {
 
     /// The dict whose values are the checkpoint's tensors: the root, or one it wraps.
     pub(super) fn find_state_dict(&self, root: Id, file: &str) -> Result<&Dict, PthError> {
-        let tensors = |id: Id| match &self.objs[id] {
+        let tensors = |id: Id| match self.get(id) {
             Obj::Dict(d) if d.tensors > 0 => Some(&**d),
             _ => None,
         };
@@ -158,7 +183,7 @@ impl Heap {
             file: file.to_string(),
             what,
         };
-        let Obj::Dict(d) = &self.objs[root] else {
+        let Obj::Dict(d) = self.get(root) else {
             return Err(none(format!(
                 "the checkpoint holds {}, not a dict",
                 self.describe(root)
@@ -241,7 +266,7 @@ impl<'a> Vm<'a> {
     }
 
     fn obj(&self, id: Id) -> &Obj {
-        &self.heap.objs[id]
+        self.heap.get(id)
     }
 
     fn take(&mut self, n: usize) -> PResult<&'a [u8]> {
@@ -299,8 +324,7 @@ impl<'a> Vm<'a> {
     }
 
     fn alloc(&mut self, o: Obj) -> Id {
-        self.heap.objs.push(o);
-        self.heap.objs.len() - 1
+        self.heap.add(o)
     }
 
     fn push(&mut self, o: Obj) {
@@ -360,18 +384,18 @@ impl<'a> Vm<'a> {
             Obj::Int(i) => Some(Key::Int(*i)),
             _ => None,
         };
-        let is_tensor = |objs: &[Obj], id: Id| matches!(objs[id], Obj::Tensor(_)) as usize;
-        let new = is_tensor(&self.heap.objs, v);
+        let is_tensor = |heap: &Heap, id: Id| matches!(heap.get(id), Obj::Tensor(_)) as usize;
+        let new = is_tensor(&self.heap, v);
         let (slot, old) = match self.obj(dict) {
             Obj::Dict(d) => {
                 let slot = key.and_then(|key| d.index.get(&key).copied());
-                let old = slot.map_or(0, |s| is_tensor(&self.heap.objs, d.items[s].1));
+                let old = slot.map_or(0, |s| is_tensor(&self.heap, d.items[s].1));
                 (slot, old)
             }
             Obj::Opaque(_) => return Ok(()),
             o => return Err(self.err(format!("SETITEM on a {}", o.kind()))),
         };
-        if let Obj::Dict(d) = &mut self.heap.objs[dict] {
+        if let Obj::Dict(d) = self.heap.get_mut(dict) {
             d.tensors = d.tensors + new - old;
             match (slot, key) {
                 (Some(slot), _) => d.items[slot].1 = v,
@@ -386,7 +410,7 @@ impl<'a> Vm<'a> {
     }
 
     fn extend(&mut self, list: Id, items: Vec<Id>) -> PResult<()> {
-        match &mut self.heap.objs[list] {
+        match self.heap.get_mut(list) {
             Obj::List(l) | Obj::Set(l) => {
                 l.extend(items);
                 Ok(())

@@ -108,7 +108,7 @@ impl<'a, 'h> Builder<'a, 'h> {
 
     /// The items of a size or stride tuple, at most [`MAX_DIMS`] of them.
     fn dims(&self, id: Id, what: &str) -> Result<Vec<i64>, String> {
-        let items = match &self.heap.objs[id] {
+        let items = match self.heap.get(id) {
             Obj::Tuple(v) | Obj::List(v) => v,
             o => return Err(format!("{what} is a {}, expected a tuple", o.kind())),
         };
@@ -120,7 +120,7 @@ impl<'a, 'h> Builder<'a, 'h> {
         }
         items
             .iter()
-            .map(|&i| match &self.heap.objs[i] {
+            .map(|&i| match self.heap.get(i) {
                 Obj::Int(v) => Ok(*v),
                 Obj::Bool(b) => Ok(*b as i64),
                 o => Err(format!("{what} holds a {}, expected ints", o.kind())),
@@ -137,7 +137,7 @@ impl<'a, 'h> Builder<'a, 'h> {
             tensor: name.to_string(),
             what,
         };
-        let Obj::Storage { class, key } = self.heap.objs[spec.storage] else {
+        let Obj::Storage { class, key } = *self.heap.get(spec.storage) else {
             return Err(bad("storage is not a storage".to_string()));
         };
         let (module, class_name) = self.heap.global_name(class).unwrap_or(("", ""));
