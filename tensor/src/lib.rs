@@ -37,6 +37,6 @@ mod threads;
 pub use error::{Result, TensorError};
 pub use scratch::Scratch;
 pub use shape::{Shape, MAX_RANK};
-pub use team::with_team;
+pub use team::{join, with_team};
 pub use tensor::Tensor;
 pub use threads::{current_threads, flushed, FloatMode, Threads};

@@ -90,7 +90,13 @@ impl Scratch {
     where
         F: Fn(usize, &mut WorkerBuf) + Sync,
     {
-        let workers = rayon::current_num_threads().min(ntasks).max(1);
+        // One side of a `join` runs its kernels alone.
+        let threads = if crate::team::solo() {
+            1
+        } else {
+            rayon::current_num_threads()
+        };
+        let workers = threads.min(ntasks).max(1);
         if self.workers.len() < workers {
             self.workers.resize_with(workers, WorkerBuf::default);
         }

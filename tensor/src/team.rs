@@ -11,6 +11,7 @@
 
 use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 /// A job's body: task index, participant index.
 type Body<'a> = dyn Fn(usize, usize) + Sync + 'a;
@@ -56,6 +57,8 @@ pub(crate) struct Team {
 thread_local! {
     /// The team this thread leads, while it runs a [`with_team`] closure.
     static LEADING: Cell<*const Team> = const { Cell::new(std::ptr::null()) };
+    /// Whether this thread runs one side of a [`join`], where kernels run on it alone.
+    static SOLO: Cell<bool> = const { Cell::new(false) };
 }
 
 /// A stand-in for an empty body slot (never called: no task is claimable before a job).
@@ -188,6 +191,65 @@ impl Drop for QuitOnDrop<'_> {
     fn drop(&mut self) {
         self.0.quit.store(true, Ordering::Release);
         LEADING.with(|l| l.set(std::ptr::null()));
+    }
+}
+
+/// Whether the calling thread runs one side of a [`join`]: parallel kernels run inline there.
+pub(crate) fn solo() -> bool {
+    SOLO.with(Cell::get)
+}
+
+/// Runs `a` and `b` at once on two threads of the calling thread's team (see [`with_team`]),
+/// each alone: the kernels inside either run on that one thread. Outside a team (or inside
+/// one side of a join) it runs `a`, then `b`. For independent small branches of a network
+/// (UL-VIO's inertial encoder beside the visual head: a tenth of a millisecond each), whose
+/// kernels are too small to split across threads. A panic in either is resumed here once both
+/// have finished.
+pub fn join<RA: Send, RB: Send>(
+    a: impl FnOnce() -> RA + Send,
+    b: impl FnOnce() -> RB + Send,
+) -> (RA, RB) {
+    let Some(team) = leading().filter(|t| t.threads() >= 2 && !solo()) else {
+        return (a(), b());
+    };
+    // Each side runs once, catching its own panic, so that the job always completes (the
+    // other thread may still be using this frame's closures); a panic is resumed after.
+    let (a, b) = (Mutex::new(Some(a)), Mutex::new(Some(b)));
+    let (ra, rb) = (Mutex::new(None), Mutex::new(None));
+    team.run(2, 2, &|t, _| {
+        if t == 0 {
+            run_side(&a, &ra)
+        } else {
+            run_side(&b, &rb)
+        }
+    });
+    (side_result(ra), side_result(rb))
+}
+
+type Slot<T> = Mutex<Option<T>>;
+
+/// Takes the closure out of `f` and runs it as one side of a [`join`], into `r`.
+fn run_side<R>(f: &Slot<impl FnOnce() -> R>, r: &Slot<std::thread::Result<R>>) {
+    let Some(f) = lock(f).take() else { return };
+    let was = SOLO.with(|s| s.replace(true));
+    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    SOLO.with(|s| s.set(was));
+    *lock(r) = Some(out);
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// A side's value, or its panic resumed.
+fn side_result<R>(r: Slot<std::thread::Result<R>>) -> R {
+    match r
+        .into_inner()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+    {
+        Some(Ok(v)) => v,
+        Some(Err(panic)) => std::panic::resume_unwind(panic),
+        None => unreachable!("both sides of a join run before it returns"),
     }
 }
 

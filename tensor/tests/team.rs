@@ -4,7 +4,7 @@
 
 use tensor::conv::{conv2d_backward_input, conv2d_forward, Conv2dGeom};
 use tensor::dropout::SplitMix64;
-use tensor::{with_team, Scratch, Shape, Threads};
+use tensor::{join, with_team, Scratch, Shape, Threads};
 
 fn rand_vec(n: usize, seed: u64) -> Vec<f32> {
     let mut r = SplitMix64(seed);
@@ -122,4 +122,60 @@ fn outside_a_pool_or_nested_a_team_is_a_plain_call() {
     assert_eq!(with_team(|| 7), 7);
     let pool = Threads::new(2).unwrap();
     assert_eq!(pool.install(|| with_team(|| with_team(|| 8))), 8);
+}
+
+/// `join` inside a team: both sides' kernels (each on one thread, with a scratch of its own)
+/// give the outputs they give alone, many joins in a row, and nested joins run in turn.
+#[test]
+fn the_two_sides_of_a_join_give_their_outputs_alone() {
+    let alone = encoder(30, 46, 1, &mut Scratch::new());
+    let other = encoder(18, 22, 1, &mut Scratch::new());
+    let pool = Threads::new(2).unwrap();
+    pool.install(|| {
+        with_team(|| {
+            let (mut sa, mut sb) = (Scratch::new(), Scratch::new());
+            for _ in 0..20 {
+                let (a, b) = join(
+                    || encoder(30, 46, 1, &mut sa),
+                    || encoder(18, 22, 1, &mut sb),
+                );
+                assert_eq!((&a, &b), (&alone, &other));
+            }
+            assert_eq!(join(|| join(|| 1, || 2), || 3), ((1, 2), 3));
+        })
+    });
+    assert_eq!(join(|| 4, || 5), (4, 5));
+}
+
+/// A panic on one side reaches the caller, after the other side has finished.
+#[test]
+fn a_panic_in_a_join_is_resumed_once_both_sides_are_done() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let pool = Threads::new(2).unwrap();
+    for panicking_side in [0, 1] {
+        let done = AtomicBool::new(false);
+        let slow = || {
+            std::thread::sleep(std::time::Duration::from_millis(30));
+            done.store(true, Ordering::SeqCst);
+        };
+        let r = pool.install(|| {
+            with_team(|| {
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    if panicking_side == 0 {
+                        join(|| panic!("side a"), slow);
+                    } else {
+                        join(slow, || panic!("side b"));
+                    }
+                }))
+            })
+        });
+        assert!(r.is_err(), "the panic was not resumed");
+        assert!(
+            done.load(Ordering::SeqCst),
+            "returned before the other side finished"
+        );
+        // The team is still usable afterwards.
+        let ok = pool.install(|| with_team(|| join(|| 1, || 2)));
+        assert_eq!(ok, (1, 2));
+    }
 }

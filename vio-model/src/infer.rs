@@ -25,12 +25,15 @@ pub struct Session {
     /// Activations: one buffer per visual layer, then the inertial ones.
     acts: Vec<Vec<f32>>,
     scratch: Scratch,
+    /// The inertial encoder's, which runs beside the visual head.
+    scratch_inertial: Scratch,
     pooled: Vec<f32>,
     visual: Vec<f32>,
     imu_t: Vec<f32>,
     inertial: Vec<f32>,
     fused_in: Vec<f32>,
     mlp: [Vec<f32>; 2],
+    mlp_inertial: [Vec<f32>; 2],
     pose_fused: Vec<f32>,
     pose_inertial: Vec<f32>,
     /// The current layer's (or chained pair's) eval BatchNorm as scale and shift per channel.
@@ -106,6 +109,7 @@ impl Session {
         let v = |b: &Vec<f32>| 4 * b.capacity();
         self.acts.iter().map(v).sum::<usize>()
             + self.scratch.bytes()
+            + self.scratch_inertial.bytes()
             + [
                 &self.pooled,
                 &self.visual,
@@ -114,6 +118,8 @@ impl Session {
                 &self.fused_in,
                 &self.mlp[0],
                 &self.mlp[1],
+                &self.mlp_inertial[0],
+                &self.mlp_inertial[1],
                 &self.pose_fused,
                 &self.pose_inertial,
                 &self.bn_scale,
@@ -210,90 +216,120 @@ impl Session {
                 i += 1;
             }
         }
-        let (c, s) = (shape.dim(1), shape.dim(2) * shape.dim(3));
-        global_avg_pool(
-            &self.acts[nl - 1],
-            n,
-            c,
-            s,
-            ensure_len(&mut self.pooled, n * c),
-        )?;
-        linear_forward(
-            &self.pooled,
-            n,
-            c,
-            val(p, m.visual.head_w),
-            VISUAL_DIM,
-            Some(val(p, m.visual.head_b)),
-            ensure_len(&mut self.visual, n * VISUAL_DIM),
-        )?;
-        // Inertial encoder: [N, 11, 6] -> [N, 6, 11] -> three Conv1d layers -> proj.
-        transpose_last2(
-            imu,
-            n,
-            IMU_LEN,
-            IMU_CH,
-            ensure_len(&mut self.imu_t, n * IMU_LEN * IMU_CH),
-            false,
-        )?;
-        let mut shape = Shape::from([n, IMU_CH, IMU_LEN]);
-        for (j, cv) in m.inertial.convs.iter().enumerate() {
-            let g = Conv2dGeom::conv1d(shape, p.get(cv.w).value.shape(), 1, 1)?;
-            let (before, rest) = self.acts.split_at_mut(nl + j);
-            let x: &[f32] = if j == 0 {
-                &self.imu_t
-            } else {
-                &before[nl + j - 1]
-            };
-            let y = ensure_len(&mut rest[0], n * g.cout * g.ow);
-            conv2d_forward(&g, x, val(p, cv.w), y, &mut self.scratch)?;
-            add_channel_bias(y, g.cout, g.ow, val(p, cv.b))?;
-            shape = Shape::from([n, g.cout, g.ow]);
-            bn_act(p, &cv.bn, y, shape)?;
-        }
-        let flat = shape.dim(1) * shape.dim(2);
-        linear_forward(
-            &self.acts[nl + 2],
-            n,
-            flat,
-            val(p, m.inertial.proj_w),
-            INERTIAL_DIM,
-            Some(val(p, m.inertial.proj_b)),
-            ensure_len(&mut self.inertial, n * INERTIAL_DIM),
-        )?;
-        // Decoders.
+        // The visual head and the inertial encoder are independent and small (a tenth of a
+        // millisecond each): one on each of two threads.
+        let Session {
+            acts,
+            scratch_inertial,
+            pooled,
+            visual,
+            imu_t,
+            inertial,
+            fused_in,
+            mlp,
+            mlp_inertial,
+            pose_fused,
+            pose_inertial,
+            ..
+        } = self;
+        let (visual_acts, inertial_acts) = acts.split_at_mut(nl);
+        let (rv, ri) = tensor::join(
+            || visual_head(m, &visual_acts[nl - 1], n, shape, pooled, visual),
+            || inertial_encoder(m, imu, n, inertial_acts, imu_t, scratch_inertial, inertial),
+        );
+        rv?;
+        ri?;
         concat_channels(
-            &self.visual,
+            visual,
             VISUAL_DIM,
-            &self.inertial,
+            inertial,
             INERTIAL_DIM,
             n,
             1,
-            ensure_len(&mut self.fused_in, n * (VISUAL_DIM + INERTIAL_DIM)),
+            ensure_len(fused_in, n * (VISUAL_DIM + INERTIAL_DIM)),
         )?;
-        decode(
-            p,
-            &m.pose_net,
-            &self.fused_in,
-            n,
-            &mut self.mlp,
-            &mut self.pose_fused,
-        )?;
-        if let Some(d) = &m.inertial_decoder {
-            decode(
-                p,
-                d,
-                &self.inertial,
-                n,
-                &mut self.mlp,
-                &mut self.pose_inertial,
-            )?;
-        }
+        let (rf, ri) = tensor::join(
+            || decode(p, &m.pose_net, fused_in, n, mlp, pose_fused),
+            || match &m.inertial_decoder {
+                Some(d) => decode(p, d, inertial, n, mlp_inertial, pose_inertial),
+                None => Ok(()),
+            },
+        );
+        rf?;
+        ri?;
         Ok(Poses {
             fused: &self.pose_fused,
             inertial: m.inertial_decoder.map(|_| &self.pose_inertial[..]),
         })
     }
+}
+
+/// Global average pool of conv6's output `[N, C, h, w]` (`shape`), then `visual_head`.
+fn visual_head(
+    m: &UlVio,
+    conv6: &[f32],
+    n: usize,
+    shape: Shape,
+    pooled: &mut Vec<f32>,
+    visual: &mut Vec<f32>,
+) -> Result<(), ModelError> {
+    let p = m.params();
+    let (c, s) = (shape.dim(1), shape.dim(2) * shape.dim(3));
+    global_avg_pool(conv6, n, c, s, ensure_len(pooled, n * c))?;
+    linear_forward(
+        pooled,
+        n,
+        c,
+        val(p, m.visual.head_w),
+        VISUAL_DIM,
+        Some(val(p, m.visual.head_b)),
+        ensure_len(visual, n * VISUAL_DIM),
+    )?;
+    Ok(())
+}
+
+/// The inertial encoder: `imu [N, 11, 6]` -> `[N, 6, 11]` -> three Conv1d layers (into
+/// `acts`) -> `proj`, into `out [N, 128]`.
+fn inertial_encoder(
+    m: &UlVio,
+    imu: &[f32],
+    n: usize,
+    acts: &mut [Vec<f32>],
+    imu_t: &mut Vec<f32>,
+    scratch: &mut Scratch,
+    out: &mut Vec<f32>,
+) -> Result<(), ModelError> {
+    let p = m.params();
+    transpose_last2(
+        imu,
+        n,
+        IMU_LEN,
+        IMU_CH,
+        ensure_len(imu_t, n * IMU_LEN * IMU_CH),
+        false,
+    )?;
+    let mut shape = Shape::from([n, IMU_CH, IMU_LEN]);
+    for (j, cv) in m.inertial.convs.iter().enumerate() {
+        let g = Conv2dGeom::conv1d(shape, p.get(cv.w).value.shape(), 1, 1)?;
+        let (before, rest) = acts.split_at_mut(j);
+        let x: &[f32] = if j == 0 { imu_t } else { &before[j - 1] };
+        let y = ensure_len(&mut rest[0], n * g.cout * g.ow);
+        conv2d_forward(&g, x, val(p, cv.w), y, scratch)?;
+        add_channel_bias(y, g.cout, g.ow, val(p, cv.b))?;
+        shape = Shape::from([n, g.cout, g.ow]);
+        bn_act(p, &cv.bn, y, shape)?;
+    }
+    let flat = shape.dim(1) * shape.dim(2);
+    linear_forward(
+        &acts[m.inertial.convs.len() - 1],
+        n,
+        flat,
+        val(p, m.inertial.proj_w),
+        INERTIAL_DIM,
+        Some(val(p, m.inertial.proj_b)),
+        ensure_len(out, n * INERTIAL_DIM),
+    )?;
+    Ok(())
 }
 
 /// The pose MLP in eval mode (dropout is the identity).
