@@ -2,7 +2,15 @@
 //! its gradient and whether it wants one.
 
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
 use tensor::Tensor;
+
+/// The next [`Param::version`]: one counter for the process, so a version is never reused.
+static NEXT_VERSION: AtomicU64 = AtomicU64::new(1);
+
+fn next_version() -> u64 {
+    NEXT_VERSION.fetch_add(1, Ordering::Relaxed)
+}
 
 /// Index of a parameter in its [`Params`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -24,6 +32,18 @@ pub struct Param {
     /// Whether `grad` holds a gradient since the last [`Params::zero_grad`] (optimizers skip
     /// the others, as PyTorch skips parameters whose `.grad` is `None`).
     pub has_grad: bool,
+    /// See [`Param::version`].
+    version: u64,
+}
+
+impl Param {
+    /// A number that changes whenever the value may have changed: each mutable access through
+    /// [`Params`] gives a new one, unique in the process, and a clone keeps it (its values are
+    /// the same). Equal versions mean equal values, so kernels may keep work derived from a
+    /// value (a reordered copy of a convolution's weights) under its version.
+    pub fn version(&self) -> u64 {
+        self.version
+    }
 }
 
 /// The parameters and buffers of a model, in insertion order, findable by name.
@@ -48,6 +68,7 @@ impl Params {
             requires_grad,
             buffer,
             has_grad: false,
+            version: next_version(),
         });
         self.by_name.insert(name.to_string(), id);
         id
@@ -70,7 +91,9 @@ impl Params {
 
     /// The parameter `id`, for writing (loading weights, swapping BatchNorm rows).
     pub fn get_mut(&mut self, id: ParamId) -> &mut Param {
-        &mut self.list[id.0]
+        let p = &mut self.list[id.0];
+        p.version = next_version();
+        p
     }
 
     /// The id of the parameter called `name`.
@@ -85,10 +108,10 @@ impl Params {
 
     /// Every parameter and buffer, for writing.
     pub fn iter_mut(&mut self) -> impl Iterator<Item = (ParamId, &mut Param)> {
-        self.list
-            .iter_mut()
-            .enumerate()
-            .map(|(i, p)| (ParamId(i), p))
+        self.list.iter_mut().enumerate().map(|(i, p)| {
+            p.version = next_version();
+            (ParamId(i), p)
+        })
     }
 
     /// How many there are.
@@ -129,5 +152,33 @@ impl Params {
             .filter(|p| !p.buffer)
             .map(|p| p.value.numel())
             .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_mutable_access_gives_a_new_version_and_a_clone_keeps_it() {
+        let mut p = Params::new();
+        let a = p.add("a", Tensor::zeros([2]));
+        let b = p.add_buffer("b", Tensor::zeros([2]));
+        let (va, vb) = (p.get(a).version(), p.get(b).version());
+        assert_ne!(va, vb);
+        assert_eq!(p.get(a).version(), va, "reading changes nothing");
+        let c = p.clone();
+        assert_eq!(c.get(a).version(), va);
+        p.get_mut(a).value.data_mut()[0] = 1.0;
+        let va2 = p.get(a).version();
+        assert_ne!(va2, va);
+        assert_eq!(p.get(b).version(), vb, "only the accessed one");
+        assert_eq!(
+            c.get(a).version(),
+            va,
+            "the clone keeps its values' version"
+        );
+        for _ in p.iter_mut() {}
+        assert!(p.get(a).version() != va2 && p.get(b).version() != vb);
     }
 }

@@ -8,7 +8,7 @@
 
 use crate::error::ensure;
 use crate::gemm::{gemm, gemm_raw, View};
-use crate::scratch::{Scratch, SyncPtr, WorkerBuf};
+use crate::scratch::{Scratch, SyncPtr, WeightKey, WorkerBuf};
 use crate::{Result, Shape};
 
 /// Floats of im2col columns a band aims at (fits L2 with room for the output).
@@ -434,15 +434,18 @@ pub fn conv2d_forward(
     y: &mut [f32],
     scratch: &mut Scratch,
 ) -> Result<()> {
-    forward(g, x, w, y, scratch, None)
+    forward(g, x, (w, None), y, scratch, None)
 }
 
 /// [`conv2d_forward`] with `ep` applied to every output value as it is stored (eval-mode
 /// BatchNorm and LeakyReLU fused into the convolution); `ep` needs `Cout` values of each.
+/// With a `key` naming `w`'s values, the direct kernel keeps its reordered copy of them in
+/// `scratch` for the next call with the same key (inference, frame after frame, on weights
+/// that do not change).
 pub fn conv2d_forward_fused(
     g: &Conv2dGeom,
     x: &[f32],
-    w: &[f32],
+    (w, key): (&[f32], Option<WeightKey>),
     y: &mut [f32],
     scratch: &mut Scratch,
     ep: &Epilogue,
@@ -459,7 +462,7 @@ pub fn conv2d_forward_fused(
         ep.shift.len(),
         g.cout,
     )?;
-    forward(g, x, w, y, scratch, Some(ep))
+    forward(g, x, (w, key), y, scratch, Some(ep))
 }
 
 /// Whether [`conv2d_chain_forward_fused`] can run `g1` then `g2`.
@@ -476,13 +479,14 @@ pub fn can_chain(g1: &Conv2dGeom, g2: &Conv2dGeom) -> bool {
 /// per-worker buffer and consumes while it is in cache. Both layers must take the direct
 /// kernel (UL-VIO's conv1 and conv2, with 8 and 16 output channels; see [`can_chain`]), and
 /// `second`'s input must be `first`'s output. Equals two [`conv2d_forward_fused`] calls to
-/// the last bit.
+/// the last bit. `keys` name the two layers' weights as [`conv2d_forward_fused`]'s key does.
 pub fn conv2d_chain_forward_fused(
     first: (&Conv2dGeom, &[f32], &Epilogue),
     second: (&Conv2dGeom, &[f32], &Epilogue),
     x: &[f32],
     y2: &mut [f32],
     scratch: &mut Scratch,
+    keys: [Option<WeightKey>; 2],
 ) -> Result<()> {
     const OP: &str = "conv2d_chain_forward_fused";
     let ((g1, w1, e1), (g2, w2, e2)) = (first, second);
@@ -500,14 +504,14 @@ pub fn conv2d_chain_forward_fused(
         check_len(OP, "epilogue scale", e.scale.len(), c)?;
         check_len(OP, "epilogue shift", e.shift.len(), c)?;
     }
-    crate::thin::thin_chain_forward((g1, w1, e1), (g2, w2, e2), x, y2, scratch);
+    crate::thin::thin_chain_forward((g1, w1, e1), (g2, w2, e2), x, y2, scratch, keys);
     Ok(())
 }
 
 fn forward(
     g: &Conv2dGeom,
     x: &[f32],
-    w: &[f32],
+    (w, key): (&[f32], Option<WeightKey>),
     y: &mut [f32],
     scratch: &mut Scratch,
     ep: Option<&Epilogue>,
@@ -518,7 +522,7 @@ fn forward(
     check_len(OP, "weight", w.len(), g.cout * k)?;
     check_len(OP, "output", y.len(), g.n * g.cout * ohw)?;
     if crate::thin::takes(g) {
-        crate::thin::thin_forward(g, x, w, y, scratch, ep);
+        crate::thin::thin_forward(g, x, (w, key), y, scratch, ep);
         return Ok(());
     }
     let bands = g.bands();

@@ -35,7 +35,7 @@ mod thin;
 mod threads;
 
 pub use error::{Result, TensorError};
-pub use scratch::Scratch;
+pub use scratch::{Scratch, WeightKey};
 pub use shape::{Shape, MAX_RANK};
 pub use team::{join, with_team};
 pub use tensor::Tensor;

@@ -29,12 +29,27 @@ pub struct WorkerBuf {
     pub idx: Vec<usize>,
 }
 
+/// Names a weight tensor's values for the kernels that derive work from them (the direct
+/// convolution's reordered copy): `slot` a place (a parameter's index), `version` its values'
+/// version (autograd-lite's `Param::version`). The same key must always mean the same values.
+/// A [`Scratch`] keeps one derived copy per slot, redone when the slot's version changes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WeightKey {
+    /// The place the weights live in (say, a parameter's index in its model).
+    pub slot: usize,
+    /// The version of the values now in that place.
+    pub version: u64,
+}
+
 /// Scratch space reused across calls; keep one per graph or model.
 #[derive(Default, Debug)]
 pub struct Scratch {
     workers: Vec<WorkerBuf>,
-    /// A buffer one call prepares for all its workers (reordered weights).
-    pub(crate) shared: Vec<f32>,
+    /// Buffers one call prepares for all its workers (reordered weights of up to two layers),
+    /// for weights without a key.
+    pub(crate) shared: [Vec<f32>; 2],
+    /// Reordered weights kept between calls, by key (one per slot).
+    pub(crate) kept: Vec<(WeightKey, Vec<f32>)>,
 }
 
 impl Scratch {
@@ -49,7 +64,8 @@ impl Scratch {
             .iter()
             .map(|w| 4 * (w.col.capacity() + w.acc.capacity()))
             .sum::<usize>()
-            + 4 * self.shared.capacity()
+            + 4 * self.shared.iter().map(Vec::capacity).sum::<usize>()
+            + 4 * self.kept.iter().map(|(_, v)| v.capacity()).sum::<usize>()
     }
 
     /// Runs `ntasks` tasks over the current pool's threads, each worker taking a contiguous

@@ -11,7 +11,7 @@
 //! NEON and scalar blocks give the same bits.
 
 use crate::conv::{Conv2dGeom, Epilogue};
-use crate::scratch::{Scratch, SyncPtr};
+use crate::scratch::{Scratch, SyncPtr, WeightKey};
 
 /// Whether [`crate::conv::conv2d_forward`] takes this path: for few output channels, where
 /// im2col would write `K` values per 8 multiply-adds, and for strided layers with few input
@@ -205,6 +205,40 @@ fn reorder_weights(g: &Conv2dGeom, w: &[f32], wt: &mut [f32], scratch: &mut Scra
     });
 }
 
+/// `w` reordered by [`reorder_weights`], taken out of the scratch for the call (give it back
+/// with [`give_back`]): with a key, the copy kept under the key's slot, reordered again only if
+/// its version changed; without one, `shared[which]` reordered now.
+fn take_reordered(
+    g: &Conv2dGeom,
+    w: &[f32],
+    key: Option<WeightKey>,
+    which: usize,
+    scratch: &mut Scratch,
+) -> Vec<f32> {
+    let kept = key.and_then(|k| scratch.kept.iter().position(|(kk, _)| kk.slot == k.slot));
+    // Removed while in use, so that a call that does not finish leaves no stale entry.
+    let (mut wt, valid) = match kept {
+        Some(i) => {
+            let (kk, v) = scratch.kept.swap_remove(i);
+            (v, Some(kk) == key)
+        }
+        None => (std::mem::take(&mut scratch.shared[which]), false),
+    };
+    if !valid {
+        wt.resize(g.cout.div_ceil(LANES) * g.k() * LANES, 0.0);
+        reorder_weights(g, w, &mut wt, scratch);
+    }
+    wt
+}
+
+/// Returns what [`take_reordered`] took: kept under `key`, or as `shared[which]`.
+fn give_back(scratch: &mut Scratch, key: Option<WeightKey>, which: usize, wt: Vec<f32>) {
+    match key {
+        Some(k) => scratch.kept.push((k, wt)),
+        None => scratch.shared[which] = wt,
+    }
+}
+
 /// Blocks `first..` of [`reorder_weights`] into `wt`: written in order, eight rows of `w`
 /// read side by side.
 fn reorder_blocks(g: &Conv2dGeom, w: &[f32], wt: &mut [f32], first: usize) {
@@ -319,7 +353,7 @@ unsafe fn band(
 pub(crate) fn thin_forward(
     g: &Conv2dGeom,
     x: &[f32],
-    w: &[f32],
+    (w, key): (&[f32], Option<WeightKey>),
     y: &mut [f32],
     scratch: &mut Scratch,
     ep: Option<&Epilogue>,
@@ -328,11 +362,8 @@ pub(crate) fn thin_forward(
     let ohw = g.oh * g.ow;
     let bands = g.oh.div_ceil(lay.band_rows);
     let slab_len = g.cin * lay.slab_rows(g, lay.band_rows) * g.sw * lay.wq;
-    // The reordered weights, built once per call and shared by the workers (taken out of the
-    // scratch meanwhile).
-    let mut wt = std::mem::take(&mut scratch.shared);
-    wt.resize(g.cout.div_ceil(LANES) * g.k() * LANES, 0.0);
-    reorder_weights(g, w, &mut wt, scratch);
+    // The reordered weights, shared by the workers (taken out of the scratch meanwhile).
+    let wt = take_reordered(g, w, key, 0, scratch);
     let (wt_ref, yp) = (&wt, SyncPtr(y.as_mut_ptr()));
     // Too few bands to keep every thread busy twice over (the small late layers): split the
     // channel blocks too (each part fills the band's slab for itself).
@@ -368,7 +399,7 @@ pub(crate) fn thin_forward(
             );
         }
     });
-    scratch.shared = wt;
+    give_back(scratch, key, 0, wt);
 }
 
 /// `y2 = conv2(conv1(x))`, each with its epilogue, both thin, without storing conv1's output:
@@ -381,6 +412,7 @@ pub(crate) fn thin_chain_forward(
     x: &[f32],
     y2: &mut [f32],
     scratch: &mut Scratch,
+    keys: [Option<WeightKey>; 2],
 ) {
     let (lay1, lay2) = (Layout::new(g1), Layout::new(g2));
     let bands = g2.oh.div_ceil(lay2.band_rows);
@@ -389,13 +421,12 @@ pub(crate) fn thin_chain_forward(
     let slab1 = g1.cin * lay1.slab_rows(g1, rows1) * g1.sw * lay1.wq;
     let slab2 = g2.cin * lay2.slab_rows(g2, lay2.band_rows) * g2.sw * lay2.wq;
     let t1_len = g1.cout * rows1 * g1.ow;
-    let mut wt = std::mem::take(&mut scratch.shared);
-    let n1 = g1.cout.div_ceil(LANES) * g1.k() * LANES;
-    wt.resize(n1 + g2.cout.div_ceil(LANES) * g2.k() * LANES, 0.0);
-    let (wt1, wt2) = wt.split_at_mut(n1);
-    reorder_weights(g1, w1, wt1, scratch);
-    reorder_weights(g2, w2, wt2, scratch);
-    let (wt1, wt2) = (&*wt1, &*wt2);
+    let [k1, k2] = keys;
+    let (wt1_buf, wt2_buf) = (
+        take_reordered(g1, w1, k1, 0, scratch),
+        take_reordered(g2, w2, k2, 1, scratch),
+    );
+    let (wt1, wt2) = (&wt1_buf[..], &wt2_buf[..]);
     let yp = SyncPtr(y2.as_mut_ptr());
     scratch.run_dynamic(g1.n * bands, slab1 + slab2, t1_len, |t, buf| {
         let (ni, b) = (t / bands, t % bands);
@@ -460,7 +491,8 @@ pub(crate) fn thin_chain_forward(
             );
         }
     });
-    scratch.shared = wt;
+    give_back(scratch, k1, 0, wt1_buf);
+    give_back(scratch, k2, 1, wt2_buf);
 }
 
 /// [`band`] with AVX-512: the band's output pixels taken 16 at a time along each row (the

@@ -7,7 +7,7 @@ use tensor::conv::{
     conv2d_forward_fused, Conv2dGeom, Epilogue,
 };
 use tensor::dropout::SplitMix64;
-use tensor::{Scratch, Shape, Threads};
+use tensor::{Scratch, Shape, Threads, WeightKey};
 
 fn rand_vec(n: usize, seed: u64) -> Vec<f32> {
     let mut r = SplitMix64(seed);
@@ -103,7 +103,7 @@ fn check(g: Conv2dGeom, seed: u64, threads: usize) {
             shift: &shift,
             slope: Some(0.1),
         };
-        conv2d_forward_fused(&g, &x, &w, &mut fused, &mut s, &ep).unwrap();
+        conv2d_forward_fused(&g, &x, (&w, None), &mut fused, &mut s, &ep).unwrap();
         conv2d_forward(&g, &x, &w, &mut y, &mut s).unwrap();
         conv2d_backward_input(&g, &w, &dy, &mut dx, &mut s).unwrap();
         conv2d_backward_weight(&g, &x, &dy, &mut dw, false, &mut s).unwrap();
@@ -232,7 +232,7 @@ fn bad_shapes_are_errors() {
         slope: None,
     };
     let (x, w) = (vec![0.0; 192], vec![0.0; 108]);
-    let err = conv2d_forward_fused(&g, &x, &w, &mut [0.0; 256], &mut s, &ep).unwrap_err();
+    let err = conv2d_forward_fused(&g, &x, (&w, None), &mut [0.0; 256], &mut s, &ep).unwrap_err();
     assert!(err.to_string().contains("scale has 3 values"), "{err}");
 }
 
@@ -324,8 +324,8 @@ fn the_chained_pair_equals_two_fused_convolutions_bitwise() {
         let mut s = Scratch::new();
         let mut y1 = vec![0.0; n * c1 * g1.oh * g1.ow];
         let mut want = vec![0.0; n * c2 * g2.oh * g2.ow];
-        conv2d_forward_fused(&g1, &x, &w1, &mut y1, &mut s, &e1).unwrap();
-        conv2d_forward_fused(&g2, &y1, &w2, &mut want, &mut s, &e2).unwrap();
+        conv2d_forward_fused(&g1, &x, (&w1, None), &mut y1, &mut s, &e1).unwrap();
+        conv2d_forward_fused(&g2, &y1, (&w2, None), &mut want, &mut s, &e2).unwrap();
         if h * w <= 64 * 128 {
             // And both against the direct convolution in f64 with the epilogues by hand.
             let no_dy = |g: &Conv2dGeom| vec![0.0; g.n * g.cout * g.oh * g.ow];
@@ -338,11 +338,29 @@ fn the_chained_pair_equals_two_fused_convolutions_bitwise() {
                 max_err(&want, &r2)
             );
         }
-        for threads in [1, 2, 3] {
+        // Without keys, then with keys: the first keyed call reorders the weights, the next
+        // ones (other thread counts) reuse that copy.
+        let keys = [
+            Some(WeightKey {
+                slot: 0,
+                version: 1,
+            }),
+            Some(WeightKey {
+                slot: 1,
+                version: 1,
+            }),
+        ];
+        for (threads, keys) in [
+            (1, [None; 2]),
+            (2, [None; 2]),
+            (1, keys),
+            (2, keys),
+            (3, keys),
+        ] {
             let mut got = vec![f32::NAN; want.len()];
             Threads::new(threads).unwrap().install(|| {
-                conv2d_chain_forward_fused((&g1, &w1, &e1), (&g2, &w2, &e2), &x, &mut got, &mut s)
-                    .unwrap()
+                let (l1, l2) = ((&g1, &w1[..], &e1), (&g2, &w2[..], &e2));
+                conv2d_chain_forward_fused(l1, l2, &x, &mut got, &mut s, keys).unwrap()
             });
             assert!(
                 got.iter()
@@ -377,7 +395,56 @@ fn the_chained_pair_equals_two_fused_convolutions_bitwise() {
         &x,
         &mut y,
         &mut Scratch::new(),
+        [None; 2],
     )
     .unwrap_err();
     assert!(err.to_string().contains("cannot chain"), "{err}");
+}
+
+/// A keyed call keeps the direct kernel's reordered weights: the same key gives the same
+/// output (even if the caller broke the contract and changed the values, which shows the copy
+/// was reused), a new version of the slot is reordered again, and a key never used before
+/// (another slot) gets a copy of its own.
+#[test]
+fn keyed_weights_are_reordered_once_per_version() {
+    let g = geom(1, 64, 12, 20, 64, 3, 1, 1); // a deep layer: the direct kernel
+    let x = rand_vec(g.cin * g.h * g.w, 7);
+    let (w1, w2) = (rand_vec(g.cout * g.k(), 8), rand_vec(g.cout * g.k(), 9));
+    let ep = Epilogue {
+        scale: &[1.0; 64],
+        shift: &[0.0; 64],
+        slope: None,
+    };
+    let mut s = Scratch::new();
+    let run = |w: &[f32], key, s: &mut Scratch| {
+        let mut y = vec![f32::NAN; g.cout * g.oh * g.ow];
+        conv2d_forward_fused(&g, &x, (w, key), &mut y, s, &ep).unwrap();
+        y
+    };
+    let (want1, want2) = (run(&w1, None, &mut s), run(&w2, None, &mut s));
+    assert_ne!(want1, want2);
+    let v1 = Some(WeightKey {
+        slot: 3,
+        version: 10,
+    });
+    assert_eq!(run(&w1, v1, &mut s), want1);
+    assert_eq!(run(&w1, v1, &mut s), want1);
+    // Same key, other values: the kept copy (of w1) is used.
+    assert_eq!(run(&w2, v1, &mut s), want1);
+    // A new version of slot 3 is reordered again.
+    let v2 = Some(WeightKey {
+        slot: 3,
+        version: 11,
+    });
+    assert_eq!(run(&w2, v2, &mut s), want2);
+    // Another slot beside it, and slot 3 still kept.
+    let other = Some(WeightKey {
+        slot: 4,
+        version: 12,
+    });
+    assert_eq!(run(&w1, other, &mut s), want1);
+    assert_eq!(run(&w1, v2, &mut s), want2);
+    // Unkeyed calls in between neither use nor disturb the kept copies.
+    assert_eq!(run(&w1, None, &mut s), want1);
+    assert_eq!(run(&w2, other, &mut s), want1);
 }

@@ -54,7 +54,8 @@ fn outputs() -> Vec<f32> {
         slope: Some(0.1),
     };
     let mut y2 = vec![0.0; 16 * g2.oh * g2.ow];
-    conv2d_chain_forward_fused((&g1, &w1, &e1), (&g2, &w2, &e2), &x, &mut y2, &mut s).unwrap();
+    let (l1, l2) = ((&g1, &w1[..], &e1), (&g2, &w2[..], &e2));
+    conv2d_chain_forward_fused(l1, l2, &x, &mut y2, &mut s, [None; 2]).unwrap();
     all.extend_from_slice(&y2);
     // The direct kernel's deep layers at strides 2 and 1 (rows of 20 and 10: vectors across
     // rows), im2col + GEMM at strides 2 and 1 (more than 64 outputs), the direct kernel at few

@@ -17,7 +17,7 @@ use tensor::elementwise::{add_channel_bias, leaky_relu_inplace};
 use tensor::layout::{concat_channels, transpose_last2};
 use tensor::linear::linear_forward;
 use tensor::reduce::global_avg_pool;
-use tensor::{Scratch, Shape};
+use tensor::{Scratch, Shape, WeightKey};
 
 /// Buffers for running the model frame after frame.
 #[derive(Debug, Default)]
@@ -54,6 +54,15 @@ pub struct Poses<'a> {
 
 fn val(p: &Params, id: ParamId) -> &[f32] {
     p.get(id).value.data()
+}
+
+/// Names a weight's current values, so that the session's scratch keeps the direct kernel's
+/// reordered copy from frame to frame (redone when the weights change: training, loading).
+fn key(p: &Params, id: ParamId) -> Option<WeightKey> {
+    Some(WeightKey {
+        slot: id.0,
+        version: p.get(id).version(),
+    })
 }
 
 fn bn_act(p: &Params, bn: &BnParams, y: &mut [f32], shape: Shape) -> Result<(), ModelError> {
@@ -206,12 +215,14 @@ impl Session {
                     x,
                     y2,
                     &mut self.scratch,
+                    [key(p, layers[0].w), key(p, layers[1].w)],
                 )?;
                 shape = g2.out_shape();
                 i += 2;
             } else {
                 let y = ensure_len(&mut rest[0], g.out_shape().numel());
-                conv2d_forward_fused(&g, x, val(p, layers[i].w), y, &mut self.scratch, &ep1)?;
+                let w = (val(p, layers[i].w), key(p, layers[i].w));
+                conv2d_forward_fused(&g, x, w, y, &mut self.scratch, &ep1)?;
                 shape = g.out_shape();
                 i += 1;
             }

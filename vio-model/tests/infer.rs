@@ -112,3 +112,39 @@ fn other_sizes_and_batches_run_and_agree_with_the_tape() {
         .unwrap_err();
     assert!(err.to_string().contains("H, W >= 1"), "{err}");
 }
+
+/// A session keeps the direct kernel's reordered weights between frames; changing a weight
+/// (as training or loading does) must be seen by the next run of the same session.
+#[test]
+fn a_session_sees_weights_changed_between_runs() {
+    let mut m = UlVio::new(3, true);
+    let mut rng = SplitMix64(4);
+    let (h, w) = (64, 128);
+    let pair: Vec<f32> = (0..6 * h * w).map(|_| rng.uniform() - 0.5).collect();
+    let imu: Vec<f32> = (0..66).map(|_| rng.uniform() - 0.5).collect();
+    let shape = Shape::from([1, 6, h, w]);
+    let mut s = Session::new();
+    let before = s.run(&m, &pair, shape, &imu).unwrap().fused.to_vec();
+    // conv1, conv3 and conv4_1 take the direct kernel (conv1 chained with conv2).
+    for name in [
+        "visual_encoder.conv1.conv.weight",
+        "visual_encoder.conv3.conv.weight",
+        "visual_encoder.conv4_1.conv.weight",
+    ] {
+        let id = m.params().id(name).unwrap();
+        for v in m.params_mut().get_mut(id).value.data_mut() {
+            *v *= -1.5;
+        }
+        let again = s.run(&m, &pair, shape, &imu).unwrap().fused.to_vec();
+        let fresh = Session::new()
+            .run(&m, &pair, shape, &imu)
+            .unwrap()
+            .fused
+            .to_vec();
+        assert_eq!(
+            again, fresh,
+            "{name} changed: the session used its old copy"
+        );
+        assert_ne!(again, before, "{name} changed nothing");
+    }
+}
