@@ -520,6 +520,10 @@ unsafe fn band_wide(
 ) {
     let k = g.k();
     let xs = slab.as_ptr();
+    // Rows of at most 8 outputs (conv5_1 at 128 x 256: 8) go two to a vector, one in each
+    // half, rather than one to a half-empty vector.
+    let pair = g.ow <= COLS / 2;
+    let row_mask = (u32::MAX >> (32 - g.ow.min(COLS))) as u16;
     // The next vector: output row and first column.
     let (mut oy, mut ox) = (oy0, 0);
     while oy < oy1 {
@@ -529,11 +533,19 @@ unsafe fn band_wide(
             v.x[v.n] = (oy - oy0) * g.sh * g.sw * lay.wq + ox;
             v.y[v.n] = (oy - dst.row0) * g.ow + ox;
             v.mask[v.n] = (u32::MAX >> (32 - width)) as u16;
-            v.n += 1;
             ox += width;
             if ox == g.ow {
                 (oy, ox) = (oy + 1, 0);
+                if pair && oy < oy1 {
+                    // The next row in lanes 8.., read and written 8 floats before its start
+                    // (those lanes masked off).
+                    v.x2[v.n] = v.x[v.n] + g.sh * g.sw * lay.wq;
+                    v.y2[v.n] = v.y[v.n] + g.ow;
+                    v.mask2[v.n] = row_mask << (COLS / 2);
+                    oy += 1;
+                }
             }
+            v.n += 1;
         }
         // The group's slab stays in cache across the channel blocks (the other order, each
         // block's weights kept across the groups, measured the same).
@@ -544,23 +556,79 @@ unsafe fn band_wide(
             let out = dst.base.get().add(co0 * dst.cstride);
             let c = dst.cstride;
             let v = &v;
-            match v.n {
-                3 => store_8xv(block_8xv::<3>(offs, xs, v, wb), v, out, c, nco, ep, co0),
-                2 => store_8xv(block_8xv::<2>(offs, xs, v, wb), v, out, c, nco, ep, co0),
-                _ => store_8xv(block_8xv::<1>(offs, xs, v, wb), v, out, c, nco, ep, co0),
+            match (v.n, pair) {
+                (3, false) => store_8xv(
+                    block_8xv::<3, false>(offs, xs, v, wb),
+                    v,
+                    out,
+                    c,
+                    nco,
+                    ep,
+                    co0,
+                ),
+                (2, false) => store_8xv(
+                    block_8xv::<2, false>(offs, xs, v, wb),
+                    v,
+                    out,
+                    c,
+                    nco,
+                    ep,
+                    co0,
+                ),
+                (_, false) => store_8xv(
+                    block_8xv::<1, false>(offs, xs, v, wb),
+                    v,
+                    out,
+                    c,
+                    nco,
+                    ep,
+                    co0,
+                ),
+                (3, true) => store_8xv(
+                    block_8xv::<3, true>(offs, xs, v, wb),
+                    v,
+                    out,
+                    c,
+                    nco,
+                    ep,
+                    co0,
+                ),
+                (2, true) => store_8xv(
+                    block_8xv::<2, true>(offs, xs, v, wb),
+                    v,
+                    out,
+                    c,
+                    nco,
+                    ep,
+                    co0,
+                ),
+                (_, true) => store_8xv(
+                    block_8xv::<1, true>(offs, xs, v, wb),
+                    v,
+                    out,
+                    c,
+                    nco,
+                    ep,
+                    co0,
+                ),
             }
         }
     }
 }
 
 /// Up to three pixel vectors of a [`band_wide`] block: where each starts in the slab and in a
-/// channel's output plane, and which of its 16 lanes are pixels.
+/// channel's output plane, and which of its 16 lanes are pixels; with rows of 8 or fewer
+/// outputs, also where the second row of the vector (lanes 8..) starts, and its lanes (none
+/// for a band's last odd row).
 #[derive(Default)]
 struct Vectors {
     n: usize,
     x: [usize; 3],
     y: [usize; 3],
     mask: [u16; 3],
+    x2: [usize; 3],
+    y2: [usize; 3],
+    mask2: [u16; 3],
 }
 
 /// `a[c][v] = sum_t w[t][c] x[off_t + v.x[v]]` over every tap, for 8 channels and `V` pixel
@@ -572,7 +640,7 @@ struct Vectors {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 #[inline]
-unsafe fn block_8xv<const V: usize>(
+unsafe fn block_8xv<const V: usize, const PAIR: bool>(
     offs: &[usize],
     xs: *const f32,
     v: &Vectors,
@@ -581,13 +649,19 @@ unsafe fn block_8xv<const V: usize>(
     use std::arch::x86_64::*;
     let mut a = [[_mm512_setzero_ps(); V]; LANES];
     let mut base = [xs; V];
-    for (b, &x) in base.iter_mut().zip(&v.x) {
-        *b = xs.add(x);
+    let mut base2 = [xs; V];
+    for j in 0..V {
+        base[j] = xs.add(v.x[j]);
+        // Lane 8 + i reads the second row's float i: the masked load starts 8 floats early.
+        base2[j] = xs.wrapping_add(v.x2[j]).wrapping_sub(COLS / 2);
     }
     for (t, &off) in offs.iter().enumerate() {
         let mut xv = [_mm512_setzero_ps(); V];
         for j in 0..V {
             xv[j] = _mm512_maskz_loadu_ps(v.mask[j], base[j].add(off));
+            if PAIR {
+                xv[j] = _mm512_mask_loadu_ps(xv[j], v.mask2[j], base2[j].wrapping_add(off));
+            }
         }
         let wt = w.add(t * LANES);
         for (c, ac) in a.iter_mut().enumerate() {
@@ -619,9 +693,15 @@ unsafe fn store_8xv<const V: usize>(
 ) {
     use std::arch::x86_64::*;
     for (c, ac) in a.iter().enumerate().take(nco) {
-        for ((&a, &y), &m) in ac.iter().zip(&v.y).zip(&v.mask) {
+        for (j, &a) in ac.iter().enumerate() {
             let r = epilogue_16(a, ep, co0 + c);
-            _mm512_mask_storeu_ps(out.add(c * cstride + y), m, r);
+            _mm512_mask_storeu_ps(out.add(c * cstride + v.y[j]), v.mask[j], r);
+            if v.mask2[j] != 0 {
+                let at = out
+                    .wrapping_add(c * cstride + v.y2[j])
+                    .wrapping_sub(COLS / 2);
+                _mm512_mask_storeu_ps(at, v.mask2[j], r);
+            }
         }
     }
 }

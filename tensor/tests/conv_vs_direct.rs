@@ -190,6 +190,10 @@ fn many_bands_and_batch() {
     // two; and rows of 7 at stride 1 on three threads.
     check(geom(2, 40, 13, 83, 21, 3, 2, 1), 12, 2);
     check(geom(1, 33, 9, 7, 10, 3, 1, 1), 13, 3);
+    // Rows of 8 or fewer outputs go two to a vector (conv5_1 at 128 x 256: 4 rows of 8), also
+    // strided and with a band's last row alone.
+    check(geom(1, 192, 4, 8, 64, 3, 1, 1), 14, 2);
+    check(geom(2, 64, 9, 16, 24, 3, 2, 1), 15, 3);
 }
 
 #[test]

@@ -58,13 +58,15 @@ fn outputs() -> Vec<f32> {
     conv2d_chain_forward_fused(l1, l2, &x, &mut y2, &mut s, [None; 2]).unwrap();
     all.extend_from_slice(&y2);
     // The direct kernel's deep layers at strides 2 and 1 (rows of 20 and 10: vectors across
-    // rows), im2col + GEMM at strides 2 and 1 (more than 64 outputs), the direct kernel at few
+    // rows; rows of 8 and 5: two rows to a vector), im2col + GEMM at strides 2 and 1 (more than 64 outputs), the direct kernel at few
     // input channels, and both gradients of each.
     for (i, g) in [
         geom(64, 16, 40, 64, 3, 2),
         geom(64, 9, 20, 32, 3, 1),
         geom(64, 9, 20, 96, 3, 2),
         geom(48, 7, 12, 80, 3, 1),
+        geom(192, 4, 8, 64, 3, 1),
+        geom(64, 9, 10, 40, 3, 2),
         geom(16, 20, 70, 24, 5, 2),
     ]
     .into_iter()
