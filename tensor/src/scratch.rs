@@ -50,6 +50,8 @@ pub struct Scratch {
     pub(crate) shared: [Vec<f32>; 2],
     /// Reordered weights kept between calls, by key (one per slot).
     pub(crate) kept: Vec<(WeightKey, Vec<f32>)>,
+    /// The direct kernel's slabs when several tasks share each (filled beforehand).
+    pub(crate) slabs: Vec<f32>,
 }
 
 impl Scratch {
@@ -66,6 +68,7 @@ impl Scratch {
             .sum::<usize>()
             + 4 * self.shared.iter().map(Vec::capacity).sum::<usize>()
             + 4 * self.kept.iter().map(|(_, v)| v.capacity()).sum::<usize>()
+            + 4 * self.slabs.capacity()
     }
 
     /// Runs `ntasks` tasks over the current pool's threads, each worker taking a contiguous

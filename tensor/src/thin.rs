@@ -274,6 +274,12 @@ struct Dst {
     row0: usize,
 }
 
+/// A band's slab: a buffer for [`band`] to fill, or one filled beforehand ([`fill_slabs`]).
+enum Slab<'a> {
+    Fill(&'a mut [f32]),
+    Filled(&'a [f32]),
+}
+
 /// Output rows `oy0..oy1` of the image `x [Cin, H, W]` (the geometry's), through `slab` and
 /// the tap offsets in `idx`, into `dst`.
 ///
@@ -287,7 +293,7 @@ unsafe fn band(
     wt: &[f32],
     x: &[f32],
     (oy0, oy1): (usize, usize),
-    slab: &mut [f32],
+    slab: Slab,
     idx: &mut Vec<usize>,
     dst: Dst,
     ep: Option<&Epilogue>,
@@ -295,8 +301,15 @@ unsafe fn band(
 ) {
     let k = g.k();
     let rows = lay.slab_rows(g, oy1 - oy0);
-    let slab = &mut slab[..g.cin * rows * g.sw * lay.wq];
-    fill_slab(g, lay.wq, x, oy0 * g.sh, rows, slab);
+    let len = g.cin * rows * g.sw * lay.wq;
+    let slab: &[f32] = match slab {
+        Slab::Fill(buf) => {
+            let slab = &mut buf[..len];
+            fill_slab(g, lay.wq, x, oy0 * g.sh, rows, slab);
+            slab
+        }
+        Slab::Filled(slab) => &slab[..len],
+    };
     // Each tap's slab offset, computed once (the divisions by the stride stay out of the loop).
     idx.clear();
     for ci in 0..g.cin {
@@ -370,13 +383,24 @@ pub(crate) fn thin_forward(
     let nblk = g.cout.div_ceil(LANES);
     let spatial = g.n * bands;
     let parts = crate::conv::channel_parts(spatial, nblk, 2);
-    scratch.run_dynamic(spatial * parts, slab_len, 0, |t, buf| {
+    // Split so, the parts of a band share its slab, filled once beforehand (each filling it
+    // for itself copied the deep layers' inputs 4-6 times over).
+    let slabs = (parts > 1).then(|| fill_slabs(g, &lay, x, slab_len, scratch));
+    let (shared, buf_len) = match &slabs {
+        Some(s) => (&s[..], 0),
+        None => (&[][..], slab_len),
+    };
+    scratch.run_dynamic(spatial * parts, buf_len, 0, |t, buf| {
         let (t, part) = (t / parts, t % parts);
         let blks = part * nblk / parts..(part + 1) * nblk / parts;
         let (ni, b) = (t / bands, t % bands);
         let oy0 = b * lay.band_rows;
         let oy1 = (oy0 + lay.band_rows).min(g.oh);
         let chw = g.cin * g.h * g.w;
+        let slab = match slabs {
+            Some(_) => Slab::Filled(&shared[t * slab_len..][..slab_len]),
+            None => Slab::Fill(&mut buf.col),
+        };
         let dst = Dst {
             // SAFETY: inside `y`: image ni starts there.
             base: SyncPtr(unsafe { yp.get().add(ni * g.cout * ohw) }),
@@ -391,7 +415,7 @@ pub(crate) fn thin_forward(
                 wt_ref,
                 &x[ni * chw..][..chw],
                 (oy0, oy1),
-                &mut buf.col,
+                slab,
                 &mut buf.idx,
                 dst,
                 ep,
@@ -399,7 +423,47 @@ pub(crate) fn thin_forward(
             );
         }
     });
+    if let Some(s) = slabs {
+        scratch.slabs = s;
+    }
     give_back(scratch, key, 0, wt);
+}
+
+/// Every band's slab (`slab_len` floats apart, band `b` of image `n` at `n * bands + b`),
+/// filled by the team in runs of input channels; taken out of the scratch (give it back).
+fn fill_slabs(
+    g: &Conv2dGeom,
+    lay: &Layout,
+    x: &[f32],
+    slab_len: usize,
+    scratch: &mut Scratch,
+) -> Vec<f32> {
+    let bands = g.oh.div_ceil(lay.band_rows);
+    let spatial = g.n * bands;
+    let mut slabs = std::mem::take(&mut scratch.slabs);
+    slabs.resize(spatial * slab_len, 0.0);
+    let runs = (2 * rayon::current_num_threads()).min(g.cin);
+    let out = SyncPtr(slabs.as_mut_ptr());
+    let span = g.sw * lay.wq;
+    scratch.run_dynamic(spatial * runs, 0, 0, |t, _| {
+        let (s, run) = (t / runs, t % runs);
+        let (ni, b) = (s / bands, s % bands);
+        let (c0, c1) = (run * g.cin / runs, (run + 1) * g.cin / runs);
+        let oy0 = b * lay.band_rows;
+        let rows = lay.slab_rows(g, (oy0 + lay.band_rows).min(g.oh) - oy0);
+        let part = Conv2dGeom { cin: c1 - c0, ..*g };
+        let plane = g.h * g.w;
+        // SAFETY: task (s, run) alone writes channels c0..c1 of slab s, which lie inside it.
+        let dst = unsafe {
+            std::slice::from_raw_parts_mut(
+                out.get().add(s * slab_len + c0 * rows * span),
+                (c1 - c0) * rows * span,
+            )
+        };
+        let src = &x[(ni * g.cin + c0) * plane..][..(c1 - c0) * plane];
+        fill_slab(&part, lay.wq, src, oy0 * g.sh, rows, dst);
+    });
+    slabs
 }
 
 /// `y2 = conv2(conv1(x))`, each with its epilogue, both thin, without storing conv1's output:
@@ -455,7 +519,7 @@ pub(crate) fn thin_chain_forward(
                 wt1,
                 x1,
                 (r0, r1),
-                s1,
+                Slab::Fill(s1),
                 &mut buf.idx,
                 dst,
                 Some(ep1),
@@ -483,7 +547,7 @@ pub(crate) fn thin_chain_forward(
                 wt2,
                 t1,
                 (oy0, oy1),
-                s2,
+                Slab::Fill(s2),
                 &mut buf.idx,
                 dst,
                 Some(ep2),
