@@ -2,11 +2,12 @@
 # Reproduces the default weights (issue 10) from a clean clone, with ../shared beside it:
 #   stage 1 from the released checkpoint on the synthetic street world along the real KITTI
 #   training drives (with their real IMU) and three procedural drives (synthesised IMU),
-#   validated on 05, 07, 10 each epoch; then stage 2 (the inertial decoder alone).
+#   validated on 05, 07, 10 each epoch; then stage 2 (the inertial decoder alone); then a
+#   continuation of stage 1 at a low learning rate whose weights are averaged, and stage 2 again.
 # Each stage resumes from its checkpoint folder when one is there, so the run can span sittings
 # (resuming from a full checkpoint is exact). Logs go to training/logs/; `export` writes the
 # embedded default weights.
-# Usage: training/source.sh [stage1|stage2|export|all|swa [FROM]]   (OUT=dir to move the checkpoints)
+# Usage: training/source.sh [stage1|stage2 [FROM NAME]|swa [FROM]|export [MODEL]|all]   (OUT=dir to move the checkpoints)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-target/source-model}
@@ -37,20 +38,22 @@ stage1() {
   "$BIN" average "$OUT"/stage1/epoch{4,5,6}.safetensors --out "$OUT/stage1/average.safetensors"
 }
 
+# Stage 2 from $1 (default the stage-1 mean) into $OUT/$2 (default stage2), log training/logs/$2.log.
 stage2() {
+  local from=${1:-$OUT/stage1/average.safetensors} name=${2:-stage2}
   "$BIN" --threads "$THREADS" train --stage 2 --drives "$DRIVES" --val "$VAL" \
-    --init "$OUT/stage1/average.safetensors" --epochs 20 --lr 1e-3 --lr-steps 10:3e-4,16:1e-4 \
-    --keep-frames-gb 9 --out "$OUT/stage2" $(resume "$OUT/stage2") | tee -a training/logs/stage2.log
+    --init "$from" --epochs 20 --lr 1e-3 --lr-steps 10:3e-4,16:1e-4 \
+    --keep-frames-gb 9 --out "$OUT/$name" $(resume "$OUT/$name") | tee -a "training/logs/$name.log"
 }
 
-# Session 7's continuation (a candidate, not yet the embedded weights): from the embedded
-# weights ($1, default the committed file), 4 more stage-1 epochs at a constant lr 1e-5 with the
-# inertial loss, each epoch's weights kept, then the mean of the starting weights and epochs
-# 0-2 (stochastic weight averaging; epoch 3 drifted, see training/README.md), in f16 as
-# training/candidates/swa-e012.safetensors. Adam starts afresh: the embedded file holds no
-# moments.
+# The continuation (session 7): from the first stage-2 model in f16 ($1, default
+# $OUT/first.safetensors: the embedded weights of sessions 4-7), 4 more stage-1 epochs at a
+# constant lr 1e-5 with the inertial loss, each epoch's weights kept, then the mean of the
+# starting weights and epochs 0-2 (stochastic weight averaging; epoch 3 drifted, see
+# training/README.md), in f16 as training/candidates/swa-e012.safetensors. Adam starts afresh:
+# the f16 file holds no moments.
 swa() {
-  local from=${1:-vio-model/weights/ulvio-source.safetensors}
+  local from=${1:-$OUT/first.safetensors}
   "$BIN" --threads "$THREADS" train --stage 1 --drives "$DRIVES" --val "$VAL" \
     --init "$from" --lr 1e-5 --inertial-weight 1 --keep-epochs --epochs 4 --seed 7 \
     --keep-frames-gb 9 --out "$OUT/swa" $(resume "$OUT/swa") | tee -a training/logs/swa.log
@@ -59,32 +62,49 @@ swa() {
   "$BIN" convert "$OUT/swa/average.safetensors" training/candidates/swa-e012.safetensors --dtype f16
 }
 
-# The stage-2 model as the embedded default weights: f16, with a metadata record of how it was
-# made and the check numbers (computed on the f16 values) that vio-cli/tests/embedded.rs
-# reproduces.
+# A stage-2 model ($1) as the embedded default weights: f16, with a metadata record of how it
+# was made and the check numbers (computed on the f16 values) that vio-cli/tests/embedded.rs
+# reproduces. The embedded weights are the second stage 2's (on the weight average of `swa`).
 export_weights() {
+  local model=${1:-$OUT/stage2-swa/model.safetensors}
   local dst=vio-model/weights/ulvio-source.safetensors tmp
   tmp=$(mktemp -d)
-  "$BIN" convert "$OUT/stage2/model.safetensors" "$tmp/f16.safetensors" --dtype f16 >/dev/null
+  "$BIN" convert "$model" "$tmp/f16.safetensors" --dtype f16 >/dev/null
   local meta=()
   while IFS= read -r l; do meta+=(--meta "$l"); done < <(
     cargo run --release -q -p ulvio-cli --example window_metrics -- "$tmp/f16.safetensors")
+  local epochs="" log
+  for log in stage1 stage2 swa stage2-swa; do
+    epochs+="$log: $(grep -c '^epoch' "training/logs/$log.log"), "
+  done
   "$BIN" convert "$tmp/f16.safetensors" "$dst" --dtype f16 "${meta[@]}" \
     --meta "command=training/source.sh all" \
     --meta "commit=$(git rev-parse --short HEAD)" \
-    --meta "epochs=stage 1: $(grep -c '^epoch' training/logs/stage1.log), stage 2: $(grep -c '^epoch' training/logs/stage2.log)" \
-    --meta "stage1_last=$(grep '^epoch' training/logs/stage1.log | tail -1)" \
-    --meta "stage2_last=$(grep '^epoch' training/logs/stage2.log | tail -1)" \
+    --meta "epochs=${epochs%, }" \
+    --meta "swa_last=$(grep '^epoch' training/logs/swa.log | tail -1)" \
+    --meta "stage2_last=$(grep '^epoch' training/logs/stage2-swa.log | tail -1)" \
     --meta "data=street world along KITTI $DRIVES (real IMU for kitti drives); validation $VAL"
   rm -r "$tmp"
   ls -l "$dst"
 }
 
+# The whole sequence from the released checkpoint: stage 1, stage 2, their f16 export (the
+# embedded weights of sessions 4-7), the weight-averaged continuation from it, stage 2 again
+# on that average, and the export.
+all() {
+  stage1
+  stage2
+  "$BIN" convert "$OUT/stage2/model.safetensors" "$OUT/first.safetensors" --dtype f16 >/dev/null
+  swa "$OUT/first.safetensors"
+  stage2 training/candidates/swa-e012.safetensors stage2-swa
+  export_weights
+}
+
 case "${1:-all}" in
   stage1) stage1 ;;
-  stage2) stage2 ;;
-  export) export_weights ;;
+  stage2) stage2 "${2:-}" "${3:-}" ;;
+  export) export_weights "${2:-}" ;;
   swa) swa "${2:-}" ;;
-  all) stage1; stage2; export_weights ;;
+  all) all ;;
   *) echo "usage: $0 [stage1|stage2|export|all|swa [FROM]]" >&2; exit 2 ;;
 esac
