@@ -620,61 +620,27 @@ unsafe fn band_wide(
             let out = dst.base.get().add(co0 * dst.cstride);
             let c = dst.cstride;
             let v = &v;
+            // One block shape per vector count and row pairing (const parameters).
+            macro_rules! block {
+                ($n:literal, $pair:literal) => {
+                    store_8xv(
+                        block_8xv::<$n, $pair>(offs, xs, v, wb),
+                        v,
+                        out,
+                        c,
+                        nco,
+                        ep,
+                        co0,
+                    )
+                };
+            }
             match (v.n, pair) {
-                (3, false) => store_8xv(
-                    block_8xv::<3, false>(offs, xs, v, wb),
-                    v,
-                    out,
-                    c,
-                    nco,
-                    ep,
-                    co0,
-                ),
-                (2, false) => store_8xv(
-                    block_8xv::<2, false>(offs, xs, v, wb),
-                    v,
-                    out,
-                    c,
-                    nco,
-                    ep,
-                    co0,
-                ),
-                (_, false) => store_8xv(
-                    block_8xv::<1, false>(offs, xs, v, wb),
-                    v,
-                    out,
-                    c,
-                    nco,
-                    ep,
-                    co0,
-                ),
-                (3, true) => store_8xv(
-                    block_8xv::<3, true>(offs, xs, v, wb),
-                    v,
-                    out,
-                    c,
-                    nco,
-                    ep,
-                    co0,
-                ),
-                (2, true) => store_8xv(
-                    block_8xv::<2, true>(offs, xs, v, wb),
-                    v,
-                    out,
-                    c,
-                    nco,
-                    ep,
-                    co0,
-                ),
-                (_, true) => store_8xv(
-                    block_8xv::<1, true>(offs, xs, v, wb),
-                    v,
-                    out,
-                    c,
-                    nco,
-                    ep,
-                    co0,
-                ),
+                (3, false) => block!(3, false),
+                (2, false) => block!(2, false),
+                (_, false) => block!(1, false),
+                (3, true) => block!(3, true),
+                (2, true) => block!(2, true),
+                (_, true) => block!(1, true),
             }
         }
     }
