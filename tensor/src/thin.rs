@@ -379,17 +379,13 @@ pub(crate) fn thin_forward(
     let wt = take_reordered(g, w, key, 0, scratch);
     let (wt_ref, yp) = (&wt, SyncPtr(y.as_mut_ptr()));
     // Too few bands to keep every thread busy twice over (the small late layers): split the
-    // channel blocks too (each part fills the band's slab for itself).
+    // channel blocks too. The parts of a band then share its slab, filled once beforehand
+    // (each filling it for itself copied the deep layers' inputs 4-6 times over).
     let nblk = g.cout.div_ceil(LANES);
     let spatial = g.n * bands;
     let parts = crate::conv::channel_parts(spatial, nblk, 2);
-    // Split so, the parts of a band share its slab, filled once beforehand (each filling it
-    // for itself copied the deep layers' inputs 4-6 times over).
     let slabs = (parts > 1).then(|| fill_slabs(g, &lay, x, slab_len, scratch));
-    let (shared, buf_len) = match &slabs {
-        Some(s) => (&s[..], 0),
-        None => (&[][..], slab_len),
-    };
+    let (shared, buf_len) = (slabs.as_deref(), if parts > 1 { 0 } else { slab_len });
     scratch.run_dynamic(spatial * parts, buf_len, 0, |t, buf| {
         let (t, part) = (t / parts, t % parts);
         let blks = part * nblk / parts..(part + 1) * nblk / parts;
@@ -397,8 +393,8 @@ pub(crate) fn thin_forward(
         let oy0 = b * lay.band_rows;
         let oy1 = (oy0 + lay.band_rows).min(g.oh);
         let chw = g.cin * g.h * g.w;
-        let slab = match slabs {
-            Some(_) => Slab::Filled(&shared[t * slab_len..][..slab_len]),
+        let slab = match shared {
+            Some(all) => Slab::Filled(&all[t * slab_len..][..slab_len]),
             None => Slab::Fill(&mut buf.col),
         };
         let dst = Dst {

@@ -425,27 +425,19 @@ fn keyed_weights_are_reordered_once_per_version() {
         conv2d_forward_fused(&g, &x, (w, key), &mut y, s, &ep).unwrap();
         y
     };
+    let key = |slot, version| Some(WeightKey { slot, version });
     let (want1, want2) = (run(&w1, None, &mut s), run(&w2, None, &mut s));
     assert_ne!(want1, want2);
-    let v1 = Some(WeightKey {
-        slot: 3,
-        version: 10,
-    });
+    let v1 = key(3, 10);
     assert_eq!(run(&w1, v1, &mut s), want1);
     assert_eq!(run(&w1, v1, &mut s), want1);
     // Same key, other values: the kept copy (of w1) is used.
     assert_eq!(run(&w2, v1, &mut s), want1);
     // A new version of slot 3 is reordered again.
-    let v2 = Some(WeightKey {
-        slot: 3,
-        version: 11,
-    });
+    let v2 = key(3, 11);
     assert_eq!(run(&w2, v2, &mut s), want2);
     // Another slot beside it, and slot 3 still kept.
-    let other = Some(WeightKey {
-        slot: 4,
-        version: 12,
-    });
+    let other = key(4, 12);
     assert_eq!(run(&w1, other, &mut s), want1);
     assert_eq!(run(&w1, v2, &mut s), want2);
     // Unkeyed calls in between neither use nor disturb the kept copies.

@@ -287,16 +287,7 @@ fn visual_head(
     let p = m.params();
     let (c, s) = (shape.dim(1), shape.dim(2) * shape.dim(3));
     global_avg_pool(conv6, n, c, s, ensure_len(pooled, n * c))?;
-    linear_forward(
-        pooled,
-        n,
-        c,
-        val(p, m.visual.head_w),
-        VISUAL_DIM,
-        Some(val(p, m.visual.head_b)),
-        ensure_len(visual, n * VISUAL_DIM),
-    )?;
-    Ok(())
+    linear(p, pooled, n, (m.visual.head_w, m.visual.head_b), visual)
 }
 
 /// The inertial encoder: `imu [N, 11, 6]` -> `[N, 6, 11]` -> three Conv1d layers (into
@@ -330,17 +321,29 @@ fn inertial_encoder(
         shape = Shape::from([n, g.cout, g.ow]);
         bn_act(p, &cv.bn, y, shape)?;
     }
-    let flat = shape.dim(1) * shape.dim(2);
-    linear_forward(
-        &acts[m.inertial.convs.len() - 1],
+    let last = &acts[m.inertial.convs.len() - 1];
+    linear(p, last, n, (m.inertial.proj_w, m.inertial.proj_b), out)
+}
+
+/// `y [N, out] = x [N, in] W^T + b` for the parameters `(W, b)`, sized by `W`'s shape.
+fn linear(
+    p: &Params,
+    x: &[f32],
+    n: usize,
+    (w, b): (ParamId, ParamId),
+    y: &mut Vec<f32>,
+) -> Result<(), ModelError> {
+    let d = p.get(w).value.dims();
+    let y = ensure_len(y, n * d[0]);
+    Ok(linear_forward(
+        x,
         n,
-        flat,
-        val(p, m.inertial.proj_w),
-        INERTIAL_DIM,
-        Some(val(p, m.inertial.proj_b)),
-        ensure_len(out, n * INERTIAL_DIM),
-    )?;
-    Ok(())
+        d[1],
+        val(p, w),
+        d[0],
+        Some(val(p, b)),
+        y,
+    )?)
 }
 
 /// The pose MLP in eval mode (dropout is the identity).
@@ -354,13 +357,11 @@ fn decode(
 ) -> Result<(), ModelError> {
     let [a, b] = tmp;
     let run = |x: &[f32],
-               (w, bias): (ParamId, ParamId),
+               wb: (ParamId, ParamId),
                y: &mut Vec<f32>,
                act: bool|
      -> Result<(), ModelError> {
-        let d = p.get(w).value.dims();
-        let y = ensure_len(y, n * d[0]);
-        linear_forward(x, n, d[1], val(p, w), d[0], Some(val(p, bias)), y)?;
+        linear(p, x, n, wb, y)?;
         if act {
             leaky_relu_inplace(y, LEAKY);
         }
