@@ -68,8 +68,11 @@ pub struct StepResult {
     /// The fused pose the step output (before its update), `[rx, ry, rz, tx, ty, tz]`: radians
     /// and metres, frame t to t+1, camera frame (x right, y down, z forward).
     pub pose_fused: [f32; 6],
-    /// The inertial pose used as the pseudo-label, same layout.
+    /// The inertial decoder's pose, same layout.
     pub pose_inertial: [f32; 6],
+    /// The pseudo-label the loss used: the inertial pose, its translation rescaled to
+    /// [`Adapter::label_distance`] when that was set.
+    pub label: [f32; 6],
     /// `L_TTA` before the update.
     pub loss: f32,
     /// Whether the parameters moved.
@@ -99,6 +102,10 @@ pub struct Adapter {
     /// A loss above this skips the step ([`Update::Skipped`]); `None`: no ceiling. Set per row
     /// by [`crate::Odometry`] from its [`crate::LossGuard`].
     pub loss_ceiling: Option<f32>,
+    /// **\[ours\]** When set, the pseudo-label's translation is rescaled to this length (m),
+    /// its direction and rotation staying the inertial pose's. Set per pair by
+    /// [`crate::Odometry`] from its speed filter ([`crate::speed`]).
+    pub label_distance: Option<f32>,
     /// The visual BatchNorm gamma/beta, the parameters a step may change.
     bn: Vec<ParamId>,
     /// conv1's output on the tape, between [`Adapter::conv1`] and [`Adapter::finish`].
@@ -126,6 +133,7 @@ impl Adapter {
             alpha: ALPHA,
             beta: 1.0,
             loss_ceiling: None,
+            label_distance: None,
             bn,
             pending: None,
             label: Vec::new(),
@@ -237,6 +245,9 @@ impl Adapter {
         // The pseudo-label enters as a constant: no gradient flows into the inertial branch.
         self.label.clear();
         self.label.extend_from_slice(model.graph.value(yi).data());
+        if let Some(d) = self.label_distance.filter(|d| d.is_finite() && *d >= 0.0) {
+            rescale_translation(&mut self.label[3..], d);
+        }
         let label = &self.label;
         let lv = model
             .graph
@@ -248,12 +259,15 @@ impl Adapter {
         let mut r = StepResult {
             pose_fused: [0.0; 6],
             pose_inertial: [0.0; 6],
+            label: [0.0; 6],
             loss: model.graph.value(loss).data()[0],
             update: Update::Frozen,
         };
         r.pose_fused
             .copy_from_slice(model.graph.value(out.pose_fused).data());
-        r.pose_inertial.copy_from_slice(&self.label);
+        r.pose_inertial
+            .copy_from_slice(model.graph.value(yi).data());
+        r.label.copy_from_slice(&self.label);
         if !update {
             return Ok(r);
         }
@@ -290,5 +304,34 @@ impl Adapter {
         self.bn
             .iter()
             .all(|&id| vals(p.get(id)).iter().all(|v| v.is_finite()))
+    }
+}
+
+/// Scales the translation `t` to length `d`; a translation of (about) no length becomes `d`
+/// straight ahead (camera z).
+fn rescale_translation(t: &mut [f32], d: f32) {
+    let n = t.iter().map(|v| v * v).sum::<f32>().sqrt();
+    if n > 1e-6 && n.is_finite() {
+        t.iter_mut().for_each(|v| *v *= d / n);
+    } else {
+        t.copy_from_slice(&[0.0, 0.0, d]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rescale_translation;
+
+    #[test]
+    fn rescaled_translations_keep_their_direction() {
+        let mut t = [0.3, -0.4, 1.2];
+        rescale_translation(&mut t, 2.6);
+        // |(0.3, -0.4, 1.2)| = 1.3, so each component doubles.
+        for (got, want) in t.iter().zip([0.6, -0.8, 2.4]) {
+            assert!((got - want).abs() < 1e-6, "{t:?}");
+        }
+        let mut z = [0.0; 3];
+        rescale_translation(&mut z, 0.5);
+        assert_eq!(z, [0.0, 0.0, 0.5]);
     }
 }

@@ -38,6 +38,7 @@ mod error;
 pub mod imu;
 pub mod matching;
 pub mod odometry;
+pub mod speed;
 pub mod store;
 
 pub use adapter::{Adapter, Conv1Out, Optimizer, StepResult, Update};
@@ -47,5 +48,6 @@ pub use error::{DictionaryProblem, TtaError};
 pub use imu::{ImuSample, ImuWindow};
 pub use matching::{Domains, Match, OpenSet, Origin, Proxy, CALIBRATION_FRAMES};
 pub use odometry::{Config, Estimate, LossGuard, Odometry, DEFAULT_BETA, DEFAULT_LR};
+pub use speed::{SpeedFilter, SpeedTeacher};
 pub use vio_data::pose::{self, Pose, RelativePose};
 pub use vio_data::{Frame, FrameError, PixelFormat};

@@ -7,6 +7,7 @@ use crate::ddf::{ddf_from_conv1, Ddf, SourceNorm};
 use crate::dictionary::BnDictionary;
 use crate::imu::{check_samples, flat, ImuHistory, ImuSample, ImuWindow, Seq};
 use crate::matching::{Domains, Match, OpenSet, Proxy};
+use crate::speed::{SpeedFilter, SpeedTeacher};
 use crate::TtaError;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -51,6 +52,11 @@ pub struct Config {
     /// fused translation toward the worse estimate. A smaller `beta` keeps the rotation teacher
     /// and weakens (at 0: drops) the translation one. See `results/tuning/`.
     pub beta: f32,
+    /// **\[ours\]** The speed of the pseudo-label's translation from the forward specific
+    /// force and the in-distribution fused distances ([`crate::speed`]), for ground vehicles
+    /// (a car moves along its body x axis); default on. `None`: the inertial decoder's
+    /// translation as it is, the spec's teacher.
+    pub speed: Option<SpeedTeacher>,
     /// Open-set domain creation ([`OpenSet`]); default `None`, the paper's closed set.
     pub open_set: Option<OpenSet>,
     /// Skips a step whose loss jumps far above its row's recent level ([`LossGuard`]);
@@ -130,6 +136,7 @@ impl Config {
             optimizer: Optimizer::sgd(DEFAULT_LR),
             alpha: ALPHA,
             beta: DEFAULT_BETA,
+            speed: Some(SpeedTeacher::default()),
             open_set: None,
             loss_guard: Some(LossGuard::default()),
         }
@@ -146,8 +153,11 @@ pub struct Estimate {
     /// camera frame (x right, y down, z forward). Output before this frame's update, as in the
     /// paper's Algorithm 1.
     pub fused: RelativePose,
-    /// The inertial-only pose `y_i`, the pseudo-label, same layout.
+    /// The inertial-only pose `y_i` (the inertial decoder's), same layout.
     pub inertial: RelativePose,
+    /// The pseudo-label of this pair's step: `inertial`, its translation rescaled to the speed
+    /// filter's distance when [`Config::speed`] is on (and the filter has seen a distance).
+    pub label: RelativePose,
     /// This frame's pose relative to the first frame's, `P_(i+1) = P_i [R(y_f) | t(y_f)]` from
     /// the identity (camera frame, metres). A non-finite `fused` (only from extreme inputs) is
     /// not chained: the pose then stays where it was.
@@ -197,6 +207,8 @@ pub struct Odometry {
     imu: ImuHistory,
     pose: Pose,
     frames: u64,
+    /// The speed of the pseudo-label (used when [`Config::speed`] is set).
+    speed: SpeedFilter,
     /// A camera frame resized and normalised for [`Odometry::push_frame`].
     resized: Vec<f32>,
     resizer: Resizer,
@@ -238,6 +250,12 @@ impl Odometry {
                 cfg.alpha, cfg.beta
             )));
         }
+        if cfg.speed.is_some_and(|t| !t.is_valid()) {
+            return Err(TtaError::Arg(format!(
+                "speed teacher settings must be finite and positive: {:?}",
+                cfg.speed
+            )));
+        }
         if let Some(o) = cfg.open_set {
             if !(o.factor.is_finite() && o.factor > 0.0) {
                 return Err(TtaError::Arg(format!(
@@ -263,6 +281,7 @@ impl Odometry {
             imu: ImuHistory::default(),
             pose: IDENTITY,
             frames: 0,
+            speed: SpeedFilter::new(cfg.speed.unwrap_or_default()),
             resized: Vec::new(),
             resizer: Resizer::new(),
             cfg,
@@ -329,7 +348,7 @@ impl Odometry {
         // Checked: from here on only an internal model error can fail.
         self.next[..n3].copy_from_slice(&self.pair[n3..]);
         self.next[n3..].copy_from_slice(frame);
-        let (m, ddf, r) = tensor::flushed(|| tensor::with_team(|| self.adapt(&window)))?;
+        let (m, ddf, r) = tensor::flushed(|| tensor::with_team(|| self.adapt(&window, time - t0)))?;
         std::mem::swap(&mut self.pair, &mut self.next);
         self.imu.advance(imu, time);
         self.prev_time = Some(time);
@@ -341,6 +360,7 @@ impl Odometry {
             time,
             fused: r.pose_fused.into(),
             inertial: r.pose_inertial.into(),
+            label: r.label.into(),
             pose: self.pose,
             domain: m,
             ddf,
@@ -373,7 +393,10 @@ impl Odometry {
 
     /// The online step on the pair in `next` (spec section 4): conv1 -> ddf -> match k -> load
     /// row k -> the rest of the forward -> y_f; if k != 0 one step on row k, stored back.
-    fn adapt(&mut self, window: &ImuWindow) -> Result<(Match, Ddf, StepResult), TtaError> {
+    ///
+    /// With [`Config::speed`], the label's distance is the speed filter's prediction for the
+    /// pair (`dt` seconds), and the fused distance then updates the filter.
+    fn adapt(&mut self, window: &ImuWindow, dt: f64) -> Result<(Match, Ddf, StepResult), TtaError> {
         let shape = self.pair_shape();
         let o1 = self.adapter.conv1(&mut self.model, &self.next, shape)?;
         let ddf = ddf_from_conv1(o1.values, &self.source)?;
@@ -388,9 +411,17 @@ impl Odometry {
         let ceiling = row.loss.ceiling(self.cfg.loss_guard);
         self.adapter.loss_ceiling = ceiling;
         std::mem::swap(&mut self.adapter.opt, &mut row.opt);
+        self.adapter.label_distance = self
+            .cfg
+            .speed
+            .and_then(|_| self.speed.predict(window, dt))
+            .map(|d| d as f32);
         let r = self.adapter.finish(&mut self.model, flat(window), m.k != 0);
         std::mem::swap(&mut self.adapter.opt, &mut row.opt);
         let r = r?;
+        let [tx, ty, tz] = [r.pose_fused[3], r.pose_fused[4], r.pose_fused[5]];
+        let dist = f64::from((tx * tx + ty * ty + tz * tz).sqrt());
+        self.speed.update(window, dt, dist, m.k == 0);
         if m.k != 0 && r.loss.is_finite() {
             row.loss.observe(r.loss, ceiling);
         }
@@ -485,13 +516,14 @@ impl Odometry {
         Ok(k)
     }
 
-    /// Forgets the stream (previous frame, kept IMU samples, accumulated pose), keeping the
+    /// Forgets the stream (previous frame, kept IMU samples, accumulated pose, speed), keeping the
     /// dictionary and proxies: the next frame starts a new trajectory at the identity.
     pub fn reset(&mut self) {
         self.prev_time = None;
         self.imu.kept.clear();
         self.pose = IDENTITY;
         self.frames = 0;
+        self.speed.reset();
     }
 
     /// Saves the dictionary rows, the proxies and the open-set bookkeeping to `path`

@@ -6,7 +6,9 @@
 use tensor::{Shape, Threads};
 use vio_model::net::{pose_loss, ALPHA};
 use vio_model::{ForwardOpts, UlVio};
-use vio_tta::{Config, ImuSample, OpenSet, Optimizer, Origin, TtaError, Update};
+use vio_tta::{
+    Config, ImuSample, ImuWindow, OpenSet, Optimizer, Origin, SpeedFilter, TtaError, Update,
+};
 
 mod common;
 use common::*;
@@ -193,7 +195,8 @@ fn a_source_frame_gives_the_poses_of_a_fresh_full_forward_to_the_bit() {
     // a fresh copy of the model on the tape, to the bit, and the loss its loss.
     let seed = 5;
     let mut cfg = Config::new(H, W);
-    cfg.beta = 1.0;
+    // The tape's loss below is the spec's: beta 1, the decoder's pose as the label.
+    (cfg.beta, cfg.speed) = (1.0, None);
     pooled(|| {
         let mut o = calibrated(seed, cfg);
         let row0 = o.dictionary().row(0).to_vec();
@@ -702,5 +705,68 @@ fn an_8_bit_frame_is_normalised_and_resized_inside() {
         let y = b.push(&flat, t, &imu_for_frame(4)).unwrap().unwrap();
         assert_eq!(x.fused, y.fused);
         assert_eq!(x.pose, y.pose);
+    });
+}
+
+#[test]
+fn the_label_carries_the_speed_filters_distance_and_the_loss_uses_it() {
+    // The label of a shifted pair: the inertial pose, its translation rescaled to the distance
+    // a separate speed filter predicts from the same IMU windows and the earlier pairs' fused
+    // distances (clean ones trusted). The loss is that label's, computed here by hand.
+    let mut cfg = Config::new(H, W);
+    cfg.beta = 0.5;
+    let teacher = cfg.speed.expect("the speed teacher is on by default");
+    pooled(|| {
+        let mut o = calibrated(5, cfg.clone());
+        let mut f = SpeedFilter::new(teacher);
+        let frames = [clean(10), clean(11), clean(12), dark(201), dark(202)];
+        o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
+        for (i, frame) in frames.iter().enumerate().skip(1) {
+            let e = o
+                .push(frame, i as f64 * DT, &imu_for_frame(i))
+                .unwrap()
+                .unwrap();
+            let w: ImuWindow =
+                std::array::from_fn(|j| std::array::from_fn(|c| window(i - 1)[6 * j + c]));
+            let [l, y] = [e.label.to_array(), e.inertial.to_array()];
+            assert_eq!(l[..3], y[..3], "the rotation is the inertial decoder's");
+            let norm = |t: &[f32]| t.iter().map(|v| v * v).sum::<f32>().sqrt();
+            match f.predict(&w, DT) {
+                None => assert_eq!(l, y, "no distance seen yet: the decoder's label"),
+                Some(d) => {
+                    assert!((norm(&l[3..]) as f64 - d).abs() < 1e-5 * d.max(1.0));
+                    for (a, b) in l[3..].iter().zip(&y[3..]) {
+                        let (a, b) = (a / norm(&l[3..]), b / norm(&y[3..]));
+                        assert!((a - b).abs() < 1e-5, "{l:?} is not along {y:?}");
+                    }
+                }
+            }
+            let fused = e.fused.to_array();
+            let by_hand: f32 = (0..6)
+                .map(|j| {
+                    let w = if j < 3 { ALPHA } else { 0.5 };
+                    w * (fused[j] - l[j]).powi(2)
+                })
+                .sum();
+            assert!(
+                (e.loss - by_hand).abs() <= 1e-4 * by_hand.max(1e-3),
+                "{} vs {by_hand}",
+                e.loss
+            );
+            assert_eq!(e.domain.k, usize::from(i >= 3));
+            f.update(&w, DT, norm(&fused[3..]) as f64, e.domain.k == 0);
+        }
+        // Off, the label is the decoder's pose on every pair.
+        let mut spec = cfg.clone();
+        spec.speed = None;
+        let mut o = calibrated(5, spec);
+        o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
+        for (i, frame) in frames.iter().enumerate().skip(1) {
+            let e = o
+                .push(frame, i as f64 * DT, &imu_for_frame(i))
+                .unwrap()
+                .unwrap();
+            assert_eq!(e.label, e.inertial);
+        }
     });
 }

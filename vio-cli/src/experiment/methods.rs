@@ -17,7 +17,7 @@ use std::time::Instant;
 use tensor::Shape;
 use vio_model::infer::Session;
 use vio_model::{ForwardOpts, InertialDecoderPolicy, UlVio};
-use vio_tta::{Adapter, Config, Ddf, ImuSample, Odometry, OpenSet};
+use vio_tta::{Adapter, Config, Ddf, ImuSample, ImuWindow, Odometry, OpenSet, SpeedFilter};
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
@@ -241,12 +241,27 @@ fn single_row(
 ) -> Result<(Vec<[f64; 6]>, f64), Error> {
     let mut a = Adapter::new(&mut m, cfg.optimizer.clone())?;
     (a.alpha, a.beta) = (cfg.alpha, cfg.beta);
+    // The same teacher as `tta`; with no domains to tell clean from shifted, every fused
+    // distance counts as a shifted one.
+    let mut speed = cfg.speed.map(SpeedFilter::new);
     let mut pair = vec![0.0; 6 * H * W];
     let (mut out, mut secs) = (Vec::with_capacity(stream.pairs()), 0.0);
     for i in 0..stream.pairs() {
         stream.pair_into(i, &mut pair)?;
         let t = Instant::now();
+        let window: ImuWindow =
+            std::array::from_fn(|j| std::array::from_fn(|c| stream.imu[i][6 * j + c]));
+        let dt = stream.times[i + 1] - stream.times[i];
+        a.label_distance = speed
+            .as_ref()
+            .and_then(|f| f.predict(&window, dt))
+            .map(|d| d as f32);
         let r = a.step(&mut m, &pair, shape(), &stream.imu[i])?;
+        if let Some(f) = &mut speed {
+            let t = &r.pose_fused[3..];
+            let dist = t.iter().map(|v| v * v).sum::<f32>().sqrt();
+            f.update(&window, dt, f64::from(dist), false);
+        }
         secs += t.elapsed().as_secs_f64();
         out.push(to_f64(&r.pose_fused));
         tick();

@@ -56,6 +56,10 @@ pub struct TtaArgs {
     /// Translation weight of L_TTA (ours; 1 is the spec's loss).
     #[arg(long, default_value_t = DEFAULT_BETA)]
     pub beta: f32,
+    /// The pseudo-label's translation: `speed` (ours: its length from the speed filter,
+    /// `vio_tta::speed`) or `decoder` (the inertial decoder's as it is, the spec's).
+    #[arg(long, default_value = "speed", value_parser = ["speed", "decoder"])]
+    pub teacher: String,
 }
 
 impl TtaArgs {
@@ -68,16 +72,20 @@ impl TtaArgs {
             Optimizer::sgd(self.lr)
         };
         c.beta = self.beta;
+        if self.teacher == "decoder" {
+            c.speed = None;
+        }
         c
     }
 
-    /// `SGD lr 0.001, beta 0`.
+    /// `SGD lr 0.001, beta 0, speed teacher`.
     pub fn describe(&self) -> String {
         format!(
-            "{} lr {}, beta {}",
+            "{} lr {}, beta {}, {} teacher",
             if self.adam { "Adam" } else { "SGD" },
             self.lr,
-            self.beta
+            self.beta,
+            self.teacher
         )
     }
 }

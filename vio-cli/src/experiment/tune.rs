@@ -45,6 +45,9 @@ pub struct TuneArgs {
     /// Adam learning rates to try.
     #[arg(long, value_delimiter = ',', default_value = "1e-4,1e-3")]
     pub adam_lrs: Vec<f32>,
+    /// The pseudo-label's translation (speed or decoder; see `--teacher` of the others).
+    #[arg(long, default_value = "speed", value_parser = ["speed", "decoder"])]
+    pub teacher: String,
 }
 
 /// Runs the grid and writes `tuning.md` and `tuning.csv`.
@@ -61,7 +64,13 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
     for &beta in &a.betas {
         for (adam, lrs) in [(false, &a.sgd_lrs), (true, &a.adam_lrs)] {
             for &lr in lrs {
-                grid.push(TtaArgs { lr, adam, beta });
+                let teacher = a.teacher.clone();
+                grid.push(TtaArgs {
+                    lr,
+                    adam,
+                    beta,
+                    teacher,
+                });
             }
         }
     }

@@ -1,0 +1,321 @@
+//! **\[ours\]** The speed the teacher's translation carries, for ground vehicles.
+//!
+//! From one 0.1 s IMU window the speed is not observable, so the inertial decoder's translation
+//! is a poor teacher (per-pair error 0.23-0.44 m on the KITTI drives, against 0.04-0.05 m for the
+//! clean fused pose and about 0.11 m under blur 3). The accelerometer does tell how the speed
+//! *changes*: a two-state Kalman filter, speed `v` along the body x axis (a car moves along its
+//! heading) and an offset `b` of the forward specific force (gravity along a road's grade, the
+//! sensor's bias), integrates the forward specific force between frames and corrects itself
+//! with the fused pose's distances, trusted on in-distribution pairs (`clean_sigma`) and hardly
+//! on shifted ones (`shifted_sigma`). Its distance for a pair is predicted before that pair's
+//! fused pose is seen, so a pair's label never contains its own output.
+//!
+//! Measured in Python on the training drives 06 and 09 (street world, real IMU), distance
+//! error per pair: clean 0.043 -> 0.028 m on 06; blur 3 on every pair 0.115 -> 0.065 m; blur
+//! over the middle 60 % 0.123 -> 0.040-0.050 m (see `results/tuning/speed/`).
+
+use crate::imu::ImuWindow;
+
+/// The filter's settings; the defaults were chosen on the training drives 06 and 09.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpeedTeacher {
+    /// How fast the speed may wander beyond what the accelerometer says, m/s per sqrt(s).
+    pub accel_noise: f64,
+    /// How fast the forward offset (road grade, bias) may wander, m/s^2 per sqrt(s).
+    pub offset_walk: f64,
+    /// The fused distance's error on a pair matched to the source domain (m).
+    pub clean_sigma: f64,
+    /// The fused distance's error on a pair matched to a shifted domain (m).
+    pub shifted_sigma: f64,
+}
+
+impl Default for SpeedTeacher {
+    fn default() -> Self {
+        SpeedTeacher {
+            accel_noise: 0.4,
+            offset_walk: 0.1,
+            clean_sigma: 0.05,
+            shifted_sigma: 0.2,
+        }
+    }
+}
+
+impl SpeedTeacher {
+    /// Whether every setting is finite and positive.
+    pub fn is_valid(&self) -> bool {
+        [
+            self.accel_noise,
+            self.offset_walk,
+            self.clean_sigma,
+            self.shifted_sigma,
+        ]
+        .iter()
+        .all(|v| v.is_finite() && *v > 0.0)
+    }
+}
+
+/// Speed and forward offset with their covariance, at the start of the next pair.
+#[derive(Clone, Copy, Debug)]
+struct State {
+    v: f64,
+    b: f64,
+    p: [[f64; 2]; 2],
+}
+
+/// The filter: [`SpeedFilter::predict`] a pair's distance, then [`SpeedFilter::update`] with
+/// the fused distance, which also moves it to the pair's end.
+#[derive(Clone, Debug)]
+pub struct SpeedFilter {
+    cfg: SpeedTeacher,
+    state: Option<State>,
+}
+
+/// Gravity (m/s^2), for the forward specific force of a road's grade.
+const G: f64 = 9.81;
+
+/// What one pair's IMU window (11 samples spread evenly over `dt`) tells, by the trapezoid
+/// rule: the forward specific force integrated once (`dv`) and twice (`s`), and the pitch
+/// change nose-up (`pitch`, rad: `-int wy`, y pointing left).
+struct Integrals {
+    dv: f64,
+    s: f64,
+    pitch: f64,
+}
+
+fn integrals(window: &ImuWindow, dt: f64) -> Integrals {
+    let h = dt / (window.len() - 1) as f64;
+    let mut i = Integrals {
+        dv: 0.0,
+        s: 0.0,
+        pitch: 0.0,
+    };
+    for w in window.windows(2) {
+        let next = i.dv + 0.5 * (w[0][0] as f64 + w[1][0] as f64) * h;
+        i.s += 0.5 * (i.dv + next) * h;
+        i.dv = next;
+        i.pitch -= 0.5 * (w[0][4] as f64 + w[1][4] as f64) * h;
+    }
+    i
+}
+
+impl SpeedFilter {
+    /// A filter that knows no speed yet.
+    pub fn new(cfg: SpeedTeacher) -> Self {
+        SpeedFilter { cfg, state: None }
+    }
+
+    /// Forgets the speed (a new drive).
+    pub fn reset(&mut self) {
+        self.state = None;
+    }
+
+    /// The speed (m/s) at the end of the last updated pair, once one distance was seen.
+    pub fn speed(&self) -> Option<f64> {
+        self.state.map(|s| s.v)
+    }
+
+    /// The distance (m) the filter expects over a pair of `dt` seconds with IMU `window`,
+    /// `None` before the first [`SpeedFilter::update`].
+    pub fn predict(&self, window: &ImuWindow, dt: f64) -> Option<f64> {
+        let st = self.state?;
+        let s = integrals(window, dt).s;
+        let d = st.v * dt + s - st.b * dt * dt / 2.0;
+        d.is_finite().then_some(d)
+    }
+
+    /// Takes the fused pose's distance `z` (m) over the pair (`clean`: matched to the source
+    /// domain) and moves the filter to the pair's end. A non-finite `z` only moves it; the
+    /// first finite one starts it.
+    pub fn update(&mut self, window: &ImuWindow, dt: f64, z: f64, clean: bool) {
+        if !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
+        let Integrals { dv, s, pitch } = integrals(window, dt);
+        let sigma = if clean {
+            self.cfg.clean_sigma
+        } else {
+            self.cfg.shifted_sigma
+        };
+        let (mut st, measure) = match self.state {
+            Some(st) => (st, z.is_finite()),
+            // The first distance gives the speed, with its own error; the offset starts at 0
+            // give or take 0.2 m/s^2.
+            None if z.is_finite() => {
+                let st = State {
+                    v: (z - s) / dt,
+                    b: 0.0,
+                    p: [[(sigma / dt).powi(2), 0.0], [0.0, 0.04]],
+                };
+                (st, false)
+            }
+            None => return,
+        };
+        if measure {
+            // Measurement d = v dt + s - b dt^2 / 2: H = [dt, -dt^2 / 2].
+            let hm = [dt, -dt * dt / 2.0];
+            let ph = [
+                st.p[0][0] * hm[0] + st.p[0][1] * hm[1],
+                st.p[1][0] * hm[0] + st.p[1][1] * hm[1],
+            ];
+            let innov = hm[0] * ph[0] + hm[1] * ph[1] + sigma * sigma;
+            let k = [ph[0] / innov, ph[1] / innov];
+            let r = z - (st.v * dt + s - st.b * dt * dt / 2.0);
+            st.v += k[0] * r;
+            st.b += k[1] * r;
+            for (i, row) in st.p.iter_mut().enumerate() {
+                for (j, p) in row.iter_mut().enumerate() {
+                    *p -= k[i] * ph[j];
+                }
+            }
+        }
+        // Propagate: v' = v + dv - b dt, b' = b + g pitch (a grade's gravity follows the
+        // pitch the gyro measures); F = [[1, -dt], [0, 1]].
+        let p = st.p;
+        let fp = [
+            [p[0][0] - dt * p[1][0], p[0][1] - dt * p[1][1]],
+            [p[1][0], p[1][1]],
+        ];
+        st.p = [
+            [
+                fp[0][0] - dt * fp[0][1] + self.cfg.accel_noise.powi(2) * dt,
+                fp[0][1],
+            ],
+            [
+                fp[1][0] - dt * fp[1][1],
+                fp[1][1] + self.cfg.offset_walk.powi(2) * dt,
+            ],
+        ];
+        st.v += dv - st.b * dt;
+        st.b += G * pitch;
+        let finite =
+            st.v.is_finite() && st.b.is_finite() && st.p.iter().flatten().all(|x| x.is_finite());
+        self.state = finite.then_some(st);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn window(a: impl Fn(usize) -> f32) -> ImuWindow {
+        std::array::from_fn(|j| [a(j), 0.0, 9.81, 0.0, 0.0, 0.0])
+    }
+
+    #[test]
+    fn integrals_of_a_linear_force_are_exact() {
+        // a(t) = 1 + 2 t over 0.1 s: int a = 0.1 + 0.01 = 0.11, int int a = 0.005 + 0.000333..
+        let dt = 0.1;
+        let Integrals { dv, s, pitch } = integrals(&window(|j| 1.0 + 2.0 * (j as f32 * 0.01)), dt);
+        assert_eq!(pitch, 0.0);
+        assert!((dv - 0.11).abs() < 1e-7, "{dv}");
+        // The trapezoid rule on the quadratic int a is off by dt h^2 / 12 times its second
+        // derivative (2), h = 0.01.
+        let trapezoid_error = dt * 1e-4 / 12.0 * 2.0;
+        assert!(
+            (s - (0.005 + 1.0 / 3000.0) - trapezoid_error).abs() < 1e-8,
+            "{s}"
+        );
+    }
+
+    #[test]
+    fn follows_an_acceleration_it_is_not_told_of() {
+        // A car at 10 m/s accelerating at 1 m/s^2: 10 s of clean (trusted) distances, then
+        // only shifted (untrusted) ones, all of them wrong by +30 %.
+        let dt = 0.1;
+        let w = window(|_| 1.0);
+        // Settings that trust the accelerometer more than the defaults do.
+        let mut f = SpeedFilter::new(SpeedTeacher {
+            accel_noise: 0.1,
+            offset_walk: 0.003,
+            clean_sigma: 0.05,
+            shifted_sigma: 1.0,
+        });
+        assert_eq!(f.predict(&w, dt), None);
+        let mut v = 10.0;
+        let dist = |v: f64| v * dt + 0.5 * dt * dt;
+        for _ in 0..100 {
+            f.update(&w, dt, dist(v), true);
+            v += dt;
+        }
+        for _ in 0..100 {
+            let d = f.predict(&w, dt).unwrap();
+            // The +30 % pulls it by less than 5 % in 100 pairs (10 s).
+            assert!(
+                (d / dist(v) - 1.0).abs() < 0.05,
+                "predicted {d}, true {}",
+                dist(v)
+            );
+            f.update(&w, dt, 1.3 * dist(v), false);
+            v += dt;
+        }
+        // Trusted distances pull it: after clean ones that say +30 % it believes them.
+        for _ in 0..50 {
+            f.update(&w, dt, 1.3 * dist(v), true);
+            v += dt;
+        }
+        let d = f.predict(&w, dt).unwrap();
+        assert!((d / dist(v) - 1.3).abs() < 0.03, "{}", d / dist(v));
+    }
+
+    #[test]
+    fn learns_a_constant_offset_from_clean_distances() {
+        // The road climbs: the accelerometer reads 0.3 m/s^2 forward while the speed holds at
+        // 8 m/s. Clean distances teach the offset; after them the prediction holds the speed.
+        let dt = 0.1;
+        let w = window(|_| 0.3);
+        let mut f = SpeedFilter::new(SpeedTeacher::default());
+        for _ in 0..300 {
+            f.update(&w, dt, 0.8, true);
+        }
+        for _ in 0..200 {
+            f.update(&w, dt, f64::NAN, false);
+        }
+        let d = f.predict(&w, dt).unwrap();
+        assert!((d - 0.8).abs() < 0.02, "{d}");
+    }
+
+    #[test]
+    fn a_grade_the_gyro_saw_is_not_taken_for_acceleration() {
+        // 8 m/s on level ground, taught by clean distances; then the road pitches up by 0.05
+        // rad over 1 s (wy = -0.05 rad/s: y points left) and the forward specific force rises
+        // to g sin(0.05) while the speed holds. No distances after the level part.
+        let dt = 0.1;
+        let level = window(|_| 0.0);
+        let mut f = SpeedFilter::new(SpeedTeacher::default());
+        for _ in 0..100 {
+            f.update(&level, dt, 0.8, true);
+        }
+        let grade = (G * 0.05f64.sin()) as f32;
+        for k in 0..10 {
+            // The force rises with the pitch, sample by sample.
+            let pitching: ImuWindow = std::array::from_fn(|j| {
+                let frac = (k as f32 + j as f32 / 10.0) / 10.0;
+                [grade * frac, 0.0, 9.81, 0.0, -0.05, 0.0]
+            });
+            f.update(&pitching, dt, f64::NAN, false);
+        }
+        let uphill = window(|_| grade);
+        for _ in 0..100 {
+            f.update(&uphill, dt, f64::NAN, false);
+        }
+        let d = f.predict(&uphill, dt).unwrap();
+        // Without the pitch, 11 s at 0.49 m/s^2 would read 1.3 m here.
+        assert!((d - 0.8).abs() < 0.02, "{d}");
+    }
+
+    #[test]
+    fn bad_input_leaves_it_sane() {
+        let w = window(|_| 0.0);
+        let mut f = SpeedFilter::new(SpeedTeacher::default());
+        f.update(&w, 0.1, f64::NAN, true);
+        assert_eq!(f.speed(), None);
+        f.update(&w, 0.0, 1.0, true);
+        assert_eq!(f.speed(), None);
+        f.update(&w, 0.1, 1.0, true);
+        assert!((f.speed().unwrap() - 10.0).abs() < 1e-9);
+        f.update(&window(|_| f32::INFINITY), 0.1, 1.0, true);
+        assert_eq!(f.speed(), None, "a non-finite state is dropped");
+        f.reset();
+        assert_eq!(f.speed(), None);
+    }
+}
