@@ -1,7 +1,8 @@
 //! `ulvio train`: stage 1 or 2 on street sequences the renderer draws along the given drives.
 
+use datasets::corrupt::Corruption;
 use datasets::geometry::chain;
-use datasets::kitti::KittiSource;
+use datasets::kitti::{FrameProvider, KittiSource};
 use datasets::metrics::kitti_rel_errors;
 use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};
 use std::path::PathBuf;
@@ -74,6 +75,22 @@ pub struct TrainArgs {
     /// Seed of the scenes, the sample order, flips and dropout.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Corrupt the training frames (not the validation ones) with KIND:SEVERITY, e.g.
+    /// `blur:3`, each frame's random layer drawn for its index: fine-tuning on one corruption,
+    /// the paper's FT baseline.
+    #[arg(long, value_parser = parse_corruption)]
+    pub corrupt: Option<Corruption>,
+}
+
+fn parse_corruption(s: &str) -> Result<Corruption, String> {
+    let (k, sev) = s
+        .split_once(':')
+        .ok_or_else(|| format!("`{s}`: expected KIND:SEVERITY, e.g. blur:3"))?;
+    let kind = k.parse().map_err(|e| format!("{e}"))?;
+    let sev = sev
+        .parse()
+        .map_err(|_| format!("`{sev}` is not a severity (1..5)"))?;
+    Corruption::new(kind, sev, 0, false).map_err(|e| e.to_string())
 }
 
 type Error = Box<dyn std::error::Error>;
@@ -101,8 +118,13 @@ fn parse_lr_steps(s: &str) -> Result<LrSteps, String> {
         .map(LrSteps)
 }
 
-/// A source over rendered sequences of the comma-separated `drives` (None when empty).
-fn source(drives: &str, a: &TrainArgs) -> Result<Option<KittiSource>, Error> {
+/// A source over rendered sequences of the comma-separated `drives` (None when empty), their
+/// frames corrupted by `corrupt` when given.
+fn source(
+    drives: &str,
+    a: &TrainArgs,
+    corrupt: Option<Corruption>,
+) -> Result<Option<KittiSource>, Error> {
     let specs: Vec<&str> = drives
         .split(',')
         .map(str::trim)
@@ -117,7 +139,12 @@ fn source(drives: &str, a: &TrainArgs) -> Result<Option<KittiSource>, Error> {
         o.kitti_root = Some(a.kitti_root.clone());
         (o.height, o.width) = (Some(a.size.0), Some(a.size.1));
         o.seed = a.seed;
-        seqs.push(rendered_sequence(&o)?);
+        let (seq, mut frames) = rendered_sequence(&o)?;
+        let frames: Box<dyn FrameProvider + Send> = match corrupt {
+            Some(c) => Box::new(move |i: usize| c.apply(&frames.frame(i)?, i as u64)),
+            None => frames,
+        };
+        seqs.push((seq, frames));
     }
     let bytes = (a.keep_frames_gb.max(0.0) * 1e9) as usize;
     Ok(Some(
@@ -126,8 +153,8 @@ fn source(drives: &str, a: &TrainArgs) -> Result<Option<KittiSource>, Error> {
 }
 
 pub fn run(a: TrainArgs) -> Result<(), Error> {
-    let mut train = source(&a.drives, &a)?.ok_or("no training drives")?;
-    let mut val = source(&a.val, &a)?;
+    let mut train = source(&a.drives, &a, a.corrupt)?.ok_or("no training drives")?;
+    let mut val = source(&a.val, &a, None)?;
     let decoder = InertialDecoderPolicy::Fresh(a.seed);
     let mut model = match &a.init {
         Some(p) => {
@@ -245,6 +272,15 @@ fn drive_errors(runs: &[(String, usize)], poses: &[[[f32; 6]; 2]]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn corruption_arguments() {
+        let c = parse_corruption("blur:3").unwrap();
+        assert_eq!((c.kind.to_string().as_str(), c.severity), ("blur", 3));
+        for bad in ["blur", "blur:9", "blur:x", "fog:3", ":3"] {
+            assert!(parse_corruption(bad).is_err(), "{bad}");
+        }
+    }
 
     #[test]
     fn drive_errors_are_per_drive_t_rel() {

@@ -209,6 +209,8 @@ pub struct Odometry {
     frames: u64,
     /// The speed of the pseudo-label (used when [`Config::speed`] is set).
     speed: SpeedFilter,
+    /// A distance for the next pair's label from another sensor ([`Odometry::set_label_distance`]).
+    external: Option<f32>,
     /// A camera frame resized and normalised for [`Odometry::push_frame`].
     resized: Vec<f32>,
     resizer: Resizer,
@@ -282,6 +284,7 @@ impl Odometry {
             pose: IDENTITY,
             frames: 0,
             speed: SpeedFilter::new(cfg.speed.unwrap_or_default()),
+            external: None,
             resized: Vec::new(),
             resizer: Resizer::new(),
             cfg,
@@ -411,11 +414,12 @@ impl Odometry {
         let ceiling = row.loss.ceiling(self.cfg.loss_guard);
         self.adapter.loss_ceiling = ceiling;
         std::mem::swap(&mut self.adapter.opt, &mut row.opt);
-        self.adapter.label_distance = self
-            .cfg
-            .speed
-            .and_then(|_| self.speed.predict(window, dt))
-            .map(|d| d as f32);
+        self.adapter.label_distance = self.external.take().or_else(|| {
+            self.cfg
+                .speed
+                .and_then(|_| self.speed.predict(window, dt))
+                .map(|d| d as f32)
+        });
         let r = self.adapter.finish(&mut self.model, flat(window), m.k != 0);
         std::mem::swap(&mut self.adapter.opt, &mut row.opt);
         let r = r?;
@@ -429,6 +433,14 @@ impl Odometry {
             self.dict.store(m.k, self.model.params())?;
         }
         Ok((m, ddf, r))
+    }
+
+    /// **\[ours\]** Gives the next pair's pseudo-label this translation length (m) instead of
+    /// the speed filter's: a distance from another sensor (wheel odometry, a GNSS speed) for
+    /// the interval up to the next frame. Used by the next [`Odometry::push`] that returns an
+    /// estimate; a rejected push keeps it. Not finite or negative: ignored.
+    pub fn set_label_distance(&mut self, distance: f32) {
+        self.external = (distance.is_finite() && distance >= 0.0).then_some(distance);
     }
 
     /// The ddf of one frame pair `6 x H x W` (previous frame first; pixels as in

@@ -770,3 +770,35 @@ fn the_label_carries_the_speed_filters_distance_and_the_loss_uses_it() {
         }
     });
 }
+
+#[test]
+fn a_distance_from_another_sensor_sets_the_next_label_only() {
+    pooled(|| {
+        let mut o = calibrated(5, Config::new(H, W));
+        o.push(&clean(10), 0.0, &imu_for_frame(0)).unwrap();
+        o.push(&clean(11), DT, &imu_for_frame(1)).unwrap();
+        o.set_label_distance(2.5);
+        // A rejected push keeps it for the next.
+        assert!(o.push(&clean(12), DT, &imu_for_frame(2)).is_err());
+        let e = o
+            .push(&clean(12), 2.0 * DT, &imu_for_frame(2))
+            .unwrap()
+            .unwrap();
+        let norm = |p: vio_tta::RelativePose| {
+            let a = p.to_array();
+            (a[3] * a[3] + a[4] * a[4] + a[5] * a[5]).sqrt()
+        };
+        assert!((norm(e.label) - 2.5).abs() < 1e-5, "{:?}", e.label);
+        let e = o
+            .push(&clean(13), 3.0 * DT, &imu_for_frame(3))
+            .unwrap()
+            .unwrap();
+        assert!((norm(e.label) - 2.5).abs() > 1e-3, "used once only");
+        o.set_label_distance(f32::NAN);
+        let e = o
+            .push(&clean(14), 4.0 * DT, &imu_for_frame(4))
+            .unwrap()
+            .unwrap();
+        assert!(norm(e.label).is_finite());
+    });
+}

@@ -3,6 +3,9 @@
 //! - `source`: the source model, no adaptation (the inference path, [`Session`]);
 //! - `tta`: [`Odometry`] with the BN dictionary, its proxies calibrated on a training drive;
 //! - `tta-open`: `tta` with open-set row creation ([`OpenSet`]'s defaults);
+//! - `tta-oracle`: `tta` with each pseudo-label's translation length the ground truth's
+//!   ([`Odometry::set_label_distance`]; what a wheel-speed sensor would give): a bound on
+//!   what a better speed teacher could do, not a method;
 //! - `single-row`: one shared row (the model's own visual BatchNorm gamma/beta) stepped on every
 //!   pair, clean or corrupted, with no dictionary and no gating ([`Adapter::step`]);
 //! - `bn-stats`: BatchNorm-statistics adaptation. Per pair, a training-mode forward updates the
@@ -27,6 +30,7 @@ pub enum Method {
     Source,
     Tta,
     TtaOpen,
+    TtaOracle,
     SingleRow,
     BnStats,
 }
@@ -38,6 +42,7 @@ impl Method {
             Method::Source => "source",
             Method::Tta => "tta",
             Method::TtaOpen => "tta-open",
+            Method::TtaOracle => "tta-oracle",
             Method::SingleRow => "single-row",
             Method::BnStats => "bn-stats",
         }
@@ -49,13 +54,16 @@ impl Method {
             Method::Source,
             Method::Tta,
             Method::TtaOpen,
+            Method::TtaOracle,
             Method::SingleRow,
             Method::BnStats,
         ]
         .into_iter()
         .find(|m| m.name() == s)
         .ok_or_else(|| {
-            format!("unknown method `{s}` (source, tta, tta-open, single-row, bn-stats)")
+            format!(
+                "unknown method `{s}` (source, tta, tta-open, tta-oracle, single-row, bn-stats)"
+            )
         })
     }
 }
@@ -76,6 +84,8 @@ pub struct Outcome {
     pub matched: Option<Vec<usize>>,
     /// Per pair, the ddf the match was made on (`tta` and `tta-open` only).
     pub ddfs: Option<Vec<Ddf>>,
+    /// Per pair, the pseudo-label of the adaptation step (`tta` and `tta-open` only).
+    pub labels: Option<Vec<[f64; 6]>>,
     /// Mean wall time per pair of the method's own call (frame conversion excluded), ms.
     pub ms_per_frame: f64,
 }
@@ -114,40 +124,45 @@ pub fn run_with(
     tick: &mut dyn FnMut(),
 ) -> Result<Outcome, Error> {
     let model = load(weights)?;
+    let plain = |(fused, secs)| (fused, None, secs);
     let (fused, tta_out, secs) = match method {
-        Method::Source => {
-            let (f, s) = source(stream, &model, tick)?;
-            (f, None, s)
-        }
-        Method::Tta => {
-            let (f, k, s) = tta(stream, model, calib, cfg, tick)?;
-            (f, Some(k), s)
-        }
-        Method::TtaOpen => {
+        Method::Source => plain(source(stream, &model, tick)?),
+        Method::Tta | Method::TtaOpen | Method::TtaOracle => {
             let cfg = Config {
-                open_set: Some(OpenSet::default()),
+                open_set: (method == Method::TtaOpen).then(OpenSet::default),
                 ..cfg.clone()
             };
-            let (f, k, s) = tta(stream, model, calib, &cfg, tick)?;
-            (f, Some(k), s)
+            let mut odo = calibrated_odometry(model, calib, &cfg)?;
+            let oracle = method == Method::TtaOracle;
+            let r = tta_on(&mut odo, stream, oracle, tick)?;
+            (r.fused, Some((r.matched, r.ddfs, r.labels)), r.secs)
         }
-        Method::SingleRow => {
-            let (f, s) = single_row(stream, model, cfg, tick)?;
-            (f, None, s)
-        }
-        Method::BnStats => {
-            let (f, s) = bn_stats(stream, model, tick)?;
-            (f, None, s)
-        }
+        Method::SingleRow => plain(single_row(stream, model, cfg, tick)?),
+        Method::BnStats => plain(bn_stats(stream, model, tick)?),
     };
-    let (matched, ddfs) = tta_out.unzip();
-    Ok(Outcome {
+    Ok(outcome(method, stream, fused, tta_out, secs))
+}
+
+/// An [`Outcome`] from a method's poses, its dictionary's record and its time.
+fn outcome(
+    method: Method,
+    stream: &Stream,
+    fused: Vec<[f64; 6]>,
+    tta: Option<(Vec<usize>, Vec<Ddf>, Vec<[f64; 6]>)>,
+    secs: f64,
+) -> Outcome {
+    let (matched, ddfs, labels) = match tta {
+        Some((m, d, l)) => (Some(m), Some(d), Some(l)),
+        None => (None, None, None),
+    };
+    Outcome {
         method,
         ms_per_frame: secs * 1e3 / stream.pairs().max(1) as f64,
         fused,
         matched,
         ddfs,
-    })
+        labels,
+    }
 }
 
 fn source(
@@ -205,32 +220,75 @@ pub fn calibrated_odometry(
     Ok(odo)
 }
 
-type TtaOut = (Vec<[f64; 6]>, (Vec<usize>, Vec<Ddf>), f64);
+/// What an odometry gave over one drive, per pair.
+struct TtaRun {
+    fused: Vec<[f64; 6]>,
+    matched: Vec<usize>,
+    ddfs: Vec<Ddf>,
+    labels: Vec<[f64; 6]>,
+    secs: f64,
+}
 
-fn tta(
-    stream: &Stream,
-    model: UlVio,
+/// `tta` over `streams` `passes` times in turn with one odometry, its rows carried from drive
+/// to drive and pass to pass (the paper's stationary protocol): the outcomes of the last pass.
+pub fn tta_passes(
+    streams: &[&Stream],
+    weights: &Weights,
     calib: &Calibration,
     cfg: &Config,
+    passes: usize,
     tick: &mut dyn FnMut(),
-) -> Result<TtaOut, Error> {
-    let mut odo = calibrated_odometry(model, calib, cfg)?;
+) -> Result<Vec<Outcome>, Error> {
+    let mut odo = calibrated_odometry(load(weights)?, calib, cfg)?;
+    let mut last = Vec::new();
+    for pass in 0..passes.max(1) {
+        last.clear();
+        for s in streams {
+            odo.reset();
+            let r = tta_on(&mut odo, s, false, tick)?;
+            if pass + 1 == passes.max(1) {
+                let rec = Some((r.matched, r.ddfs, r.labels));
+                last.push(outcome(Method::Tta, s, r.fused, rec, r.secs));
+            }
+        }
+    }
+    Ok(last)
+}
+
+/// One drive through `odo` from its current rows; with `oracle`, each label's translation
+/// length the ground truth's.
+fn tta_on(
+    odo: &mut Odometry,
+    stream: &Stream,
+    oracle: bool,
+    tick: &mut dyn FnMut(),
+) -> Result<TtaRun, Error> {
     let mut frame = vec![0.0; 3 * H * W];
-    let (mut out, mut ks, mut ddfs, mut secs) = (Vec::new(), Vec::new(), Vec::new(), 0.0);
+    let mut r = TtaRun {
+        fused: Vec::new(),
+        matched: Vec::new(),
+        ddfs: Vec::new(),
+        labels: Vec::new(),
+        secs: 0.0,
+    };
     for f in 0..stream.frames.len() {
         stream.frame_into(f, &mut frame)?;
         let imu = grid_samples(stream, f);
+        if let (true, Some(t)) = (oracle, f.checked_sub(1).map(|p| stream.targets[p])) {
+            odo.set_label_distance((t[3] * t[3] + t[4] * t[4] + t[5] * t[5]).sqrt() as f32);
+        }
         let t = Instant::now();
         let e = odo.push(&frame, stream.times[f], &imu)?;
-        secs += t.elapsed().as_secs_f64();
+        r.secs += t.elapsed().as_secs_f64();
         if let Some(e) = e {
-            out.push(to_f64(&e.fused.to_array()));
-            ks.push(e.domain.k);
-            ddfs.push(e.ddf);
+            r.fused.push(to_f64(&e.fused.to_array()));
+            r.matched.push(e.domain.k);
+            r.ddfs.push(e.ddf);
+            r.labels.push(to_f64(&e.label.to_array()));
             tick();
         }
     }
-    Ok((out, (ks, ddfs), secs))
+    Ok(r)
 }
 
 fn single_row(

@@ -108,7 +108,7 @@ pub struct Common {
     /// Only the first N frames of each drive (quick runs).
     #[arg(long)]
     pub frames: Option<usize>,
-    /// The methods, comma-separated (source, tta, tta-open, single-row, bn-stats).
+    /// The methods, comma-separated (source, tta, tta-open, tta-oracle, single-row, bn-stats).
     #[arg(
         long,
         value_delimiter = ',',

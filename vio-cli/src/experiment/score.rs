@@ -21,6 +21,8 @@ pub struct Scores {
     pub ddf: Option<f64>,
     /// Mean ms per pair.
     pub ms: f64,
+    /// Pose-wise translation RMSE (m) of the adaptation's pseudo-labels (methods with them).
+    pub teacher_t_rmse: Option<f64>,
 }
 
 impl Scores {
@@ -50,8 +52,12 @@ pub fn scores(o: &Outcome, s: &Stream, range: Range<usize>) -> Scores {
         ddf: o
             .matched
             .as_ref()
-            .map(|k| ddf_accuracy(&k[range.clone()], &s.domain[range])),
+            .map(|k| ddf_accuracy(&k[range.clone()], &s.domain[range.clone()])),
         ms: o.ms_per_frame,
+        teacher_t_rmse: o
+            .labels
+            .as_ref()
+            .map(|l| t_rmse(&l[range.clone()], &s.targets[range])),
     }
 }
 

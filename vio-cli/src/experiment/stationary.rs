@@ -1,16 +1,19 @@
 //! `ulvio experiment stationary`: the paper's Table 2. Each of the seven kinds of spec section 5
 //! (severity 3) throughout each test drive; `source` against `tta` with that one domain in the
-//! dictionary (K = 1, calibrated on a training drive). One pass over each drive, the adaptation
-//! starting from the source row on each (the paper runs five passes; not done here).
+//! dictionary (K = 1, calibrated on a training drive), its row adapted over the test drives for
+//! `--passes` passes (the paper: five) and scored on the last; with `--ft`, the paper's FT
+//! baseline (a model fine-tuned on each kind) beside them.
 
 use super::calib::calibration;
-use super::methods::{run as run_method, Calibration, Method};
+use super::methods::{run as run_method, tta_passes, Calibration, Method, Outcome};
 use super::score::{markdown, opt, scores};
-use super::stream::Rendered;
+use super::stream::{Rendered, Stream};
 use super::{command_line, publish, Common};
+use crate::weights_arg::Weights;
 use datasets::corrupt::{Corruption, Kind};
 use datasets::schedule::Schedule;
 use datasets::synth::DriveSpec;
+use std::path::PathBuf;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
@@ -30,6 +33,14 @@ pub const KINDS: [(Kind, f64, f64); 7] = [
 pub struct StationaryArgs {
     #[command(flatten)]
     pub common: Common,
+    /// The paper's FT baseline: a folder of models fine-tuned on each kind, `KIND.safetensors`
+    /// (e.g. `blur.safetensors`; `training/finetune.sh` makes them), run as the source is.
+    #[arg(long)]
+    pub ft: Option<PathBuf>,
+    /// Passes of `tta` over the test drives, its rows carried from pass to pass and drive to
+    /// drive (the paper: 5); the table scores the last pass.
+    #[arg(long, default_value_t = 5)]
+    pub passes: usize,
 }
 
 /// Runs the experiment (methods `source` and `tta` unless `--methods` says otherwise).
@@ -44,43 +55,74 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
     let methods: Vec<Method> = c.methods()?;
     let weights = c.weights();
     let cfg = c.tta.config();
-    // Per kind and method: the per-drive t_rmse.
-    let mut t = vec![vec![Vec::new(); methods.len()]; kinds.len()];
+    let rendered = c
+        .seqs
+        .iter()
+        .map(|seq| Rendered::render(DriveSpec::Kitti(seq.clone()), &c.data, c.frames))
+        .collect::<Result<Vec<_>, _>>()?;
+    // The columns: the methods, then FT.
+    let mut names: Vec<&str> = methods.iter().map(|m| m.name()).collect();
+    if a.ft.is_some() {
+        names.push("ft");
+    }
+    // Per kind and column: the per-drive t_rmse.
+    let mut t = vec![vec![Vec::new(); names.len()]; kinds.len()];
+    // Per kind: the per-drive t_rmse of tta's pseudo-labels.
+    let mut teacher = vec![Vec::new(); kinds.len()];
     let mut rows = Vec::new();
-    for seq in &c.seqs {
-        let r = Rendered::render(DriveSpec::Kitti(seq.clone()), &c.data, c.frames)?;
-        for (j, k) in kinds.iter().enumerate() {
-            let s = r.stream(&Schedule::Stationary(*k))?;
-            let calib = Calibration {
-                clean: all.clean.clone(),
-                domains: vec![all.domains[j].clone()],
+    for (j, k) in kinds.iter().enumerate() {
+        let streams = rendered
+            .iter()
+            .map(|r| r.stream(&Schedule::Stationary(*k)))
+            .collect::<Result<Vec<_>, _>>()?;
+        let calib = Calibration {
+            clean: all.clean.clone(),
+            domains: vec![all.domains[j].clone()],
+        };
+        let each = |m: Method, w: &Weights| -> Result<Vec<Outcome>, Error> {
+            streams
+                .iter()
+                .map(|s| run_method(m, s, w, &calib, &cfg))
+                .collect()
+        };
+        for (mi, name) in names.iter().enumerate() {
+            let outcomes = match (methods.get(mi), &a.ft) {
+                (Some(Method::Tta), _) => {
+                    let refs: Vec<&Stream> = streams.iter().collect();
+                    tta_passes(&refs, &weights, &calib, &cfg, a.passes, &mut || {})?
+                }
+                (Some(&m), _) => each(m, &weights)?,
+                (None, Some(dir)) => {
+                    let file = dir.join(format!("{}.safetensors", k.kind));
+                    each(Method::Source, &Weights::File(file))?
+                }
+                (None, None) => unreachable!("a column is a method or ft"),
             };
-            for (mi, &m) in methods.iter().enumerate() {
-                let o = run_method(m, &s, &weights, &calib, &cfg)?;
-                let sc = scores(&o, &s, 0..s.pairs());
+            for ((seq, s), o) in c.seqs.iter().zip(&streams).zip(&outcomes) {
+                let sc = scores(o, s, 0..s.pairs());
                 outln!(
-                    "{seq} {} {}: t_rmse {:.4} r_rmse {:.4} ddf {}",
+                    "{seq} {} {name}: t_rmse {:.4} r_rmse {:.4} ddf {}",
                     k.kind,
-                    m.name(),
                     sc.t_rmse,
                     sc.r_rmse,
                     opt(sc.ddf, 4)
                 )?;
-                let mut row = vec![seq.clone(), k.kind.to_string(), m.name().to_string()];
+                let mut row = vec![seq.clone(), k.kind.to_string(), name.to_string()];
                 row.extend(sc.cells());
                 rows.push(row);
                 t[j][mi].push(sc.t_rmse);
+                teacher[j].extend(sc.teacher_t_rmse);
             }
         }
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let mut sum_header = vec!["kind".to_string()];
-    sum_header.extend(
-        methods
-            .iter()
-            .map(|m| format!("{} avg t_rmse (m)", m.name())),
-    );
-    sum_header.extend(["tta vs source (%)".into(), "paper source -> TTA".into()]);
+    sum_header.extend(names.iter().map(|m| format!("{m} avg t_rmse (m)")));
+    sum_header.extend([
+        "tta teacher avg t_rmse (m)".into(),
+        "tta vs source (%)".into(),
+        "paper source -> TTA".into(),
+    ]);
     let (si, ti) = (
         methods.iter().position(|&m| m == Method::Source),
         methods.iter().position(|&m| m == Method::Tta),
@@ -92,6 +134,10 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
         .map(|(j, k)| {
             let mut r = vec![k.kind.to_string()];
             r.extend(t[j].iter().map(|v| format!("{:.4}", mean(v))));
+            r.push(match teacher[j].is_empty() {
+                true => "-".into(),
+                false => format!("{:.4}", mean(&teacher[j])),
+            });
             let d = match (si, ti) {
                 (Some(s), Some(a)) => {
                     let d = 100.0 * (mean(&t[j][a]) / mean(&t[j][s]) - 1.0);
@@ -120,13 +166,19 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
     let md = format!(
         "# Stationary TTA (paper Table 2), street world along KITTI {}\n\n\
          Each kind at severity 3 throughout each drive; K = 1 (that kind) calibrated on 16 pairs \
-         per domain of training drive {}; adaptation {}; **one pass** over each drive (the paper: \
-         five), the row starting from the source on each drive. Average over the drives of the \
-         pose-wise t_rmse. TTA better than the source on {wins} of {} kinds. Command: `{}`\n\n{}\n\
+         per domain of training drive {}; adaptation {}; the row adapted over the drives in turn \
+         for {} passes (the paper: five), carried from drive to drive, and scored on the last \
+         pass; FT: {}. Average over the drives of the pose-wise t_rmse. TTA better than the \
+         source on {wins} of {} kinds. Command: `{}`\n\n{}\n\
          ## Per drive\n\n{}",
         c.seqs.join(", "),
         c.calib,
         c.tta.describe(),
+        a.passes,
+        a.ft.as_ref().map_or("not run".into(), |d| format!(
+            "the source model fine-tuned on each kind ({})",
+            d.display()
+        )),
         kinds.len(),
         command_line(),
         markdown(&sh, &sum_rows),

@@ -33,6 +33,10 @@ pub struct TuneArgs {
     /// Frames of the drive (from its start).
     #[arg(long, default_value_t = 500)]
     pub frames: usize,
+    /// Seconds of clean frames before the kind sets in (0: the kind throughout); the scores
+    /// are over the corrupted pairs.
+    #[arg(long, default_value_t = 0.0)]
+    pub clean_secs: f64,
     /// The kinds, severity 3, each stationary.
     #[arg(long, value_delimiter = ',', default_value = "blur,rain")]
     pub kinds: Vec<String>,
@@ -78,9 +82,17 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
     let mut streams = Vec::new();
     let mut source = Vec::new();
     for (j, c) in kinds.iter().enumerate() {
-        let s = r.stream(&Schedule::Stationary(*c))?.with_rows(&[j + 1]);
+        let schedule = match a.clean_secs {
+            0.0 => Schedule::Stationary(*c),
+            t0 => Schedule::SingleShift {
+                corruption: *c,
+                t0,
+                t1: f64::INFINITY,
+            },
+        };
+        let s = r.stream(&schedule)?.with_rows(&[j + 1]);
         let o = run_method(Method::Source, &s, &weights, &calib, &grid[0].config())?;
-        let sc = scores(&o, &s, 0..s.pairs());
+        let sc = scores(&o, &s, scored(&s));
         outln!(
             "source {}: t_rmse {:.4} r_rmse {:.4}",
             c.kind,
@@ -110,7 +122,7 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
         let mut change = 0.0;
         for ((s, c), src) in streams.iter().zip(&kinds).zip(&source) {
             let o = run_method(Method::Tta, s, &weights, &calib, &t.config())?;
-            let sc = scores(&o, s, 0..s.pairs());
+            let sc = scores(&o, s, scored(s));
             let d = 100.0 * (sc.t_rmse / src.t_rmse - 1.0);
             change += d / kinds.len() as f64;
             outln!(
@@ -144,11 +156,15 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
     header.push("mean t_rmse vs source (%)".into());
     let h: Vec<&str> = header.iter().map(String::as_str).collect();
     let md = format!(
-        "# Tuning the adaptation on training drive {} (frames 0..{}, severity 3, stationary)\n\n\
+        "# Tuning the adaptation on training drive {} (frames 0..{}, severity 3, {})\n\n\
          Proxies calibrated on training drive {} (16 pairs per domain, K = {}). \
          Command: `{}`\n\n{}",
         a.seq,
         a.frames,
+        match a.clean_secs {
+            0.0 => "stationary".to_string(),
+            t => format!("clean for {t} s, then the kind; scored from there"),
+        },
         a.calib,
         kinds.len(),
         command_line(),
@@ -158,4 +174,9 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
     write(&a.out, "tuning.csv", &csv(&h, &rows))?;
     outln!("{md}")?;
     Ok(())
+}
+
+/// The pairs scored: from the first corrupted one on.
+fn scored(s: &super::stream::Stream) -> std::ops::Range<usize> {
+    s.domain.iter().position(|&d| d != 0).unwrap_or(0)..s.pairs()
 }
