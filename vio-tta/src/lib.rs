@@ -2,7 +2,9 @@
 //!
 //! Only the visual encoder's BatchNorm gamma/beta adapt (1,700 floats a domain); every other
 //! weight and every running statistic stays frozen, BatchNorm normalising with the source
-//! statistics. The inertial-only pose is the pseudo-label.
+//! statistics. The inertial-only pose is the pseudo-label; **\[ours\]** by default its
+//! translation length comes from a speed filter over the IMU and the in-distribution fused
+//! distances ([`speed`]), because one IMU window cannot tell the speed.
 //!
 //! - [`adapter`]: the online step, [`Adapter`]: conv1, then (after the caller picks the row)
 //!   the rest of the forward and one SGD (or Adam) step on `L_TTA`; non-finite steps skipped.
@@ -12,6 +14,7 @@
 //! - [`imu`]: IMU samples at any rate resampled onto the network's 11-sample window.
 //! - [`pose`]: Euler poses as transforms and their chaining (spec section 2).
 //! - [`odometry`]: [`Odometry`], the streaming type an application holds.
+//! - [`speed`]: **\[ours\]** the speed filter that gives the pseudo-label its translation length.
 //! - [`store`]: the dictionary and proxies in one safetensors file, written atomically.
 //!
 //! ```no_run

@@ -143,12 +143,15 @@ pub fn run_with(
     Ok(outcome(method, stream, fused, tta_out, secs))
 }
 
+/// What a dictionary method records per pair: the matched rows, the ddfs, the labels.
+type Record = (Vec<usize>, Vec<Ddf>, Vec<[f64; 6]>);
+
 /// An [`Outcome`] from a method's poses, its dictionary's record and its time.
 fn outcome(
     method: Method,
     stream: &Stream,
     fused: Vec<[f64; 6]>,
-    tta: Option<(Vec<usize>, Vec<Ddf>, Vec<[f64; 6]>)>,
+    tta: Option<Record>,
     secs: f64,
 ) -> Outcome {
     let (matched, ddfs, labels) = match tta {

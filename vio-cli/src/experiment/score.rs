@@ -68,6 +68,14 @@ pub fn subset_t_rmse(o: &Outcome, s: &Stream, idx: &[usize]) -> f64 {
     t_rmse(&e, &g)
 }
 
+/// The t_rmse of the pseudo-labels over the pairs `idx` (methods with labels).
+pub fn subset_teacher_t_rmse(o: &Outcome, s: &Stream, idx: &[usize]) -> Option<f64> {
+    let l = o.labels.as_ref()?;
+    let e: Vec<_> = idx.iter().map(|&i| l[i]).collect();
+    let g: Vec<_> = idx.iter().map(|&i| s.targets[i]).collect();
+    Some(t_rmse(&e, &g))
+}
+
 /// Per-pair translation error `||t - t_hat||` (m).
 pub fn per_pair_t_err(o: &Outcome, s: &Stream) -> Vec<f64> {
     o.fused

@@ -6,7 +6,9 @@
 use super::calib::calibration;
 use super::continual::{corrupted_spans, plot_drive};
 use super::methods::{run as run_method, Method};
-use super::score::{markdown, opt, per_pair_t_err, scores, subset_t_rmse, windowed_mean};
+use super::score::{
+    markdown, opt, per_pair_t_err, scores, subset_t_rmse, subset_teacher_t_rmse, windowed_mean,
+};
 use super::stream::Rendered;
 use super::{command_line, publish, Common};
 use datasets::corrupt::{Corruption, Kind};
@@ -57,16 +59,18 @@ pub fn run(c: &Common) -> Result<(), Error> {
         let o = run_method(m, &s, &weights, &calib, &cfg)?;
         let sc = scores(&o, &s, 0..s.pairs());
         let ph: Vec<f64> = idx.iter().map(|ix| subset_t_rmse(&o, &s, ix)).collect();
+        let teacher = subset_teacher_t_rmse(&o, &s, &idx[1]);
         outln!(
-            "{seq} {}: t_rmse {:.4} before {:.4} blur {:.4} after {:.4} ddf {}",
+            "{seq} {}: t_rmse {:.4} before {:.4} blur {:.4} after {:.4} ddf {} teacher (blur) {}",
             m.name(),
             sc.t_rmse,
             ph[0],
             ph[1],
             ph[2],
-            opt(sc.ddf, 4)
+            opt(sc.ddf, 4),
+            opt(teacher, 4)
         )?;
-        rows.push((m, sc, ph));
+        rows.push((m, sc, ph, teacher));
         outs.push(o);
     }
     let src = rows
@@ -79,13 +83,14 @@ pub fn run(c: &Common) -> Result<(), Error> {
     };
     let table: Vec<Vec<String>> = rows
         .iter()
-        .map(|(m, sc, ph)| {
+        .map(|(m, sc, ph, teacher)| {
             vec![
                 m.name().to_string(),
                 format!("{:.4}", sc.t_rmse),
                 format!("{:.4}", ph[0]),
                 format!("{:.4}", ph[1]),
                 rel(ph[1], 1),
+                opt(*teacher, 4),
                 format!("{:.4}", ph[2]),
                 rel(ph[2], 2),
                 opt(sc.t_rel, 2),
@@ -102,6 +107,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
         "before (clean)",
         "blur 22-88 s",
         "blur vs source (%)",
+        "teacher, blur part (m)",
         "after (clean)",
         "after vs source (%)",
         "t_rel (%)",
