@@ -2,7 +2,7 @@
 # The paper's FT baseline (issue 11, `ulvio experiment stationary --ft DIR`): the default weights
 # fine-tuned on each of the seven corruptions (severity 3) of the training drives, a short
 # schedule: stage 1 (with the inertial decoder's loss, as the default weights were trained),
-# 150 steps of batch 16 (2,400 pairs, about an eighth of an epoch) at lr 3e-5, Adam from fresh
+# 100 steps of batch 16 (1,600 pairs, a twelfth of an epoch) at lr 3e-5, Adam from fresh
 # moments. Writes $OUT/KIND.safetensors (f32, not committed: this script remakes them).
 # Usage: training/finetune.sh [KIND ...]   (OUT=dir, default target/finetune)
 set -euo pipefail
@@ -18,7 +18,7 @@ mkdir -p training/logs "$OUT"
 for k in "${KINDS[@]}"; do
   "$BIN" --threads "$THREADS" train --stage 1 --drives "$DRIVES" --corrupt "$k:3" \
     --init vio-model/weights/ulvio-source.safetensors --lr 3e-5 --inertial-weight 1 \
-    --epochs 1 --max-steps 150 --keep-frames-gb 0 --seed 11 --out "$OUT/ft-$k" \
+    --epochs 1 --max-steps 100 --keep-frames-gb 0 --seed 11 --out "$OUT/ft-$k" \
     | tee -a training/logs/finetune.log
   cp "$OUT/ft-$k/model.safetensors" "$OUT/$k.safetensors"
 done

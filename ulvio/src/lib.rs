@@ -96,7 +96,7 @@ pub use vio_model as model;
 pub use vio_model::{infer::Session, ModelError, UlVio};
 pub use vio_tta as tta;
 pub use vio_tta::{
-    Config, Estimate, ImuSample, Match, Odometry, Optimizer, Pose, TtaError, Update,
+    Config, Estimate, ImuSample, Match, Odometry, Optimizer, Pose, SpeedTeacher, TtaError, Update,
 };
 
 /// The types an application uses: `use ulvio::prelude::*;`.
