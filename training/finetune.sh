@@ -16,6 +16,7 @@ KINDS=("$@")
 mkdir -p training/logs "$OUT"
 [ -x "$BIN" ] || cargo build --release -p ulvio-cli
 for k in "${KINDS[@]}"; do
+  echo "== $k" | tee -a training/logs/finetune.log
   "$BIN" --threads "$THREADS" train --stage 1 --drives "$DRIVES" --corrupt "$k:3" \
     --init vio-model/weights/ulvio-source.safetensors --lr 3e-5 --inertial-weight 1 \
     --epochs 1 --max-steps 100 --keep-frames-gb 0 --seed 11 --out "$OUT/ft-$k" \

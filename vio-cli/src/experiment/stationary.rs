@@ -41,15 +41,22 @@ pub struct StationaryArgs {
     /// drive (the paper: 5); the table scores the last pass.
     #[arg(long, default_value_t = 5)]
     pub passes: usize,
+    /// Only these kinds (comma-separated; default all seven).
+    #[arg(long, value_delimiter = ',')]
+    pub kinds: Vec<Kind>,
 }
 
 /// Runs the experiment (methods `source` and `tta` unless `--methods` says otherwise).
 pub fn run(a: &StationaryArgs) -> Result<(), Error> {
     let c = &a.common;
     let out = c.out("stationary");
-    let kinds: Vec<Corruption> = KINDS
+    // The kinds run, with their rows of KINDS (the paper's numbers).
+    let chosen: Vec<usize> = (0..KINDS.len())
+        .filter(|&j| a.kinds.is_empty() || a.kinds.contains(&KINDS[j].0))
+        .collect();
+    let kinds: Vec<Corruption> = chosen
         .iter()
-        .map(|&(k, _, _)| Corruption::new(k, 3, 0, false))
+        .map(|&j| Corruption::new(KINDS[j].0, 3, 0, false))
         .collect::<Result<_, _>>()?;
     let all = calibration(DriveSpec::Kitti(c.calib.clone()), &c.data, &kinds)?;
     let methods: Vec<Method> = c.methods()?;
@@ -147,7 +154,8 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
                 _ => "-".into(),
             };
             r.push(d);
-            r.push(format!("{:.3} -> {:.3}", KINDS[j].1, KINDS[j].2));
+            let paper = KINDS[chosen[j]];
+            r.push(format!("{:.3} -> {:.3}", paper.1, paper.2));
             r
         })
         .collect();
@@ -167,8 +175,8 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
         "# Stationary TTA (paper Table 2), street world along KITTI {}\n\n\
          Each kind at severity 3 throughout each drive; K = 1 (that kind) calibrated on 16 pairs \
          per domain of training drive {}; adaptation {}; the row adapted over the drives in turn \
-         for {} passes (the paper: five), carried from drive to drive, and scored on the last \
-         pass; FT: {}. Average over the drives of the pose-wise t_rmse. TTA better than the \
+         for {} pass(es) (the paper: five), carried from drive to drive, and scored on the \
+         last; FT: {}. Average over the drives of the pose-wise t_rmse. TTA better than the \
          source on {wins} of {} kinds. Command: `{}`\n\n{}\n\
          ## Per drive\n\n{}",
         c.seqs.join(", "),
@@ -176,7 +184,7 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
         c.tta.describe(),
         a.passes,
         a.ft.as_ref().map_or("not run".into(), |d| format!(
-            "the source model fine-tuned on each kind ({})",
+            "the source model fine-tuned on each kind (`training/finetune.sh`, into {})",
             d.display()
         )),
         kinds.len(),
