@@ -716,16 +716,22 @@ fn the_label_carries_the_speed_filters_distance_and_the_loss_uses_it() {
     let mut cfg = Config::new(H, W);
     cfg.beta = 0.5;
     let teacher = cfg.speed.expect("the speed teacher is on by default");
-    pooled(|| {
-        let mut o = calibrated(5, cfg.clone());
-        let mut f = SpeedFilter::new(teacher);
-        let frames = [clean(10), clean(11), clean(12), dark(201), dark(202)];
+    let frames = [clean(10), clean(11), clean(12), dark(201), dark(202)];
+    // The estimates of frames 1.. (frame i at time i DT) from a fresh calibrated odometry.
+    let estimates = |cfg: Config| {
+        let mut o = calibrated(5, cfg);
         o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
-        for (i, frame) in frames.iter().enumerate().skip(1) {
-            let e = o
-                .push(frame, i as f64 * DT, &imu_for_frame(i))
-                .unwrap()
-                .unwrap();
+        (1..frames.len())
+            .map(|i| {
+                o.push(&frames[i], i as f64 * DT, &imu_for_frame(i))
+                    .unwrap()
+                    .unwrap()
+            })
+            .collect::<Vec<_>>()
+    };
+    pooled(|| {
+        let mut f = SpeedFilter::new(teacher);
+        for (i, e) in (1..).zip(estimates(cfg.clone())) {
             let w: ImuWindow =
                 std::array::from_fn(|j| std::array::from_fn(|c| window(i - 1)[6 * j + c]));
             let [l, y] = [e.label.to_array(), e.inertial.to_array()];
@@ -759,13 +765,7 @@ fn the_label_carries_the_speed_filters_distance_and_the_loss_uses_it() {
         // Off, the label is the decoder's pose on every pair.
         let mut spec = cfg.clone();
         spec.speed = None;
-        let mut o = calibrated(5, spec);
-        o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
-        for (i, frame) in frames.iter().enumerate().skip(1) {
-            let e = o
-                .push(frame, i as f64 * DT, &imu_for_frame(i))
-                .unwrap()
-                .unwrap();
+        for e in estimates(spec) {
             assert_eq!(e.label, e.inertial);
         }
     });
