@@ -50,7 +50,10 @@ pub struct Config {
     /// rotation is good. With `beta = 1` the translation term dominates the loss (0.3 m squared
     /// is 0.09, against 100 x (0.0017 rad)^2 = 3e-4 for the rotation), and the step pulls the
     /// fused translation toward the worse estimate. A smaller `beta` keeps the rotation teacher
-    /// and weakens (at 0: drops) the translation one. See `results/tuning/`.
+    /// and weakens (at 0: drops) the translation one. With the speed teacher ([`Config::speed`])
+    /// the label's translation is far better, but on the training drives no beta above 0.01
+    /// did better at once for every drive and kind, so the default stays. See
+    /// `results/tuning/`.
     pub beta: f32,
     /// **\[ours\]** The speed of the pseudo-label's translation from the forward specific
     /// force and the in-distribution fused distances ([`crate::speed`]), for ground vehicles

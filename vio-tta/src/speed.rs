@@ -5,14 +5,15 @@
 //! clean fused pose and about 0.11 m under blur 3). The accelerometer does tell how the speed
 //! *changes*: a two-state Kalman filter, speed `v` along the body x axis (a car moves along its
 //! heading) and an offset `b` of the forward specific force (gravity along a road's grade, the
-//! sensor's bias), integrates the forward specific force between frames and corrects itself
-//! with the fused pose's distances, trusted on in-distribution pairs (`clean_sigma`) and hardly
-//! on shifted ones (`shifted_sigma`). Its distance for a pair is predicted before that pair's
-//! fused pose is seen, so a pair's label never contains its own output.
+//! sensor's bias; it follows the pitch the gyro measures), integrates the forward specific
+//! force between frames and corrects itself with the fused pose's distances, trusted on
+//! in-distribution pairs (`clean_sigma`) and hardly on shifted ones (`shifted_sigma`). Its
+//! distance for a pair is predicted before that pair's fused pose is seen, so a pair's label
+//! never contains its own output.
 //!
-//! Measured in Python on the training drives 06 and 09 (street world, real IMU), distance
-//! error per pair: clean 0.043 -> 0.028 m on 06; blur 3 on every pair 0.115 -> 0.065 m; blur
-//! over the middle 60 % 0.123 -> 0.040-0.050 m (see `results/tuning/speed/`).
+//! Chosen and measured offline on the training drives 06 and 09 (street world, real IMU): the
+//! labels' distance error is 0.68-1.10 times the fused pose's over clean, blur 3, rain 3 and
+//! blur over the middle 60 % of each drive (`results/tuning/README.md`).
 
 use crate::imu::ImuWindow;
 
@@ -60,6 +61,14 @@ struct State {
     v: f64,
     b: f64,
     p: [[f64; 2]; 2],
+}
+
+impl State {
+    /// The distance over a pair of `dt` seconds whose forward specific force integrates
+    /// twice to `s`: `v dt + s - b dt^2 / 2`.
+    fn distance(&self, dt: f64, s: f64) -> f64 {
+        self.v * dt + s - self.b * dt * dt / 2.0
+    }
 }
 
 /// The filter: [`SpeedFilter::predict`] a pair's distance, then [`SpeedFilter::update`] with
@@ -118,8 +127,7 @@ impl SpeedFilter {
     /// `None` before the first [`SpeedFilter::update`].
     pub fn predict(&self, window: &ImuWindow, dt: f64) -> Option<f64> {
         let st = self.state?;
-        let s = integrals(window, dt).s;
-        let d = st.v * dt + s - st.b * dt * dt / 2.0;
+        let d = st.distance(dt, integrals(window, dt).s);
         d.is_finite().then_some(d)
     }
 
@@ -159,7 +167,7 @@ impl SpeedFilter {
             ];
             let innov = hm[0] * ph[0] + hm[1] * ph[1] + sigma * sigma;
             let k = [ph[0] / innov, ph[1] / innov];
-            let r = z - (st.v * dt + s - st.b * dt * dt / 2.0);
+            let r = z - st.distance(dt, s);
             st.v += k[0] * r;
             st.b += k[1] * r;
             for (i, row) in st.p.iter_mut().enumerate() {
