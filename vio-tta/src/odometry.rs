@@ -426,9 +426,8 @@ impl Odometry {
         let r = self.adapter.finish(&mut self.model, flat(window), m.k != 0);
         std::mem::swap(&mut self.adapter.opt, &mut row.opt);
         let r = r?;
-        let [tx, ty, tz] = [r.pose_fused[3], r.pose_fused[4], r.pose_fused[5]];
-        let dist = f64::from((tx * tx + ty * ty + tz * tz).sqrt());
-        self.speed.update(window, dt, dist, m.k == 0);
+        self.speed
+            .update_with_pose(window, dt, &r.pose_fused, m.k == 0);
         if m.k != 0 && r.loss.is_finite() {
             row.loss.observe(r.loss, ceiling);
         }

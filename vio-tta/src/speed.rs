@@ -131,6 +131,13 @@ impl SpeedFilter {
         d.is_finite().then_some(d)
     }
 
+    /// [`SpeedFilter::update`] with the pair's fused pose `[rx, ry, rz, tx, ty, tz]`: the
+    /// length of its translation is the distance.
+    pub fn update_with_pose(&mut self, window: &ImuWindow, dt: f64, pose: &[f32; 6], clean: bool) {
+        let d = pose[3..].iter().map(|v| v * v).sum::<f32>().sqrt();
+        self.update(window, dt, f64::from(d), clean);
+    }
+
     /// Takes the fused pose's distance `z` (m) over the pair (`clean`: matched to the source
     /// domain) and moves the filter to the pair's end. A non-finite `z` only moves it; the
     /// first finite one starts it.

@@ -319,9 +319,7 @@ fn single_row(
             .map(|d| d as f32);
         let r = a.step(&mut m, &pair, shape(), &stream.imu[i])?;
         if let Some(f) = &mut speed {
-            let t = &r.pose_fused[3..];
-            let dist = t.iter().map(|v| v * v).sum::<f32>().sqrt();
-            f.update(&window, dt, f64::from(dist), false);
+            f.update_with_pose(&window, dt, &r.pose_fused, false);
         }
         secs += t.elapsed().as_secs_f64();
         out.push(to_f64(&r.pose_fused));
