@@ -18,14 +18,15 @@ use vio_model::net::{ALPHA, IMU_CH, IMU_LEN};
 use vio_model::UlVio;
 
 /// The default learning rate of the adaptation (plain SGD; the paper gives none). Tuned with
-/// [`DEFAULT_BETA`] on the training drives 06 and 09 (street world, blur 3 and rain 3, 500
-/// frames each; never on 05/07/10): the one setting of the grid SGD 1e-4..1e-2, Adam
-/// 1e-4..1e-3, beta 1..0 that lowered t_rmse on every drive and kind (`results/tuning/`).
+/// [`DEFAULT_BETA`] and the speed teacher's defaults on the training drives 06 and 09 (street
+/// world, 10 s clean then blur, rain, snow or contrast at severity 3, 500 frames each; never on
+/// 05/07/10): of SGD 3e-4..3e-3 and beta 1, 0.3, 0.1 the best mean over both drives, -15.2 %
+/// t_rmse on 06 and -9.6 % on 09 (`results/tuning/`).
 pub const DEFAULT_LR: f32 = 1e-3;
 
-/// The default translation weight `beta` of `L_TTA` (**\[ours\]**; the spec's loss is 1): see
-/// [`Config::beta`] and [`DEFAULT_LR`].
-pub const DEFAULT_BETA: f32 = 0.01;
+/// The default translation weight `beta` of `L_TTA`: 1, the spec's loss (see [`Config::beta`]
+/// and [`DEFAULT_LR`]).
+pub const DEFAULT_BETA: f32 = 1.0;
 
 /// How an [`Odometry`] runs.
 #[derive(Clone, Debug)]
@@ -44,21 +45,20 @@ pub struct Config {
     /// is `||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2`, i.e. `beta = 1`; we write
     /// `L_TTA = beta ||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2`.
     ///
-    /// Why: from one 0.1 s IMU window the speed is not observable, so the inertial-only
-    /// translation (the teacher's) is poor (per-pair error 0.32-0.44 m on the held-out drives,
-    /// against 0.05-0.07 m for the clean fused pose and 0.10-0.23 m under blur 3), while its
-    /// rotation is good. With `beta = 1` the translation term dominates the loss (0.3 m squared
-    /// is 0.09, against 100 x (0.0017 rad)^2 = 3e-4 for the rotation), and the step pulls the
-    /// fused translation toward the worse estimate. A smaller `beta` keeps the rotation teacher
-    /// and weakens (at 0: drops) the translation one. With the speed teacher ([`Config::speed`])
-    /// the label's translation is far better, but on the training drives no beta above 0.01
-    /// did better at once for every drive and kind, so the default stays. See
-    /// `results/tuning/`.
+    /// Why a parameter: with the inertial decoder's own translation as the teacher (the spec's,
+    /// `speed: None`) `beta = 1` pulls the fused translation toward a poor estimate (from one
+    /// 0.1 s IMU window the speed is not observable: per-pair error 0.32-0.44 m on the held-out
+    /// drives, against 0.05-0.07 m for the clean fused pose), and a small `beta` (0.01) keeps
+    /// the rotation teacher alone. With the speed teacher ([`Config::speed`]) the label's
+    /// translation is better than the shifted fused pose's, and the spec's `beta = 1` is the
+    /// best of the grid on the training drives. See `results/tuning/`.
     pub beta: f32,
     /// **\[ours\]** The speed of the pseudo-label's translation from the forward specific
-    /// force and the in-distribution fused distances ([`crate::speed`]), for ground vehicles
-    /// (a car moves along its body x axis); default on. `None`: the inertial decoder's
-    /// translation as it is, the spec's teacher.
+    /// force and the fused distances ([`crate::speed`]), for ground vehicles (a car moves
+    /// along its body x axis); default on. By default it is corrected on shifted pairs by the
+    /// *source* row's distance, a second forward on those pairs
+    /// ([`SpeedTeacher::source_every`]). `None`: the inertial decoder's translation as it is,
+    /// the spec's teacher.
     pub speed: Option<SpeedTeacher>,
     /// Open-set domain creation ([`OpenSet`]); default `None`, the paper's closed set.
     pub open_set: Option<OpenSet>,
@@ -214,6 +214,8 @@ pub struct Odometry {
     speed: SpeedFilter,
     /// A distance for the next pair's label from another sensor ([`Odometry::set_label_distance`]).
     external: Option<f32>,
+    /// Shifted pairs seen, for [`SpeedTeacher::source_every`].
+    shifted_pairs: u64,
     /// A camera frame resized and normalised for [`Odometry::push_frame`].
     resized: Vec<f32>,
     resizer: Resizer,
@@ -288,6 +290,7 @@ impl Odometry {
             frames: 0,
             speed: SpeedFilter::new(cfg.speed.unwrap_or_default()),
             external: None,
+            shifted_pairs: 0,
             resized: Vec::new(),
             resizer: Resizer::new(),
             cfg,
@@ -426,13 +429,27 @@ impl Odometry {
         let r = self.adapter.finish(&mut self.model, flat(window), m.k != 0);
         std::mem::swap(&mut self.adapter.opt, &mut row.opt);
         let r = r?;
-        self.speed
-            .update_with_pose(window, dt, &r.pose_fused, m.k == 0);
         if m.k != 0 && r.loss.is_finite() {
             row.loss.observe(r.loss, ceiling);
         }
         if r.update == Update::Applied {
             self.dict.store(m.k, self.model.params())?;
+        }
+        let every = self.cfg.speed.map_or(0, |t| t.source_every);
+        if m.k == 0 || every == 0 {
+            self.speed.update_with_pose(window, dt, &r.pose_fused, m.k);
+        } else {
+            self.shifted_pairs += 1;
+            if self.shifted_pairs.is_multiple_of(u64::from(every)) {
+                // The source row's distance, independent of what the adapted row learnt.
+                self.dict.load(0, self.model.params_mut())?;
+                self.adapter.conv1(&mut self.model, &self.next, shape)?;
+                let s = self.adapter.finish(&mut self.model, flat(window), false);
+                self.dict.load(m.k, self.model.params_mut())?;
+                self.speed.update_with_pose(window, dt, &s?.pose_fused, m.k);
+            } else {
+                self.speed.update(window, dt, f64::NAN, m.k);
+            }
         }
         Ok((m, ddf, r))
     }
@@ -538,6 +555,7 @@ impl Odometry {
         self.pose = IDENTITY;
         self.frames = 0;
         self.speed.reset();
+        self.shifted_pairs = 0;
     }
 
     /// Saves the dictionary rows, the proxies and the open-set bookkeeping to `path`

@@ -6,14 +6,20 @@
 //! *changes*: a two-state Kalman filter, speed `v` along the body x axis (a car moves along its
 //! heading) and an offset `b` of the forward specific force (gravity along a road's grade, the
 //! sensor's bias; it follows the pitch the gyro measures), integrates the forward specific
-//! force between frames and corrects itself with the fused pose's distances, trusted on
-//! in-distribution pairs (`clean_sigma`) and hardly on shifted ones (`shifted_sigma`). Its
+//! force between frames and corrects itself with the fused pose's distances: trusted on
+//! in-distribution pairs (`clean_sigma`), and on shifted ones by as much as each domain's
+//! distances have earned (learnt from the innovations, [`SpeedTeacher::learn_sigma`]). Its
 //! distance for a pair is predicted before that pair's fused pose is seen, so a pair's label
 //! never contains its own output.
 //!
-//! Chosen and measured offline on the training drives 06 and 09 (street world, real IMU): the
-//! labels' distance error is 0.68-1.10 times the fused pose's over clean, blur 3, rain 3 and
-//! blur over the middle 60 % of each drive (`results/tuning/README.md`).
+//! On shifted pairs the distances come from the *source* row ([`SpeedTeacher::source_every`]):
+//! corrected by the adapted row's own, the filter and the row drift together under a strong
+//! pull (07 under blur at `beta = 1`: +63 % t_rmse; on training drive 06, +212 %), because the
+//! row is taught the filter's distances and the filter then hears them back.
+//!
+//! Chosen on the training drives 06 and 09 only (street world, real IMU, `results/tuning/`):
+//! over blur, rain, snow and contrast at severity 3 the labels' t_rmse is 0.44-1.01 times the
+//! source's fused pose's.
 
 use crate::imu::ImuWindow;
 
@@ -26,8 +32,22 @@ pub struct SpeedTeacher {
     pub offset_walk: f64,
     /// The fused distance's error on a pair matched to the source domain (m).
     pub clean_sigma: f64,
-    /// The fused distance's error on a pair matched to a shifted domain (m).
+    /// The fused distance's error on a pair matched to a shifted domain (m): every shifted
+    /// domain's without [`SpeedTeacher::learn_sigma`], each one's first guess with it.
     pub shifted_sigma: f64,
+    /// On shifted pairs, correct the filter with the *source* row's fused distance, from a
+    /// second forward (no backward, no step) on every `source_every`-th shifted pair; the
+    /// others only move it. Default 1: a shifted pair then costs one forward more. 0: with
+    /// the adapted row's own distance on every pair, at no cost, safe only with a weak pull
+    /// (`beta` 0.01). Why: under a strong translation pull the adapted row's distances follow
+    /// the labels, and a filter corrected by them drifts with them (see [the module](self)).
+    pub source_every: u32,
+    /// Learn each shifted domain's distance error from the filter's innovations (their
+    /// running mean square, and their lag-one correlation, since errors that persist over
+    /// many pairs average out less; starting from `shifted_sigma`, never below
+    /// `clean_sigma`) instead of taking `shifted_sigma` for every one: a kind whose distances
+    /// stay good (rain) is then trusted more than one whose distances go wrong (snow).
+    pub learn_sigma: bool,
 }
 
 impl Default for SpeedTeacher {
@@ -37,6 +57,8 @@ impl Default for SpeedTeacher {
             offset_walk: 0.1,
             clean_sigma: 0.05,
             shifted_sigma: 0.2,
+            source_every: 1,
+            learn_sigma: true,
         }
     }
 }
@@ -77,7 +99,37 @@ impl State {
 pub struct SpeedFilter {
     cfg: SpeedTeacher,
     state: Option<State>,
+    /// Per shifted domain `k` (at `k - 1`): what its innovations told of its distances' error
+    /// ([`SpeedTeacher::learn_sigma`]).
+    noise: Vec<Noise>,
 }
+
+/// Running means over one domain's innovations `r`: its distances' squared error (`r^2` less
+/// the prediction's own variance) and the lag-one covariance `r_t r_(t-1)`.
+#[derive(Clone, Copy, Debug)]
+struct Noise {
+    var: f64,
+    cov: f64,
+    last: f64,
+    n: u32,
+}
+
+impl Noise {
+    /// The squared error the filter assumes: errors that persist from pair to pair (a blurred
+    /// scene misjudged for seconds) average out less than independent ones, by
+    /// `(1 + rho) / (1 - rho)` for a lag-one correlation `rho`.
+    fn effective_var(&self) -> f64 {
+        let rho = (self.cov / self.var).clamp(0.0, MAX_RHO);
+        self.var * (1.0 + rho) / (1.0 - rho)
+    }
+}
+
+/// Innovations the prior `shifted_sigma` counts for, and the most the running mean weighs
+/// (so that it follows a domain's error as it changes, over about 100 pairs).
+const PRIOR_COUNT: u32 = 10;
+const MAX_COUNT: u32 = 100;
+/// The most correlation [`Noise`] grants (at most 19 times the variance).
+const MAX_RHO: f64 = 0.9;
 
 /// Gravity (m/s^2), for the forward specific force of a road's grade.
 const G: f64 = 9.81;
@@ -110,12 +162,28 @@ fn integrals(window: &ImuWindow, dt: f64) -> Integrals {
 impl SpeedFilter {
     /// A filter that knows no speed yet.
     pub fn new(cfg: SpeedTeacher) -> Self {
-        SpeedFilter { cfg, state: None }
+        SpeedFilter {
+            cfg,
+            state: None,
+            noise: Vec::new(),
+        }
     }
 
     /// Forgets the speed (a new drive).
     pub fn reset(&mut self) {
         self.state = None;
+    }
+
+    /// The distance error (m) assumed for domain `k`'s distances: `clean_sigma` for the
+    /// source (0), else `shifted_sigma` or what [`SpeedTeacher::learn_sigma`] learnt.
+    pub fn sigma(&self, k: usize) -> f64 {
+        match k {
+            0 => self.cfg.clean_sigma,
+            _ => self
+                .noise
+                .get(k - 1)
+                .map_or(self.cfg.shifted_sigma, |n| n.effective_var().sqrt()),
+        }
     }
 
     /// The speed (m/s) at the end of the last updated pair, once one distance was seen.
@@ -124,33 +192,30 @@ impl SpeedFilter {
     }
 
     /// The distance (m) the filter expects over a pair of `dt` seconds with IMU `window`,
-    /// `None` before the first [`SpeedFilter::update`].
+    /// `None` before the first [`SpeedFilter::update`]. Never negative: a car that has
+    /// stopped, whose speed the filter puts a little below zero, has moved 0 m.
     pub fn predict(&self, window: &ImuWindow, dt: f64) -> Option<f64> {
         let st = self.state?;
         let d = st.distance(dt, integrals(window, dt).s);
-        d.is_finite().then_some(d)
+        d.is_finite().then_some(d.max(0.0))
     }
 
     /// [`SpeedFilter::update`] with the pair's fused pose `[rx, ry, rz, tx, ty, tz]`: the
     /// length of its translation is the distance.
-    pub fn update_with_pose(&mut self, window: &ImuWindow, dt: f64, pose: &[f32; 6], clean: bool) {
+    pub fn update_with_pose(&mut self, window: &ImuWindow, dt: f64, pose: &[f32; 6], k: usize) {
         let d = pose[3..].iter().map(|v| v * v).sum::<f32>().sqrt();
-        self.update(window, dt, f64::from(d), clean);
+        self.update(window, dt, f64::from(d), k);
     }
 
-    /// Takes the fused pose's distance `z` (m) over the pair (`clean`: matched to the source
-    /// domain) and moves the filter to the pair's end. A non-finite `z` only moves it; the
+    /// Takes the fused pose's distance `z` (m) over the pair, matched to domain `k` (0: the
+    /// source), and moves the filter to the pair's end. A non-finite `z` only moves it; the
     /// first finite one starts it.
-    pub fn update(&mut self, window: &ImuWindow, dt: f64, z: f64, clean: bool) {
+    pub fn update(&mut self, window: &ImuWindow, dt: f64, z: f64, k: usize) {
         if !(dt.is_finite() && dt > 0.0) {
             return;
         }
         let Integrals { dv, s, pitch } = integrals(window, dt);
-        let sigma = if clean {
-            self.cfg.clean_sigma
-        } else {
-            self.cfg.shifted_sigma
-        };
+        let sigma = self.sigma(k);
         let (mut st, measure) = match self.state {
             Some(st) => (st, z.is_finite()),
             // The first distance gives the speed, with its own error; the offset starts at 0
@@ -173,14 +238,17 @@ impl SpeedFilter {
                 st.p[1][0] * hm[0] + st.p[1][1] * hm[1],
             ];
             let innov = hm[0] * ph[0] + hm[1] * ph[1] + sigma * sigma;
-            let k = [ph[0] / innov, ph[1] / innov];
+            let gain = [ph[0] / innov, ph[1] / innov];
             let r = z - st.distance(dt, s);
-            st.v += k[0] * r;
-            st.b += k[1] * r;
+            st.v += gain[0] * r;
+            st.b += gain[1] * r;
             for (i, row) in st.p.iter_mut().enumerate() {
                 for (j, p) in row.iter_mut().enumerate() {
-                    *p -= k[i] * ph[j];
+                    *p -= gain[i] * ph[j];
                 }
+            }
+            if k > 0 && self.cfg.learn_sigma {
+                self.learn(k, r, r * r - (innov - sigma * sigma));
             }
         }
         // Propagate: v' = v + dv - b dt, b' = b + g pitch (a grade's gravity follows the
@@ -205,6 +273,32 @@ impl SpeedFilter {
         let finite =
             st.v.is_finite() && st.b.is_finite() && st.p.iter().flatten().all(|x| x.is_finite());
         self.state = finite.then_some(st);
+    }
+
+    /// Moves domain `k`'s running means by one innovation `r` whose estimate of the squared
+    /// error is `sample`; they start from the prior `shifted_sigma`.
+    fn learn(&mut self, k: usize, r: f64, sample: f64) {
+        if !sample.is_finite() {
+            return;
+        }
+        if self.noise.len() < k {
+            let prior = Noise {
+                var: self.cfg.shifted_sigma.powi(2),
+                cov: 0.0,
+                last: f64::NAN,
+                n: PRIOR_COUNT,
+            };
+            self.noise.resize(k, prior);
+        }
+        let floor = self.cfg.clean_sigma.powi(2);
+        let d = &mut self.noise[k - 1];
+        d.n = (d.n + 1).min(MAX_COUNT);
+        let n = f64::from(d.n);
+        d.var = (d.var + (sample - d.var) / n).max(floor);
+        if d.last.is_finite() {
+            d.cov += (r * d.last - d.cov) / n;
+        }
+        d.last = r;
     }
 }
 
@@ -244,12 +338,13 @@ mod tests {
             offset_walk: 0.003,
             clean_sigma: 0.05,
             shifted_sigma: 1.0,
+            ..SpeedTeacher::default()
         });
         assert_eq!(f.predict(&w, dt), None);
         let mut v = 10.0;
         let dist = |v: f64| v * dt + 0.5 * dt * dt;
         for _ in 0..100 {
-            f.update(&w, dt, dist(v), true);
+            f.update(&w, dt, dist(v), 0);
             v += dt;
         }
         for _ in 0..100 {
@@ -260,12 +355,12 @@ mod tests {
                 "predicted {d}, true {}",
                 dist(v)
             );
-            f.update(&w, dt, 1.3 * dist(v), false);
+            f.update(&w, dt, 1.3 * dist(v), 1);
             v += dt;
         }
         // Trusted distances pull it: after clean ones that say +30 % it believes them.
         for _ in 0..50 {
-            f.update(&w, dt, 1.3 * dist(v), true);
+            f.update(&w, dt, 1.3 * dist(v), 0);
             v += dt;
         }
         let d = f.predict(&w, dt).unwrap();
@@ -280,10 +375,10 @@ mod tests {
         let w = window(|_| 0.3);
         let mut f = SpeedFilter::new(SpeedTeacher::default());
         for _ in 0..300 {
-            f.update(&w, dt, 0.8, true);
+            f.update(&w, dt, 0.8, 0);
         }
         for _ in 0..200 {
-            f.update(&w, dt, f64::NAN, false);
+            f.update(&w, dt, f64::NAN, 1);
         }
         let d = f.predict(&w, dt).unwrap();
         assert!((d - 0.8).abs() < 0.02, "{d}");
@@ -298,7 +393,7 @@ mod tests {
         let level = window(|_| 0.0);
         let mut f = SpeedFilter::new(SpeedTeacher::default());
         for _ in 0..100 {
-            f.update(&level, dt, 0.8, true);
+            f.update(&level, dt, 0.8, 0);
         }
         let grade = (G * 0.05f64.sin()) as f32;
         for k in 0..10 {
@@ -307,11 +402,11 @@ mod tests {
                 let frac = (k as f32 + j as f32 / 10.0) / 10.0;
                 [grade * frac, 0.0, 9.81, 0.0, -0.05, 0.0]
             });
-            f.update(&pitching, dt, f64::NAN, false);
+            f.update(&pitching, dt, f64::NAN, 1);
         }
         let uphill = window(|_| grade);
         for _ in 0..100 {
-            f.update(&uphill, dt, f64::NAN, false);
+            f.update(&uphill, dt, f64::NAN, 1);
         }
         let d = f.predict(&uphill, dt).unwrap();
         // Without the pitch, 11 s at 0.49 m/s^2 would read 1.3 m here.
@@ -319,16 +414,96 @@ mod tests {
     }
 
     #[test]
+    fn learns_each_domains_distance_error_from_the_innovations() {
+        // 8 m/s held; domain 1's distances are off by an independent uniform error of std
+        // 0.03 m, domain 2's by one of std 0.3 m, domain 3's by one of std 0.1 m that persists
+        // (lag-one correlation 0.9), in alternating stretches of 50 pairs. The independent
+        // ones' learnt sigma comes near their error, the persistent one's well above it; a
+        // domain never seen keeps the prior.
+        let dt = 0.1;
+        let w = window(|_| 0.0);
+        let cfg = SpeedTeacher {
+            clean_sigma: 0.01,
+            learn_sigma: true,
+            ..SpeedTeacher::default()
+        };
+        let mut f = SpeedFilter::new(cfg);
+        // A uniform on [-1, 1] from a fixed LCG (std 1 / sqrt 3).
+        let mut seed = 12345u64;
+        let mut uniform = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        };
+        let sqrt3 = 3f64.sqrt();
+        for _ in 0..100 {
+            f.update(&w, dt, 0.8, 0);
+        }
+        let mut persistent = 0.0;
+        for _ in 0..6 {
+            for (k, std) in [(1, 0.03), (2, 0.3)] {
+                for _ in 0..50 {
+                    f.update(&w, dt, 0.8 + std * sqrt3 * uniform(), k);
+                }
+            }
+            for _ in 0..50 {
+                // AR(1): e' = 0.9 e + sqrt(1 - 0.81) 0.1 u keeps std 0.1.
+                persistent = 0.9 * persistent + 0.19f64.sqrt() * 0.1 * sqrt3 * uniform();
+                f.update(&w, dt, 0.8 + persistent, 3);
+            }
+        }
+        assert_eq!(f.sigma(0), 0.01);
+        assert!((f.sigma(1) / 0.03 - 1.0).abs() < 0.35, "{}", f.sigma(1));
+        assert!((f.sigma(2) / 0.3 - 1.0).abs() < 0.35, "{}", f.sigma(2));
+        assert!(f.sigma(3) > 0.2, "{}", f.sigma(3));
+        assert_eq!(f.sigma(4), cfg.shifted_sigma);
+        // Off, every shifted domain keeps `shifted_sigma`.
+        let mut fixed = SpeedFilter::new(SpeedTeacher {
+            learn_sigma: false,
+            ..cfg
+        });
+        fixed.update(&w, dt, 0.8, 0);
+        fixed.update(&w, dt, 5.0, 1);
+        assert_eq!(fixed.sigma(1), cfg.shifted_sigma);
+    }
+
+    #[test]
+    fn a_stopped_car_moves_no_distance() {
+        // 5 m/s, then braking at 2 m/s^2 to a stop and standing; the distances say so at
+        // first, then stop coming. Where the filter's speed ends a little below zero, the
+        // distance it predicts is 0, not negative (a negative label would be refused and the
+        // decoder's translation taken instead).
+        let dt = 0.1;
+        let mut f = SpeedFilter::new(SpeedTeacher::default());
+        let mut v = 5.0;
+        for _ in 0..50 {
+            f.update(&window(|_| 0.0), dt, v * dt, 0);
+        }
+        for _ in 0..25 {
+            f.update(&window(|_| -2.0), dt, f64::NAN, 1);
+            v -= 0.2;
+        }
+        assert!(v.abs() < 1e-9);
+        // The accelerometer over-reads the braking a little: the speed goes below zero.
+        for _ in 0..20 {
+            f.update(&window(|_| -0.05), dt, f64::NAN, 1);
+        }
+        assert!(f.speed().unwrap() < 0.0, "{:?}", f.speed());
+        assert_eq!(f.predict(&window(|_| 0.0), dt), Some(0.0));
+    }
+
+    #[test]
     fn bad_input_leaves_it_sane() {
         let w = window(|_| 0.0);
         let mut f = SpeedFilter::new(SpeedTeacher::default());
-        f.update(&w, 0.1, f64::NAN, true);
+        f.update(&w, 0.1, f64::NAN, 0);
         assert_eq!(f.speed(), None);
-        f.update(&w, 0.0, 1.0, true);
+        f.update(&w, 0.0, 1.0, 0);
         assert_eq!(f.speed(), None);
-        f.update(&w, 0.1, 1.0, true);
+        f.update(&w, 0.1, 1.0, 0);
         assert!((f.speed().unwrap() - 10.0).abs() < 1e-9);
-        f.update(&window(|_| f32::INFINITY), 0.1, 1.0, true);
+        f.update(&window(|_| f32::INFINITY), 0.1, 1.0, 0);
         assert_eq!(f.speed(), None, "a non-finite state is dropped");
         f.reset();
         assert_eq!(f.speed(), None);

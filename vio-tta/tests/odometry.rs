@@ -760,7 +760,7 @@ fn the_label_carries_the_speed_filters_distance_and_the_loss_uses_it() {
                 e.loss
             );
             assert_eq!(e.domain.k, usize::from(i >= 3));
-            f.update(&w, DT, norm(&fused[3..]) as f64, e.domain.k == 0);
+            f.update(&w, DT, norm(&fused[3..]) as f64, e.domain.k);
         }
         // Off, the label is the decoder's pose on every pair.
         let mut spec = cfg.clone();
@@ -768,6 +768,43 @@ fn the_label_carries_the_speed_filters_distance_and_the_loss_uses_it() {
         for e in estimates(spec) {
             assert_eq!(e.label, e.inertial);
         }
+    });
+}
+
+#[test]
+fn with_source_distances_the_labels_do_not_follow_the_adaptation() {
+    // Three clean pairs, then shifted ones adapted with two very different pulls. With the
+    // speed filter corrected by the source row's distances, the labels are the same to the
+    // bit whatever the adapted row learnt; corrected by the adapted row's own, they are not.
+    let frames = [clean(10), clean(11), clean(12), clean(13)]
+        .into_iter()
+        .chain((201..207).map(dark))
+        .collect::<Vec<_>>();
+    let labels = |source_every: u32, lr: f32| {
+        let mut cfg = Config::new(H, W);
+        cfg.beta = 1.0;
+        cfg.optimizer = vio_tta::Optimizer::sgd(lr);
+        cfg.loss_guard = None;
+        cfg.speed.as_mut().unwrap().source_every = source_every;
+        let mut o = calibrated(5, cfg);
+        o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
+        (1..frames.len())
+            .map(|i| {
+                let e = o
+                    .push(&frames[i], i as f64 * DT, &imu_for_frame(i))
+                    .unwrap()
+                    .unwrap();
+                assert_eq!(e.domain.k, usize::from(i >= 4));
+                bits(&e.label.to_array())
+            })
+            .collect::<Vec<_>>()
+    };
+    pooled(|| {
+        assert_eq!(labels(1, 1e-4), labels(1, 5e-2));
+        let (weak, strong) = (labels(0, 1e-4), labels(0, 5e-2));
+        // The first shifted pair's label is predicted from clean distances only.
+        assert_eq!(weak[..4], strong[..4]);
+        assert_ne!(weak[5..], strong[5..]);
     });
 }
 

@@ -20,7 +20,9 @@ use std::time::Instant;
 use tensor::Shape;
 use vio_model::infer::Session;
 use vio_model::{ForwardOpts, InertialDecoderPolicy, UlVio};
-use vio_tta::{Adapter, Config, Ddf, ImuSample, ImuWindow, Odometry, OpenSet, SpeedFilter};
+use vio_tta::{
+    Adapter, BnDictionary, Config, Ddf, ImuSample, ImuWindow, Odometry, OpenSet, SpeedFilter,
+};
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
@@ -303,8 +305,12 @@ fn single_row(
     let mut a = Adapter::new(&mut m, cfg.optimizer.clone())?;
     (a.alpha, a.beta) = (cfg.alpha, cfg.beta);
     // The same teacher as `tta`; with no domains to tell clean from shifted, every fused
-    // distance counts as a shifted one.
+    // distance counts as one of a shifted domain (1), and with `source_every` it is the
+    // source BatchNorm's, from a second forward.
     let mut speed = cfg.speed.map(SpeedFilter::new);
+    let every = cfg.speed.map_or(0, |t| t.source_every);
+    let mut dict = BnDictionary::new(&m);
+    dict.add_source_copy();
     let mut pair = vec![0.0; 6 * H * W];
     let (mut out, mut secs) = (Vec::with_capacity(stream.pairs()), 0.0);
     for i in 0..stream.pairs() {
@@ -319,7 +325,18 @@ fn single_row(
             .map(|d| d as f32);
         let r = a.step(&mut m, &pair, shape(), &stream.imu[i])?;
         if let Some(f) = &mut speed {
-            f.update_with_pose(&window, dt, &r.pose_fused, false);
+            if every == 0 {
+                f.update_with_pose(&window, dt, &r.pose_fused, 1);
+            } else if (i + 1).is_multiple_of(every as usize) {
+                dict.store(1, m.params())?;
+                dict.load(0, m.params_mut())?;
+                a.conv1(&mut m, &pair, shape())?;
+                let s = a.finish(&mut m, &stream.imu[i], false)?;
+                dict.load(1, m.params_mut())?;
+                f.update_with_pose(&window, dt, &s.pose_fused, 1);
+            } else {
+                f.update(&window, dt, f64::NAN, 1);
+            }
         }
         secs += t.elapsed().as_secs_f64();
         out.push(to_f64(&r.pose_fused));

@@ -60,6 +60,18 @@ pub struct TtaArgs {
     /// `vio_tta::speed`) or `decoder` (the inertial decoder's as it is, the spec's).
     #[arg(long, default_value = "speed", value_parser = ["speed", "decoder"])]
     pub teacher: String,
+    /// With the speed teacher: correct it on every N-th shifted pair with the source row's
+    /// distance (a second forward); 0: with the adapted row's own, at no cost.
+    #[arg(long, default_value_t = vio_tta::SpeedTeacher::default().source_every)]
+    pub source_every: u32,
+    /// With the speed teacher: take `--shifted-sigma` for every shifted domain's distance
+    /// error instead of learning each one's from the filter's innovations.
+    #[arg(long)]
+    pub fixed_sigma: bool,
+    /// With the speed teacher: the error (m) of a shifted pair's distance (the prior of the
+    /// learnt one, unless `--fixed-sigma`).
+    #[arg(long, default_value_t = vio_tta::SpeedTeacher::default().shifted_sigma)]
+    pub shifted_sigma: f64,
 }
 
 impl TtaArgs {
@@ -75,17 +87,32 @@ impl TtaArgs {
         if self.teacher == "decoder" {
             c.speed = None;
         }
+        if let Some(t) = c.speed.as_mut() {
+            t.source_every = self.source_every;
+            t.learn_sigma = !self.fixed_sigma;
+            t.shifted_sigma = self.shifted_sigma;
+        }
         c
     }
 
     /// `SGD lr 0.001, beta 0, speed teacher`.
     pub fn describe(&self) -> String {
         format!(
-            "{} lr {}, beta {}, {} teacher",
+            "{} lr {}, beta {}, {} teacher{}{}",
             if self.adam { "Adam" } else { "SGD" },
             self.lr,
             self.beta,
-            self.teacher
+            self.teacher,
+            match (self.teacher.as_str(), self.source_every) {
+                ("speed", 0) => " (the adapted row's distances)".to_string(),
+                ("speed", n) if n > 1 => format!(" (source distances every {n})"),
+                _ => String::new(),
+            },
+            if self.fixed_sigma && self.teacher == "speed" {
+                format!(" (fixed sigma {})", self.shifted_sigma)
+            } else {
+                String::new()
+            }
         )
     }
 }

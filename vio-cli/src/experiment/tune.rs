@@ -4,7 +4,7 @@
 //! source's on the same frames.
 
 use super::methods::{run as run_method, Method};
-use super::score::{csv, markdown, scores};
+use super::score::{csv, markdown, opt, scores};
 use super::stream::Rendered;
 use super::{calib::calibration, command_line, write, TtaArgs};
 use crate::weights_arg::Weights;
@@ -46,12 +46,21 @@ pub struct TuneArgs {
     /// SGD learning rates to try.
     #[arg(long, value_delimiter = ',', default_value = "1e-4,1e-3,1e-2")]
     pub sgd_lrs: Vec<f32>,
-    /// Adam learning rates to try.
-    #[arg(long, value_delimiter = ',', default_value = "1e-4,1e-3")]
+    /// Adam learning rates to try (none: `--adam-lrs` alone).
+    #[arg(long, value_delimiter = ',', num_args = 0.., default_value = "1e-4,1e-3")]
     pub adam_lrs: Vec<f32>,
     /// The pseudo-label's translation (speed or decoder; see `--teacher` of the others).
     #[arg(long, default_value = "speed", value_parser = ["speed", "decoder"])]
     pub teacher: String,
+    /// The speed teacher's source distances (see `--source-every` of the others).
+    #[arg(long, default_value_t = vio_tta::SpeedTeacher::default().source_every)]
+    pub source_every: u32,
+    /// The speed teacher's shifted distance error fixed (see the others' `--fixed-sigma`).
+    #[arg(long)]
+    pub fixed_sigma: bool,
+    /// The speed teacher's shifted distance error (see the others' `--shifted-sigma`).
+    #[arg(long, default_value_t = vio_tta::SpeedTeacher::default().shifted_sigma)]
+    pub shifted_sigma: f64,
 }
 
 /// Runs the grid and writes `tuning.md` and `tuning.csv`.
@@ -74,6 +83,9 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
                     adam,
                     beta,
                     teacher,
+                    source_every: a.source_every,
+                    fixed_sigma: a.fixed_sigma,
+                    shifted_sigma: a.shifted_sigma,
                 });
             }
         }
@@ -109,6 +121,7 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
             format!("{:.4}", sc.r_rmse),
             "-".into(),
             "-".into(),
+            "-".into(),
         ]);
     }
     src_row.push("0.0".into());
@@ -126,18 +139,20 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
             let d = 100.0 * (sc.t_rmse / src.t_rmse - 1.0);
             change += d / kinds.len() as f64;
             outln!(
-                "{} {}: t_rmse {:.4} ({d:+.1} %) r_rmse {:.4} ddf {:.3}",
+                "{} {}: t_rmse {:.4} ({d:+.1} %) r_rmse {:.4} ddf {:.3} labels {:.4}",
                 t.describe(),
                 c.kind,
                 sc.t_rmse,
                 sc.r_rmse,
-                sc.ddf.unwrap_or(f64::NAN)
+                sc.ddf.unwrap_or(f64::NAN),
+                sc.teacher_t_rmse.unwrap_or(f64::NAN)
             )?;
             row.extend([
                 format!("{:.4}", sc.t_rmse),
                 format!("{:.4}", sc.r_rmse),
                 format!("{d:+.1}"),
                 format!("{:.3}", sc.ddf.unwrap_or(f64::NAN)),
+                opt(sc.teacher_t_rmse, 4),
             ]);
         }
         row.push(format!("{change:+.1}"));
@@ -151,6 +166,7 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
             format!("{k} r_rmse (deg)"),
             format!("{k} t_rmse vs source (%)"),
             format!("{k} ddf acc"),
+            format!("{k} labels t_rmse (m)"),
         ]);
     }
     header.push("mean t_rmse vs source (%)".into());
