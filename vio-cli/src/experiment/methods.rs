@@ -235,7 +235,7 @@ struct TtaRun {
 }
 
 /// `tta` over `streams` `passes` times in turn with one odometry, its rows carried from drive
-/// to drive and pass to pass (the paper's stationary protocol): the outcomes of the last pass.
+/// to drive and pass to pass (the paper's stationary protocol): the outcomes of every pass.
 pub fn tta_passes(
     streams: &[&Stream],
     weights: &Weights,
@@ -243,21 +243,20 @@ pub fn tta_passes(
     cfg: &Config,
     passes: usize,
     tick: &mut dyn FnMut(),
-) -> Result<Vec<Outcome>, Error> {
+) -> Result<Vec<Vec<Outcome>>, Error> {
     let mut odo = calibrated_odometry(load(weights)?, calib, cfg)?;
-    let mut last = Vec::new();
-    for pass in 0..passes.max(1) {
-        last.clear();
+    let mut all = Vec::new();
+    for _ in 0..passes.max(1) {
+        let mut pass = Vec::new();
         for s in streams {
             odo.reset();
             let r = tta_on(&mut odo, s, false, tick)?;
-            if pass + 1 == passes.max(1) {
-                let rec = Some((r.matched, r.ddfs, r.labels));
-                last.push(outcome(Method::Tta, s, r.fused, rec, r.secs));
-            }
+            let rec = Some((r.matched, r.ddfs, r.labels));
+            pass.push(outcome(Method::Tta, s, r.fused, rec, r.secs));
         }
+        all.push(pass);
     }
-    Ok(last)
+    Ok(all)
 }
 
 /// One drive through `odo` from its current rows; with `oracle`, each label's translation

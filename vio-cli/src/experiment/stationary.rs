@@ -69,6 +69,11 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
         .collect::<Result<Vec<_>, _>>()?;
     // The columns: the methods, then FT.
     let mut names: Vec<&str> = methods.iter().map(|m| m.name()).collect();
+    // With several passes, tta's first pass too (what one drive through gives).
+    let first_pass = a.passes > 1 && methods.contains(&Method::Tta);
+    if first_pass {
+        names.push("tta-pass-1");
+    }
     if a.ft.is_some() {
         names.push("ft");
     }
@@ -92,18 +97,24 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
                 .map(|s| run_method(m, s, w, &calib, &cfg))
                 .collect()
         };
+        let mut first = Vec::new();
         for (mi, name) in names.iter().enumerate() {
-            let outcomes = match (methods.get(mi), &a.ft) {
+            let outcomes = match (methods.get(mi), *name) {
                 (Some(Method::Tta), _) => {
                     let refs: Vec<&Stream> = streams.iter().collect();
-                    tta_passes(&refs, &weights, &calib, &cfg, a.passes, &mut || {})?
+                    let mut passes =
+                        tta_passes(&refs, &weights, &calib, &cfg, a.passes, &mut || {})?;
+                    let last = passes.pop().unwrap_or_default();
+                    first = passes.into_iter().next().unwrap_or_default();
+                    last
                 }
                 (Some(&m), _) => each(m, &weights)?,
-                (None, Some(dir)) => {
+                (None, "tta-pass-1") => std::mem::take(&mut first),
+                (None, _) => {
+                    let dir = a.ft.as_ref().expect("the last column is ft");
                     let file = dir.join(format!("{}.safetensors", k.kind));
                     each(Method::Source, &Weights::File(file))?
                 }
-                (None, None) => unreachable!("a column is a method or ft"),
             };
             for ((seq, s), o) in c.seqs.iter().zip(&streams).zip(&outcomes) {
                 let sc = scores(o, s, 0..s.pairs());
@@ -118,7 +129,9 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
                 row.extend(sc.cells());
                 rows.push(row);
                 t[j][mi].push(sc.t_rmse);
-                teacher[j].extend(sc.teacher_t_rmse);
+                if methods.get(mi) == Some(&Method::Tta) {
+                    teacher[j].extend(sc.teacher_t_rmse);
+                }
             }
         }
     }
@@ -176,7 +189,7 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
          Each kind at severity 3 throughout each drive; K = 1 (that kind) calibrated on 16 pairs \
          per domain of training drive {}; adaptation {}; the row adapted over the drives in turn \
          for {} pass(es) (the paper: five), carried from drive to drive, and scored on the \
-         last; FT: {}. Average over the drives of the pose-wise t_rmse. TTA better than the \
+         last (`tta-pass-1`: the first pass's score); FT: {}. Average over the drives of the pose-wise t_rmse. TTA better than the \
          source on {wins} of {} kinds. Command: `{}`\n\n{}\n\
          ## Per drive\n\n{}",
         c.seqs.join(", "),
