@@ -49,7 +49,7 @@ pub use ddf::{Ddf, DDF_LEN};
 pub use dictionary::BnDictionary;
 pub use error::{DictionaryProblem, TtaError};
 pub use imu::{ImuSample, ImuWindow};
-pub use matching::{Domains, Match, OpenSet, Origin, Proxy, CALIBRATION_FRAMES};
+pub use matching::{Domains, Match, Metric, OpenSet, Origin, Proxy, CALIBRATION_FRAMES, RIDGE};
 pub use odometry::{Config, Estimate, LossGuard, Odometry, DEFAULT_BETA, DEFAULT_LR};
 pub use speed::{SpeedFilter, SpeedTeacher};
 pub use vio_data::pose::{self, Pose, RelativePose};

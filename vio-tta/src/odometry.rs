@@ -6,7 +6,7 @@ use crate::adapter::{Adapter, Optimizer, StepResult, Update};
 use crate::ddf::{ddf_from_conv1, Ddf, SourceNorm};
 use crate::dictionary::BnDictionary;
 use crate::imu::{check_samples, flat, ImuHistory, ImuSample, ImuWindow, Seq};
-use crate::matching::{Domains, Match, OpenSet, Proxy};
+use crate::matching::{Domains, Match, Metric, OpenSet, Proxy};
 use crate::speed::{SpeedFilter, SpeedTeacher};
 use crate::TtaError;
 use std::path::Path;
@@ -62,6 +62,9 @@ pub struct Config {
     pub speed: Option<SpeedTeacher>,
     /// Open-set domain creation ([`OpenSet`]); default `None`, the paper's closed set.
     pub open_set: Option<OpenSet>,
+    /// How a ddf is matched to the proxies: default **\[ours\]** [`Metric::Whitened`] (the
+    /// calibration frames' pooled covariance); [`Metric::Euclidean`] is the spec's.
+    pub matching: Metric,
     /// Skips a step whose loss jumps far above its row's recent level ([`LossGuard`]);
     /// default on. `None` steps on every finite loss.
     pub loss_guard: Option<LossGuard>,
@@ -141,6 +144,7 @@ impl Config {
             beta: DEFAULT_BETA,
             speed: Some(SpeedTeacher::default()),
             open_set: None,
+            matching: Metric::default(),
             loss_guard: Some(LossGuard::default()),
         }
     }
@@ -279,7 +283,7 @@ impl Odometry {
             dict: BnDictionary::new(&model),
             source: SourceNorm::from_model(&model)?,
             rows: vec![RowState::new(&cfg)],
-            domains: Domains::new(),
+            domains: Domains::with_metric(cfg.matching),
             adapter,
             model,
             pair: vec![0.0; n],
@@ -473,16 +477,15 @@ impl Odometry {
         })
     }
 
-    fn calibrated_proxy<I>(&mut self, pairs: I) -> Result<Proxy, TtaError>
+    fn calibration_ddfs<I>(&mut self, pairs: I) -> Result<Vec<Ddf>, TtaError>
     where
         I: IntoIterator,
         I::Item: AsRef<[f32]>,
     {
-        let ddfs = pairs
+        pairs
             .into_iter()
             .map(|p| self.pair_ddf(p.as_ref()))
-            .collect::<Result<Vec<_>, _>>()?;
-        Proxy::calibrate(&ddfs)
+            .collect()
     }
 
     /// Consecutive camera frames as network pairs `[f_j | f_(j+1)]` (resized and normalised as
@@ -524,9 +527,8 @@ impl Odometry {
         I: IntoIterator,
         I::Item: AsRef<[f32]>,
     {
-        let p = self.calibrated_proxy(pairs)?;
-        self.domains.set(0, p);
-        Ok(p)
+        let ddfs = self.calibration_ddfs(pairs)?;
+        self.domains.calibrate(0, &ddfs)
     }
 
     /// Adds a known domain: a new dictionary row (a copy of the source row) whose proxy is
@@ -540,9 +542,10 @@ impl Odometry {
         if self.domains.proxies().is_empty() {
             return Err(TtaError::NotCalibrated);
         }
-        let p = self.calibrated_proxy(pairs)?;
+        let ddfs = self.calibration_ddfs(pairs)?;
+        // Calibrate first: a bad set of pairs leaves the dictionary as it was.
+        self.domains.calibrate(self.dict.rows(), &ddfs)?;
         let k = self.dict.add_source_copy();
-        self.domains.set(k, p);
         self.rows.push(RowState::new(&self.cfg));
         Ok(k)
     }

@@ -64,7 +64,7 @@ pub fn write(path: &Path, dict: &BnDictionary, domains: &Domains) -> Result<(), 
         shape: vec![v.len()],
         data: v,
     };
-    let tensors = vec![
+    let mut tensors = vec![
         (
             "bn.rows".into(),
             f32t(&[k, dict.row_len()], dict.values().to_vec())?,
@@ -90,6 +90,10 @@ pub fn write(path: &Path, dict: &BnDictionary, domains: &Domains) -> Result<(), 
             ),
         ),
     ];
+    if let Some(w) = domains.whitening() {
+        let w = w.to_vec();
+        tensors.push(("ddf.whitening".into(), f32t(&[DDF_LEN, DDF_LEN], w)?));
+    }
     let metadata = [
         ("format".to_string(), FORMAT.to_string()),
         ("bn_layout".to_string(), dict.layout().to_string()),
@@ -207,9 +211,25 @@ fn from_checkpoint(
     if created[0] != 0 {
         return Err(format("proxy 0 (the source) must be calibrated".into()));
     }
+    // Whitened matching (optional: absent, the matching is Euclidean).
+    let whitening = match ck.get("ddf.whitening") {
+        None => None,
+        Some(_) => {
+            let (n, w) = floats("ddf.whitening", Some(DDF_LEN))?;
+            if n != DDF_LEN {
+                return Err(format(format!(
+                    "`ddf.whitening` has {n} rows, not {DDF_LEN}"
+                )));
+            }
+            let mut m = Box::new([0.0f32; DDF_LEN * DDF_LEN]);
+            m.copy_from_slice(w);
+            Some(m)
+        }
+    };
     let mut dict = source.clone();
     dict.set_rows_after_source(&rows[source.row_len()..]);
     let mut domains = Domains::new();
+    domains.set_whitening(whitening);
     for i in 0..k {
         let origin = match created[i] {
             0 => Origin::Calibrated,

@@ -1,7 +1,7 @@
 //! Matching on made-up proxies, against distances worked out by hand; the calibration's mean
 //! and radius; the open-set rule and the running mean of a created proxy.
 
-use vio_tta::{Domains, OpenSet, Origin, Proxy, TtaError, DDF_LEN};
+use vio_tta::{Domains, Metric, OpenSet, Origin, Proxy, TtaError, DDF_LEN, RIDGE};
 
 /// A ddf that is `v` in its first entries and 0 after.
 fn d(v: &[f32]) -> [f32; DDF_LEN] {
@@ -110,4 +110,116 @@ fn open_set_creates_beyond_factor_times_radius_then_follows() {
     assert_eq!((m.k, m.created), (3, false));
     assert_eq!(ds.created(), 2);
     assert_eq!(ds.proxies().len(), 4);
+}
+
+/// A calibration set about `mean`: 16 ddfs whose first two entries deviate by `+-s0` and
+/// `+-s1` in a balanced pattern (each pattern's mean 0, variance `s^2` over the set).
+fn spread(mean: &[f32], s0: f32, s1: f32) -> Vec<[f32; DDF_LEN]> {
+    (0..16)
+        .map(|i| {
+            let mut x = d(mean);
+            x[0] += if i % 2 == 0 { s0 } else { -s0 };
+            x[1] += if (i / 2) % 2 == 0 { s1 } else { -s1 };
+            x
+        })
+        .collect()
+}
+
+#[test]
+fn whitened_matching_discounts_what_varies_within_a_domain() {
+    // Domains A at (0, 0) and B at (0.5, 2): entry 0 varies by 0.05 within a domain, entry 1
+    // by 4. A ddf at (0.45, 0) is 0.45 from A and sqrt(0.05^2 + 2^2) = 2.0 from B by the
+    // Euclidean distance, so A; but 0.45 is 9 of entry 0's deviations from A, while B is 1
+    // deviation of entry 0 and half of entry 1's away: whitened, B.
+    let q = d(&[0.45, 0.0]);
+    let mut e = Domains::with_metric(Metric::Euclidean);
+    let mut w = Domains::with_metric(Metric::Whitened);
+    for ds in [&mut e, &mut w] {
+        ds.calibrate(0, &spread(&[0.0, 0.0], 0.05, 4.0)).unwrap();
+        ds.calibrate(1, &spread(&[0.5, 2.0], 0.05, 4.0)).unwrap();
+    }
+    assert_eq!(e.nearest(&q).unwrap().0, 0);
+    assert_eq!(w.nearest(&q).unwrap().0, 1);
+    // The Euclidean radius is the largest calibration distance: sqrt(0.05^2 + 4^2).
+    let r = (0.05f32.powi(2) + 16.0).sqrt();
+    assert!((e.proxies()[0].radius - r).abs() < 1e-5);
+    // Proxies must be set in row order.
+    assert!(w.calibrate(3, &spread(&[0.0], 0.1, 0.1)).is_err());
+}
+
+#[test]
+fn the_whitened_distance_is_the_mahalanobis_one_with_the_ridge() {
+    // Two sets with correlated deviations in the first three entries; the distance squared
+    // must be x^T C^-1 x for C the pooled covariance plus RIDGE x its mean variance, here
+    // solved by Gaussian elimination (not by the Cholesky factor the matching uses).
+    let set = |m: f32, k: usize| -> Vec<[f32; DDF_LEN]> {
+        (0..12)
+            .map(|i| {
+                let t = (i as f32 * 0.7 + k as f32).sin();
+                let u = (i as f32 * 1.3 + 2.0 * k as f32).cos();
+                d(&[m + 0.1 * t, 0.05 * t + 0.2 * u, -0.3 * u, 0.01 * t * u])
+            })
+            .collect()
+    };
+    let (a, b) = (set(0.0, 0), set(1.0, 1));
+    let mut w = Domains::with_metric(Metric::Whitened);
+    w.calibrate(0, &a).unwrap();
+    w.calibrate(1, &b).unwrap();
+    let n = DDF_LEN;
+    let mut c = vec![0.0f64; n * n];
+    for s in [&a, &b] {
+        let mean: Vec<f64> = (0..n)
+            .map(|i| s.iter().map(|x| x[i] as f64).sum::<f64>() / s.len() as f64)
+            .collect();
+        for x in s {
+            for i in 0..n {
+                for j in 0..n {
+                    c[i * n + j] += (x[i] as f64 - mean[i]) * (x[j] as f64 - mean[j]);
+                }
+            }
+        }
+    }
+    let dof = (a.len() + b.len() - 2) as f64;
+    c.iter_mut().for_each(|v| *v /= dof);
+    let ridge = RIDGE * (0..n).map(|i| c[i * n + i]).sum::<f64>() / n as f64;
+    (0..n).for_each(|i| c[i * n + i] += ridge);
+    let q = d(&[0.4, -0.1, 0.2, 0.03]);
+    let p = w.proxies()[1].ddf;
+    let x: Vec<f64> = (0..n).map(|i| q[i] as f64 - p[i] as f64).collect();
+    // Solve C y = x, then d^2 = x . y.
+    let mut m: Vec<Vec<f64>> = (0..n)
+        .map(|i| {
+            let mut r = c[i * n..(i + 1) * n].to_vec();
+            r.push(x[i]);
+            r
+        })
+        .collect();
+    for col in 0..n {
+        let piv = (col..n)
+            .max_by(|&i, &j| m[i][col].abs().total_cmp(&m[j][col].abs()))
+            .unwrap();
+        m.swap(col, piv);
+        let pivot = m[col].clone();
+        for (r, row) in m.iter_mut().enumerate() {
+            if r != col {
+                let f = row[col] / pivot[col];
+                for (v, p) in row[col..].iter_mut().zip(&pivot[col..]) {
+                    *v -= f * p;
+                }
+            }
+        }
+    }
+    let d2: f64 = (0..n).map(|i| x[i] * m[i][n] / m[i][i]).sum();
+    let got = w.distance(&q, &p) as f64;
+    assert!(
+        (got - d2.sqrt()).abs() < 1e-3 * d2.sqrt(),
+        "{got} vs {}",
+        d2.sqrt()
+    );
+    // The radius is measured in the same metric.
+    let far = b.iter().map(|x| w.distance(x, &p)).fold(0.0f32, f32::max);
+    assert_eq!(
+        w.proxies()[1].radius,
+        far.max(0.01 * w.distance(&p, &d(&[])))
+    );
 }

@@ -74,8 +74,10 @@ fn a_source_frame_changes_no_bit_and_a_domain_frame_takes_exactly_one_sgd_step()
     let lr = 0.05;
     let mut cfg = Config::new(H, W);
     cfg.optimizer = Optimizer::sgd(lr);
-    // The tape's gradient below is of the spec's loss (beta = 1); the default beta is ours.
+    // The tape's gradient below is of the spec's loss (beta = 1), the distance by hand the
+    // spec's Euclidean one (the whitened one is checked in tests/matching.rs).
     cfg.beta = 1.0;
+    cfg.matching = vio_tta::Metric::Euclidean;
     pooled(|| {
         let mut o = calibrated(seed, cfg);
         let untouched = params_bits(&model(seed));

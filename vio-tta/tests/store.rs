@@ -68,6 +68,14 @@ fn a_saved_dictionary_restores_every_row_and_proxy() {
         fresh.load_dictionary(&file).unwrap();
         assert_eq!(fresh.dictionary(), o.dictionary());
         assert_eq!(fresh.domains(), o.domains());
+        // The whitened matching travels with the file (a fresh odometry's is only the default).
+        assert_eq!(fresh.domains().metric(), vio_tta::Metric::Whitened);
+        let (p, q) = (o.domains().proxies()[0].ddf, o.domains().proxies()[1].ddf);
+        assert_eq!(
+            fresh.domains().distance(&p, &q),
+            o.domains().distance(&p, &q)
+        );
+        assert!(o.domains().distance(&p, &q) != vio_tta::ddf::distance(&p, &q));
         let (a, b) = (snapshot(&fresh), snapshot(&o));
         assert_eq!((a.rows, a.proxies), (b.rows, b.proxies));
         // The restored dictionary runs: a dark pair matches its row 1 and adapts it.

@@ -72,6 +72,10 @@ pub struct TtaArgs {
     /// learnt one, unless `--fixed-sigma`).
     #[arg(long, default_value_t = vio_tta::SpeedTeacher::default().shifted_sigma)]
     pub shifted_sigma: f64,
+    /// How a ddf is matched to the proxies: `whitened` (ours: the calibration frames' pooled
+    /// covariance) or `euclidean` (the spec's).
+    #[arg(long, default_value = "whitened", value_parser = ["whitened", "euclidean"])]
+    pub matching: String,
 }
 
 impl TtaArgs {
@@ -87,6 +91,9 @@ impl TtaArgs {
         if self.teacher == "decoder" {
             c.speed = None;
         }
+        if self.matching == "euclidean" {
+            c.matching = vio_tta::Metric::Euclidean;
+        }
         if let Some(t) = c.speed.as_mut() {
             t.source_every = self.source_every;
             t.learn_sigma = !self.fixed_sigma;
@@ -98,7 +105,7 @@ impl TtaArgs {
     /// `SGD lr 0.001, beta 0, speed teacher`.
     pub fn describe(&self) -> String {
         format!(
-            "{} lr {}, beta {}, {} teacher{}{}",
+            "{} lr {}, beta {}, {} teacher{}{}{}",
             if self.adam { "Adam" } else { "SGD" },
             self.lr,
             self.beta,
@@ -112,6 +119,11 @@ impl TtaArgs {
                 format!(" (fixed sigma {})", self.shifted_sigma)
             } else {
                 String::new()
+            },
+            if self.matching == "euclidean" {
+                "; Euclidean ddf matching"
+            } else {
+                ""
             }
         )
     }

@@ -86,6 +86,7 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
                     source_every: a.source_every,
                     fixed_sigma: a.fixed_sigma,
                     shifted_sigma: a.shifted_sigma,
+                    matching: "whitened".into(),
                 });
             }
         }
