@@ -1,7 +1,9 @@
 //! Whole-network timings on 2 threads (`ULVIO_THREADS` to change): batch-1 inference per frame
 //! pair at 256 x 512 (and 128 x 256, 376 x 1241), one adaptation step (eval-mode forward, the
 //! BN-only backward, SGD on the visual gamma/beta), and a training step at batch 16 (train-mode
-//! BatchNorm, dropout, Adam on everything). Trained weights (`ULVIO_WEIGHTS`, default the
+//! BatchNorm, dropout, Adam on everything), and the streaming `Odometry::push` on a shifted frame
+//! (ddf, matching, the step on the matched row and the speed teacher's source-row forward; the
+//! same without that forward, `source_every = 0`; and a clean frame, no step). Trained weights (`ULVIO_WEIGHTS`, default the
 //! embedded ones) on rendered street frames, as users run it.
 //!
 //! `cargo bench -p ulvio-benches --bench model`. Compare with `../shared/peers/bench_torch.py` and
@@ -13,7 +15,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use tensor::Threads;
 use vio_model::infer::Session;
 use vio_model::train::{TrainConfig, Trainer};
-use vio_tta::{Adapter, Optimizer};
+use vio_tta::{Adapter, Config, ImuSample, Odometry, Optimizer};
 
 fn bench(c: &mut Criterion) {
     let threads = bench_threads();
@@ -46,6 +48,59 @@ fn bench(c: &mut Criterion) {
             })
         })
     });
+
+    // The streaming step: frames of a rendered drive, the shifted domain a darkened copy of
+    // them (matched to its row from the first frame), 10 IMU samples a frame from the drive's.
+    let (h, w) = (256, 512);
+    let data = street_samples(h, w, 8);
+    let n3 = 3 * h * w;
+    let dark = |p: &[f32]| p.iter().map(|v| 0.5 * v - 0.3).collect::<Vec<_>>();
+    let clean_pairs: Vec<Vec<f32>> = data.pairs.iter().map(|p| p.to_vec()).collect();
+    let dark_pairs: Vec<Vec<f32>> = data.pairs.iter().map(|p| dark(p)).collect();
+    let cases: [(&str, u32, bool); 3] = [
+        ("shifted", 1, true),
+        ("shifted_no_source_forward", 0, true),
+        ("clean", 1, false),
+    ];
+    for (name, every, shifted) in cases {
+        let mut cfg = Config::new(h, w);
+        if let Some(t) = cfg.speed.as_mut() {
+            t.source_every = every;
+        }
+        let mut odo = Odometry::new(benches::bench_model(true), cfg).unwrap();
+        pool.install(|| {
+            odo.calibrate_source(&clean_pairs).unwrap();
+            odo.add_domain(&dark_pairs).unwrap();
+        });
+        let frames: Vec<Vec<f32>> = (if shifted { &dark_pairs } else { &clean_pairs })
+            .iter()
+            .map(|p| p[..n3].to_vec())
+            .collect();
+        let (imus, pool, mut i) = (&data.imus, &pool, 0usize);
+        let mut push = move |odo: &mut Odometry| {
+            let t0 = i as f64 * 0.1;
+            let imu = &imus[i % imus.len()];
+            let samples: Vec<ImuSample> = (1..=10)
+                .map(|j| {
+                    let v = std::array::from_fn(|c| imu[6 * j + c]);
+                    ImuSample::new(t0 + 0.01 * j as f64, v)
+                })
+                .collect();
+            let f = frames[i % frames.len()].as_slice();
+            i += 1;
+            pool.install(|| odo.push(f, t0 + 0.1, &samples).unwrap())
+        };
+        push(&mut odo);
+        let e = push(&mut odo).expect("a second frame gives a pose");
+        assert_eq!(
+            e.domain.k,
+            usize::from(shifted),
+            "{name}: matched the wrong row"
+        );
+        c.bench_function(&format!("odometry_{name}_{h}x{w}_{threads}t"), |b| {
+            b.iter(|| push(&mut odo))
+        });
+    }
 
     // The training step is Trainer::step_on, over 16 samples held in memory.
     let mut m = benches::bench_model(false);
