@@ -56,6 +56,14 @@ pub struct TtaArgs {
     /// Translation weight of L_TTA (ours; 1 is the spec's loss).
     #[arg(long, default_value_t = DEFAULT_BETA)]
     pub beta: f32,
+    /// The teacher and the matching.
+    #[command(flatten)]
+    pub teacher: TeacherArgs,
+}
+
+/// The pseudo-label's teacher and the ddf matching (shared by the experiments and `tune`).
+#[derive(clap::Args, Clone, Debug)]
+pub struct TeacherArgs {
     /// The pseudo-label's translation: `speed` (ours: its length from the speed filter,
     /// `vio_tta::speed`) or `decoder` (the inertial decoder's as it is, the spec's).
     #[arg(long, default_value = "speed", value_parser = ["speed", "decoder"])]
@@ -88,16 +96,17 @@ impl TtaArgs {
             Optimizer::sgd(self.lr)
         };
         c.beta = self.beta;
-        if self.teacher == "decoder" {
+        let t = &self.teacher;
+        if t.teacher == "decoder" {
             c.speed = None;
         }
-        if self.matching == "euclidean" {
+        if t.matching == "euclidean" {
             c.matching = vio_tta::Metric::Euclidean;
         }
-        if let Some(t) = c.speed.as_mut() {
-            t.source_every = self.source_every;
-            t.learn_sigma = !self.fixed_sigma;
-            t.shifted_sigma = self.shifted_sigma;
+        if let Some(s) = c.speed.as_mut() {
+            s.source_every = t.source_every;
+            s.learn_sigma = !t.fixed_sigma;
+            s.shifted_sigma = t.shifted_sigma;
         }
         c
     }
@@ -109,18 +118,18 @@ impl TtaArgs {
             if self.adam { "Adam" } else { "SGD" },
             self.lr,
             self.beta,
-            self.teacher,
-            match (self.teacher.as_str(), self.source_every) {
+            self.teacher.teacher,
+            match (self.teacher.teacher.as_str(), self.teacher.source_every) {
                 ("speed", 0) => " (the adapted row's distances)".to_string(),
                 ("speed", n) if n > 1 => format!(" (source distances every {n})"),
                 _ => String::new(),
             },
-            if self.fixed_sigma && self.teacher == "speed" {
-                format!(" (fixed sigma {})", self.shifted_sigma)
+            if self.teacher.fixed_sigma && self.teacher.teacher == "speed" {
+                format!(" (fixed sigma {})", self.teacher.shifted_sigma)
             } else {
                 String::new()
             },
-            if self.matching == "euclidean" {
+            if self.teacher.matching == "euclidean" {
                 "; Euclidean ddf matching"
             } else {
                 ""

@@ -6,7 +6,7 @@
 use super::methods::{run as run_method, Method};
 use super::score::{csv, markdown, opt, scores};
 use super::stream::Rendered;
-use super::{calib::calibration, command_line, write, TtaArgs};
+use super::{calib::calibration, command_line, write, TeacherArgs, TtaArgs};
 use crate::weights_arg::Weights;
 use datasets::corrupt::Corruption;
 use datasets::schedule::Schedule;
@@ -49,18 +49,9 @@ pub struct TuneArgs {
     /// Adam learning rates to try (none: `--adam-lrs` alone).
     #[arg(long, value_delimiter = ',', num_args = 0.., default_value = "1e-4,1e-3")]
     pub adam_lrs: Vec<f32>,
-    /// The pseudo-label's translation (speed or decoder; see `--teacher` of the others).
-    #[arg(long, default_value = "speed", value_parser = ["speed", "decoder"])]
-    pub teacher: String,
-    /// The speed teacher's source distances (see `--source-every` of the others).
-    #[arg(long, default_value_t = vio_tta::SpeedTeacher::default().source_every)]
-    pub source_every: u32,
-    /// The speed teacher's shifted distance error fixed (see the others' `--fixed-sigma`).
-    #[arg(long)]
-    pub fixed_sigma: bool,
-    /// The speed teacher's shifted distance error (see the others' `--shifted-sigma`).
-    #[arg(long, default_value_t = vio_tta::SpeedTeacher::default().shifted_sigma)]
-    pub shifted_sigma: f64,
+    /// The teacher and the matching, as the experiments take them.
+    #[command(flatten)]
+    pub teacher: TeacherArgs,
 }
 
 /// Runs the grid and writes `tuning.md` and `tuning.csv`.
@@ -77,16 +68,11 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
     for &beta in &a.betas {
         for (adam, lrs) in [(false, &a.sgd_lrs), (true, &a.adam_lrs)] {
             for &lr in lrs {
-                let teacher = a.teacher.clone();
                 grid.push(TtaArgs {
                     lr,
                     adam,
                     beta,
-                    teacher,
-                    source_every: a.source_every,
-                    fixed_sigma: a.fixed_sigma,
-                    shifted_sigma: a.shifted_sigma,
-                    matching: "whitened".into(),
+                    teacher: a.teacher.clone(),
                 });
             }
         }
