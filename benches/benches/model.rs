@@ -1,10 +1,11 @@
 //! Whole-network timings on 2 threads (`ULVIO_THREADS` to change): batch-1 inference per frame
 //! pair at 256 x 512 (and 128 x 256, 376 x 1241), one adaptation step (eval-mode forward, the
 //! BN-only backward, SGD on the visual gamma/beta), and a training step at batch 16 (train-mode
-//! BatchNorm, dropout, Adam on everything), and the streaming `Odometry::push` on a shifted frame
-//! (ddf, matching, the step on the matched row and the speed teacher's source-row forward; the
-//! same without that forward, `source_every = 0`; and a clean frame, no step). Trained weights (`ULVIO_WEIGHTS`, default the
-//! embedded ones) on rendered street frames, as users run it.
+//! BatchNorm, dropout, Adam on everything), and the streaming `Odometry::push` on a shifted
+//! frame (ddf, matching, the step on the matched row and the speed teacher's source-row
+//! forward; the same without that forward, `source_every = 0`; and a clean frame, no step).
+//! Trained weights (`ULVIO_WEIGHTS`, default the embedded ones) on rendered street frames, as
+//! users run it.
 //!
 //! `cargo bench -p ulvio-benches --bench model`. Compare with `../shared/peers/bench_torch.py` and
 //! `bench_torch_train.py` run in the same minute.

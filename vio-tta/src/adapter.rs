@@ -8,6 +8,8 @@
 //! rest of the forward and, when asked, the update. [`Adapter::step`] is both halves with the
 //! update, for a single row.
 
+use crate::dictionary::BnDictionary;
+use crate::TtaError;
 use autograd_lite::{Adam, ParamId, Params, Sgd, Var};
 use tensor::conv::{conv2d_forward, Conv2dGeom};
 use tensor::Shape;
@@ -216,6 +218,27 @@ impl Adapter {
         update: bool,
     ) -> Result<StepResult, ModelError> {
         tensor::flushed(|| self.finish_here(model, imu, update))
+    }
+
+    /// The fused pose of the batch-1 pair (as [`Adapter::step`] takes it) under dictionary
+    /// row `k`, no backward and no step; the model holds row `back` again after. The speed
+    /// teacher's source-row distance (`k = 0`) on a pair adapted with row `back`.
+    pub fn pose_with_row(
+        &mut self,
+        model: &mut UlVio,
+        dict: &BnDictionary,
+        (k, back): (usize, usize),
+        pair: &[f32],
+        pair_shape: Shape,
+        imu: &[f32],
+    ) -> Result<[f32; 6], TtaError> {
+        dict.load(k, model.params_mut())?;
+        let r = self
+            .conv1(model, pair, pair_shape)
+            .map(|_| ())
+            .and_then(|()| self.finish(model, imu, false));
+        dict.load(back, model.params_mut())?;
+        Ok(r?.pose_fused)
     }
 
     fn finish_here(

@@ -22,6 +22,7 @@
 //! nearest proxy.
 
 use crate::ddf::{distance, Ddf, DDF_LEN};
+use crate::TtaError;
 
 /// How ddfs are compared.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -41,7 +42,6 @@ pub const RIDGE: f64 = 1e-2;
 /// `W` with `W^T W = C^-1` for a covariance `C = L L^T`: `W = L^-1`, row-major, computed in
 /// f64 and kept in f32 (as it is saved, so that a restored dictionary matches to the bit).
 pub(crate) type Whitening = Box<[f32; DDF_LEN * DDF_LEN]>;
-use crate::TtaError;
 
 /// The default number of calibration frame pairs per domain.
 pub const CALIBRATION_FRAMES: usize = 16;
@@ -82,21 +82,23 @@ impl Proxy {
         for (i, m) in mean.iter_mut().enumerate() {
             *m = (ddfs.iter().map(|d| d[i] as f64).sum::<f64>() / ddfs.len() as f64) as f32;
         }
-        let spread = ddfs
-            .iter()
-            .map(|d| distance(d, &mean))
-            .fold(0.0f32, f32::max);
         Ok(Proxy {
             ddf: mean,
-            radius: floored_radius(spread, distance(&mean, &[0.0; DDF_LEN])),
+            radius: radius(None, ddfs, &mean),
             origin: Origin::Calibrated,
             frames: ddfs.len() as u64,
         })
     }
 }
 
-fn floored_radius(r: f32, norm: f32) -> f32 {
-    r.max(0.01 * norm)
+/// The largest distance of `ddfs` to their `mean` under `w`, floored at 1 % of the mean's
+/// norm under it.
+fn radius(w: Option<&Whitening>, ddfs: &[Ddf], mean: &Ddf) -> f32 {
+    let spread = ddfs
+        .iter()
+        .map(|d| metric_distance(w, d, mean))
+        .fold(0.0f32, f32::max);
+    spread.max(0.01 * metric_distance(w, mean, &[0.0; DDF_LEN]))
 }
 
 /// `||W (a - b)||`, or the Euclidean distance without `W`.
@@ -277,11 +279,7 @@ impl Domains {
         let w = self.whiten.as_ref();
         for (p, cal) in self.proxies.iter_mut().zip(&self.calibration) {
             if !cal.is_empty() {
-                let spread = cal
-                    .iter()
-                    .map(|d| metric_distance(w, d, &p.ddf))
-                    .fold(0.0f32, f32::max);
-                p.radius = floored_radius(spread, metric_distance(w, &p.ddf, &[0.0; DDF_LEN]));
+                p.radius = radius(w, cal, &p.ddf);
             }
         }
         Ok(self.proxies[k])

@@ -218,8 +218,6 @@ pub struct Odometry {
     speed: SpeedFilter,
     /// A distance for the next pair's label from another sensor ([`Odometry::set_label_distance`]).
     external: Option<f32>,
-    /// Shifted pairs seen, for [`SpeedTeacher::source_every`].
-    shifted_pairs: u64,
     /// A camera frame resized and normalised for [`Odometry::push_frame`].
     resized: Vec<f32>,
     resizer: Resizer,
@@ -294,7 +292,6 @@ impl Odometry {
             frames: 0,
             speed: SpeedFilter::new(cfg.speed.unwrap_or_default()),
             external: None,
-            shifted_pairs: 0,
             resized: Vec::new(),
             resizer: Resizer::new(),
             cfg,
@@ -439,21 +436,13 @@ impl Odometry {
         if r.update == Update::Applied {
             self.dict.store(m.k, self.model.params())?;
         }
-        let every = self.cfg.speed.map_or(0, |t| t.source_every);
-        if m.k == 0 || every == 0 {
-            self.speed.update_with_pose(window, dt, &r.pose_fused, m.k);
-        } else {
-            self.shifted_pairs += 1;
-            if self.shifted_pairs.is_multiple_of(u64::from(every)) {
-                // The source row's distance, independent of what the adapted row learnt.
-                self.dict.load(0, self.model.params_mut())?;
-                self.adapter.conv1(&mut self.model, &self.next, shape)?;
-                let s = self.adapter.finish(&mut self.model, flat(window), false);
-                self.dict.load(m.k, self.model.params_mut())?;
-                self.speed.update_with_pose(window, dt, &s?.pose_fused, m.k);
-            } else {
-                self.speed.update(window, dt, f64::NAN, m.k);
-            }
+        if self.cfg.speed.is_some() {
+            let (adapter, model, dict) = (&mut self.adapter, &mut self.model, &self.dict);
+            let (pair, imu) = (&self.next, flat(window));
+            // On shifted pairs, the source row's distance: independent of what row k learnt.
+            self.speed.update_pair(window, dt, m.k, &r.pose_fused, || {
+                adapter.pose_with_row(model, dict, (0, m.k), pair, shape, imu)
+            })?;
         }
         Ok((m, ddf, r))
     }
@@ -558,7 +547,6 @@ impl Odometry {
         self.pose = IDENTITY;
         self.frames = 0;
         self.speed.reset();
-        self.shifted_pairs = 0;
     }
 
     /// Saves the dictionary rows, the proxies and the open-set bookkeeping to `path`

@@ -102,6 +102,8 @@ pub struct SpeedFilter {
     /// Per shifted domain `k` (at `k - 1`): what its innovations told of its distances' error
     /// ([`SpeedTeacher::learn_sigma`]).
     noise: Vec<Noise>,
+    /// Shifted pairs seen since the last reset, for [`SpeedTeacher::source_every`].
+    shifted_pairs: u64,
 }
 
 /// Running means over one domain's innovations `r`: its distances' squared error (`r^2` less
@@ -166,12 +168,41 @@ impl SpeedFilter {
             cfg,
             state: None,
             noise: Vec::new(),
+            shifted_pairs: 0,
         }
     }
 
-    /// Forgets the speed (a new drive).
+    /// Forgets the speed (a new drive); what it learnt of each domain's error stays.
     pub fn reset(&mut self) {
         self.state = None;
+        self.shifted_pairs = 0;
+    }
+
+    /// Moves the filter over a pair matched to domain `k` whose fused pose is `fused`,
+    /// corrected as [`SpeedTeacher::source_every`] says: by `fused` on a source pair (or with
+    /// `source_every = 0`), by the pose `source` computes (the source row's, a second forward)
+    /// on every `source_every`-th shifted pair, by nothing on the other shifted pairs.
+    pub fn update_pair<E>(
+        &mut self,
+        window: &ImuWindow,
+        dt: f64,
+        k: usize,
+        fused: &[f32; 6],
+        source: impl FnOnce() -> Result<[f32; 6], E>,
+    ) -> Result<(), E> {
+        let every = self.cfg.source_every;
+        if k == 0 || every == 0 {
+            self.update_with_pose(window, dt, fused, k);
+            return Ok(());
+        }
+        self.shifted_pairs += 1;
+        if self.shifted_pairs.is_multiple_of(u64::from(every)) {
+            let pose = source()?;
+            self.update_with_pose(window, dt, &pose, k);
+        } else {
+            self.update(window, dt, f64::NAN, k);
+        }
+        Ok(())
     }
 
     /// The distance error (m) assumed for domain `k`'s distances: `clean_sigma` for the

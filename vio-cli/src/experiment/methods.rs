@@ -307,7 +307,6 @@ fn single_row(
     // distance counts as one of a shifted domain (1), and with `source_every` it is the
     // source BatchNorm's, from a second forward.
     let mut speed = cfg.speed.map(SpeedFilter::new);
-    let every = cfg.speed.map_or(0, |t| t.source_every);
     let mut dict = BnDictionary::new(&m);
     dict.add_source_copy();
     let mut pair = vec![0.0; 6 * H * W];
@@ -324,18 +323,10 @@ fn single_row(
             .map(|d| d as f32);
         let r = a.step(&mut m, &pair, shape(), &stream.imu[i])?;
         if let Some(f) = &mut speed {
-            if every == 0 {
-                f.update_with_pose(&window, dt, &r.pose_fused, 1);
-            } else if (i + 1).is_multiple_of(every as usize) {
+            f.update_pair(&window, dt, 1, &r.pose_fused, || {
                 dict.store(1, m.params())?;
-                dict.load(0, m.params_mut())?;
-                a.conv1(&mut m, &pair, shape())?;
-                let s = a.finish(&mut m, &stream.imu[i], false)?;
-                dict.load(1, m.params_mut())?;
-                f.update_with_pose(&window, dt, &s.pose_fused, 1);
-            } else {
-                f.update(&window, dt, f64::NAN, 1);
-            }
+                a.pose_with_row(&mut m, &dict, (0, 1), &pair, shape(), &stream.imu[i])
+            })?;
         }
         secs += t.elapsed().as_secs_f64();
         out.push(to_f64(&r.pose_fused));
