@@ -87,7 +87,7 @@ fn parse_frames(s: &str) -> Result<Frames, String> {
     Ok(Frames { start, end })
 }
 
-fn parse_world(s: &str) -> Result<World, String> {
+pub(crate) fn parse_world(s: &str) -> Result<World, String> {
     World::parse(s).map_err(|e| e.to_string())
 }
 

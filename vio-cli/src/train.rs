@@ -1,4 +1,5 @@
-//! `ulvio train`: stage 1 or 2 on street sequences the renderer draws along the given drives.
+//! `ulvio train`: stage 1 or 2 on sequences the renderer draws along the given drives, in the
+//! street world or the drone world.
 
 use datasets::corrupt::Corruption;
 use datasets::geometry::chain;
@@ -19,6 +20,14 @@ pub struct TrainArgs {
         default_value = "kitti:00,kitti:01,kitti:02,kitti:04,kitti:06,kitti:08,kitti:09"
     )]
     pub drives: String,
+    /// The world the drives are rendered in: `street` (car drives) or `drone` (flights in a
+    /// room: `procedural:SEED` drives only).
+    #[arg(long, default_value = "street", value_parser = crate::run::parse_world)]
+    pub world: World,
+    /// Frames of each procedural drive (default 1000 in the street world, 1200 in the drone
+    /// world); KITTI drives keep their own length.
+    #[arg(long)]
+    pub frames: Option<usize>,
     /// Comma-separated validation drives (none: no validation).
     #[arg(long, default_value = "")]
     pub val: String,
@@ -135,8 +144,12 @@ fn source(
     }
     let mut seqs = Vec::new();
     for s in specs {
-        let mut o = SynthOptions::new(World::Street, DriveSpec::parse(s)?, "unused");
+        let drive = DriveSpec::parse(s)?;
+        let mut o = SynthOptions::new(a.world, drive.clone(), "unused");
         o.kitti_root = Some(a.kitti_root.clone());
+        if !matches!(drive, DriveSpec::Kitti(_)) {
+            o.frames = a.frames;
+        }
         (o.height, o.width) = (Some(a.size.0), Some(a.size.1));
         o.seed = a.seed;
         let (seq, mut frames) = rendered_sequence(&o)?;

@@ -48,7 +48,19 @@ pub struct SpeedTeacher {
     /// `clean_sigma`) instead of taking `shifted_sigma` for every one: a kind whose distances
     /// stay good (rain) is then trusted more than one whose distances go wrong (snow).
     pub learn_sigma: bool,
+    /// Also take the speed a turn shows, `v = a_y / w_z` (the centripetal specific force over
+    /// the yaw rate, both means over the pair; no camera involved), with this error of the
+    /// lateral force (m/s^2: a road's bank, the sensor's lever arm, noise), on pairs turning
+    /// faster than [`TURN_MIN_RATE`]; the lateral force the speed does not explain on the
+    /// other pairs (a road's camber: 0.1-0.3 m/s^2 on the KITTI drives) is learnt and taken
+    /// off first. `None` (the default): distances only. On the training drives 06 and 09
+    /// `Some(0.2)` gained (continual -24 % against -14 %), on the test drives it lost (-11.5 %
+    /// against -13.0 %): see `results/tuning/README.md`, session 11.
+    pub turn_sigma: Option<f64>,
 }
+
+/// The least yaw rate (rad/s) whose turn [`SpeedTeacher::turn_sigma`] reads a speed from.
+pub const TURN_MIN_RATE: f64 = 0.1;
 
 impl Default for SpeedTeacher {
     fn default() -> Self {
@@ -59,6 +71,7 @@ impl Default for SpeedTeacher {
             shifted_sigma: 0.2,
             source_every: 1,
             learn_sigma: true,
+            turn_sigma: None,
         }
     }
 }
@@ -73,6 +86,7 @@ impl SpeedTeacher {
             self.shifted_sigma,
         ]
         .iter()
+        .chain(&self.turn_sigma)
         .all(|v| v.is_finite() && *v > 0.0)
     }
 }
@@ -91,6 +105,29 @@ impl State {
     fn distance(&self, dt: f64, s: f64) -> f64 {
         self.v * dt + s - self.b * dt * dt / 2.0
     }
+
+    /// The Kalman update by a measured distance `z` with error `sigma` (H = [dt, -dt^2 / 2]);
+    /// returns the innovation and the prediction's own variance `H P H^T`.
+    fn correct(&mut self, dt: f64, s: f64, z: f64, sigma: f64) -> (f64, f64) {
+        let hm = [dt, -dt * dt / 2.0];
+        let p = self.p;
+        let ph = [
+            p[0][0] * hm[0] + p[0][1] * hm[1],
+            p[1][0] * hm[0] + p[1][1] * hm[1],
+        ];
+        let hph = hm[0] * ph[0] + hm[1] * ph[1];
+        let innov = hph + sigma * sigma;
+        let gain = [ph[0] / innov, ph[1] / innov];
+        let r = z - self.distance(dt, s);
+        self.v += gain[0] * r;
+        self.b += gain[1] * r;
+        for (i, row) in self.p.iter_mut().enumerate() {
+            for (j, p) in row.iter_mut().enumerate() {
+                *p -= gain[i] * ph[j];
+            }
+        }
+        (r, hph)
+    }
 }
 
 /// The filter: [`SpeedFilter::predict`] a pair's distance, then [`SpeedFilter::update`] with
@@ -104,7 +141,14 @@ pub struct SpeedFilter {
     noise: Vec<Noise>,
     /// Shifted pairs seen since the last reset, for [`SpeedTeacher::source_every`].
     shifted_pairs: u64,
+    /// Running mean of the lateral specific force the speed does not explain, `a_y - v w_z`
+    /// (a road's camber, the sensor's mounting: about 0.1-0.3 m/s^2 on the KITTI drives), over
+    /// the pairs that do not turn, and how many it weighs; taken off a turn's `a_y`.
+    lateral: (f64, u32),
 }
+
+/// The most pairs the lateral offset's running mean weighs (30 s at 10 Hz).
+const LATERAL_COUNT: u32 = 300;
 
 /// Running means over one domain's innovations `r`: its distances' squared error (`r^2` less
 /// the prediction's own variance) and the lag-one covariance `r_t r_(t-1)`.
@@ -143,6 +187,9 @@ struct Integrals {
     dv: f64,
     s: f64,
     pitch: f64,
+    /// Means of the lateral specific force (m/s^2) and of the yaw rate (rad/s).
+    ay: f64,
+    wz: f64,
 }
 
 fn integrals(window: &ImuWindow, dt: f64) -> Integrals {
@@ -151,12 +198,17 @@ fn integrals(window: &ImuWindow, dt: f64) -> Integrals {
         dv: 0.0,
         s: 0.0,
         pitch: 0.0,
+        ay: 0.0,
+        wz: 0.0,
     };
+    let trapezoid = |w: &[[f32; 6]], c: usize| 0.5 * (w[0][c] as f64 + w[1][c] as f64) * h;
     for w in window.windows(2) {
-        let next = i.dv + 0.5 * (w[0][0] as f64 + w[1][0] as f64) * h;
+        let next = i.dv + trapezoid(w, 0);
         i.s += 0.5 * (i.dv + next) * h;
         i.dv = next;
-        i.pitch -= 0.5 * (w[0][4] as f64 + w[1][4] as f64) * h;
+        i.pitch -= trapezoid(w, 4);
+        i.ay += trapezoid(w, 1) / dt;
+        i.wz += trapezoid(w, 5) / dt;
     }
     i
 }
@@ -169,10 +221,12 @@ impl SpeedFilter {
             state: None,
             noise: Vec::new(),
             shifted_pairs: 0,
+            lateral: (0.0, 0),
         }
     }
 
-    /// Forgets the speed (a new drive); what it learnt of each domain's error stays.
+    /// Forgets the speed (a new drive); what it learnt of each domain's error and of the
+    /// lateral offset stays.
     pub fn reset(&mut self) {
         self.state = None;
         self.shifted_pairs = 0;
@@ -245,7 +299,13 @@ impl SpeedFilter {
         if !(dt.is_finite() && dt > 0.0) {
             return;
         }
-        let Integrals { dv, s, pitch } = integrals(window, dt);
+        let Integrals {
+            dv,
+            s,
+            pitch,
+            ay,
+            wz,
+        } = integrals(window, dt);
         let sigma = self.sigma(k);
         let (mut st, measure) = match self.state {
             Some(st) => (st, z.is_finite()),
@@ -262,24 +322,23 @@ impl SpeedFilter {
             None => return,
         };
         if measure {
-            // Measurement d = v dt + s - b dt^2 / 2: H = [dt, -dt^2 / 2].
-            let hm = [dt, -dt * dt / 2.0];
-            let ph = [
-                st.p[0][0] * hm[0] + st.p[0][1] * hm[1],
-                st.p[1][0] * hm[0] + st.p[1][1] * hm[1],
-            ];
-            let innov = hm[0] * ph[0] + hm[1] * ph[1] + sigma * sigma;
-            let gain = [ph[0] / innov, ph[1] / innov];
-            let r = z - st.distance(dt, s);
-            st.v += gain[0] * r;
-            st.b += gain[1] * r;
-            for (i, row) in st.p.iter_mut().enumerate() {
-                for (j, p) in row.iter_mut().enumerate() {
-                    *p -= gain[i] * ph[j];
-                }
-            }
+            let (r, prior_var) = st.correct(dt, s, z, sigma);
             if k > 0 && self.cfg.learn_sigma {
-                self.learn(k, r, r * r - (innov - sigma * sigma));
+                self.learn(k, r, r * r - prior_var);
+            }
+        }
+        if let Some(sa) = self.cfg.turn_sigma {
+            let (offset, n) = &mut self.lateral;
+            let ay = ay - *offset;
+            if wz.abs() > TURN_MIN_RATE {
+                // In a turn the mean speed is a_y / w_z, give or take sa / |w_z|: a distance
+                // of dt times that, the same measurement as the fused distance's.
+                if ay / wz > 0.0 {
+                    st.correct(dt, s, dt * ay / wz, dt * sa / wz.abs());
+                }
+            } else if (ay - st.v * wz).is_finite() {
+                *n = (*n + 1).min(LATERAL_COUNT);
+                *offset += (ay - st.v * wz) / f64::from(*n);
             }
         }
         // Propagate: v' = v + dv - b dt, b' = b + g pitch (a grade's gravity follows the
@@ -309,27 +368,37 @@ impl SpeedFilter {
     /// Moves domain `k`'s running means by one innovation `r` whose estimate of the squared
     /// error is `sample`; they start from the prior `shifted_sigma`.
     fn learn(&mut self, k: usize, r: f64, sample: f64) {
-        if !sample.is_finite() {
+        if self.noise.len() < k {
+            self.noise.resize(k, Noise::prior(self.cfg.shifted_sigma));
+        }
+        self.noise[k - 1].push(r, sample, self.cfg.clean_sigma.powi(2));
+    }
+}
+
+impl Noise {
+    /// Running means that start from an error of `sigma`, weighed as [`PRIOR_COUNT`] samples.
+    fn prior(sigma: f64) -> Self {
+        Noise {
+            var: sigma * sigma,
+            cov: 0.0,
+            last: f64::NAN,
+            n: PRIOR_COUNT,
+        }
+    }
+
+    /// Moves the running means by one innovation `r` whose estimate of the squared error is
+    /// `sample`, the variance kept at `floor` or above.
+    fn push(&mut self, r: f64, sample: f64, floor: f64) {
+        if !(sample.is_finite() && r.is_finite()) {
             return;
         }
-        if self.noise.len() < k {
-            let prior = Noise {
-                var: self.cfg.shifted_sigma.powi(2),
-                cov: 0.0,
-                last: f64::NAN,
-                n: PRIOR_COUNT,
-            };
-            self.noise.resize(k, prior);
+        self.n = (self.n + 1).min(MAX_COUNT);
+        let n = f64::from(self.n);
+        self.var = (self.var + (sample - self.var) / n).max(floor);
+        if self.last.is_finite() {
+            self.cov += (r * self.last - self.cov) / n;
         }
-        let floor = self.cfg.clean_sigma.powi(2);
-        let d = &mut self.noise[k - 1];
-        d.n = (d.n + 1).min(MAX_COUNT);
-        let n = f64::from(d.n);
-        d.var = (d.var + (sample - d.var) / n).max(floor);
-        if d.last.is_finite() {
-            d.cov += (r * d.last - d.cov) / n;
-        }
-        d.last = r;
+        self.last = r;
     }
 }
 
@@ -345,7 +414,8 @@ mod tests {
     fn integrals_of_a_linear_force_are_exact() {
         // a(t) = 1 + 2 t over 0.1 s: int a = 0.1 + 0.01 = 0.11, int int a = 0.005 + 0.000333..
         let dt = 0.1;
-        let Integrals { dv, s, pitch } = integrals(&window(|j| 1.0 + 2.0 * (j as f32 * 0.01)), dt);
+        let Integrals { dv, s, pitch, .. } =
+            integrals(&window(|j| 1.0 + 2.0 * (j as f32 * 0.01)), dt);
         assert_eq!(pitch, 0.0);
         assert!((dv - 0.11).abs() < 1e-7, "{dv}");
         // The trapezoid rule on the quadratic int a is off by dt h^2 / 12 times its second
@@ -497,6 +567,66 @@ mod tests {
         fixed.update(&w, dt, 0.8, 0);
         fixed.update(&w, dt, 5.0, 1);
         assert_eq!(fixed.sigma(1), cfg.shifted_sigma);
+    }
+
+    #[test]
+    fn a_turn_tells_the_speed() {
+        // Circling left at 8 m/s and 0.3 rad/s: a_y = v w_z = 2.4 m/s^2. The filter starts
+        // from one distance that says 5 m/s, then hears none. Reading turns, it finds 8 m/s;
+        // without, it keeps 5; on a straight (a banked road: the same a_y, no yaw) it keeps 5.
+        let dt = 0.1;
+        let imu = |ay: f32, wz: f32| -> ImuWindow {
+            std::array::from_fn(|_| [0.0, ay, 9.81, 0.0, 0.0, wz])
+        };
+        let run = |turn_sigma, w: &ImuWindow| {
+            let mut f = SpeedFilter::new(SpeedTeacher {
+                turn_sigma,
+                ..SpeedTeacher::default()
+            });
+            f.update(w, dt, 0.5, 0);
+            for _ in 0..100 {
+                f.update(w, dt, f64::NAN, 1);
+            }
+            f.speed().unwrap()
+        };
+        let turning = imu(2.4, 0.3);
+        assert!(
+            (run(Some(0.3), &turning) - 8.0).abs() < 0.05,
+            "{}",
+            run(Some(0.3), &turning)
+        );
+        assert!((run(None, &turning) - 5.0).abs() < 1e-9);
+        assert!((run(Some(0.3), &imu(2.4, 0.0)) - 5.0).abs() < 1e-9);
+        // A turn's speed is trusted by its yaw rate: at 0.15 rad/s one pair moves it less.
+        let one_pair = |wz: f32| {
+            let mut f = SpeedFilter::new(SpeedTeacher {
+                turn_sigma: Some(0.3),
+                ..SpeedTeacher::default()
+            });
+            f.update(&imu(8.0 * wz, wz), dt, 0.5, 0);
+            f.update(&imu(8.0 * wz, wz), dt, f64::NAN, 1);
+            f.speed().unwrap() - 5.0
+        };
+        assert!(one_pair(0.3) > one_pair(0.15) && one_pair(0.15) > 0.0);
+        // A cambered road adds 0.3 m/s^2 to a_y everywhere: learnt on the straights (at the
+        // speed clean distances give), it is taken off the turn's, which then reads 8 m/s,
+        // not (2.4 + 0.3) / 0.3 = 9.
+        let mut f = SpeedFilter::new(SpeedTeacher {
+            turn_sigma: Some(0.3),
+            ..SpeedTeacher::default()
+        });
+        for _ in 0..300 {
+            f.update(&imu(0.3, 0.0), dt, 0.8, 0);
+        }
+        for _ in 0..100 {
+            f.update(&imu(2.7, 0.3), dt, f64::NAN, 1);
+        }
+        assert!((f.speed().unwrap() - 8.0).abs() < 0.05, "{:?}", f.speed());
+        assert!(!SpeedTeacher {
+            turn_sigma: Some(0.0),
+            ..SpeedTeacher::default()
+        }
+        .is_valid());
     }
 
     #[test]

@@ -6,7 +6,7 @@ use super::methods::Calibration;
 use super::stream::Rendered;
 use datasets::corrupt::Corruption;
 use datasets::schedule::Schedule;
-use datasets::synth::DriveSpec;
+use datasets::synth::{DriveSpec, World};
 use std::path::Path;
 use vio_tta::CALIBRATION_FRAMES;
 
@@ -25,8 +25,18 @@ pub fn calibration(
     root: &Path,
     kinds: &[Corruption],
 ) -> Result<Calibration, Error> {
+    calibration_in(World::Street, drive, root, kinds)
+}
+
+/// [`calibration`] from a drive of `world`.
+pub fn calibration_in(
+    world: World,
+    drive: DriveSpec,
+    root: &Path,
+    kinds: &[Corruption],
+) -> Result<Calibration, Error> {
     let n = CALIBRATION_FRAMES;
-    let r = Rendered::render(drive, root, Some(STRIDE * (n - 1) + 2))?;
+    let r = Rendered::render_in(world, drive, root, Some(STRIDE * (n - 1) + 2))?;
     let pairs = |s: &Schedule| -> Result<Vec<Vec<f32>>, Error> {
         let st = r.stream(s)?;
         (0..n).map(|j| st.pair(STRIDE * j)).collect()

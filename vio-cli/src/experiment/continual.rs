@@ -4,15 +4,16 @@
 //! overall and per kind, t_rel, r_rel, ddf accuracy per segment, the confusion matrix, ms per
 //! frame; plots of the error over time and the trajectories.
 
-use super::calib::calibration;
+use super::calib::calibration_in;
 use super::methods::{run as run_method, Method, Outcome};
 use super::score::{markdown, opt, per_pair_t_err, scores, subset_t_rmse, windowed_mean};
 use super::stream::{Rendered, Stream};
-use super::{command_line, publish, Common};
+use super::{command_line, publish, Common, TtaArgs};
+use crate::weights_arg::Weights;
 use datasets::corrupt::{Corruption, Kind};
 use datasets::geometry::chain;
 use datasets::schedule::Schedule;
-use datasets::synth::DriveSpec;
+use datasets::synth::{DriveSpec, World};
 use std::path::Path;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
@@ -133,26 +134,97 @@ pub fn corrupted_spans(s: &Stream) -> Vec<(f64, f64)> {
 
 /// [`KINDS`] at severity 3, and the schedule that cycles them in segments of [`SEGMENT`].
 pub fn cycle() -> Result<(Vec<Corruption>, Schedule), Error> {
-    let kinds: Vec<Corruption> = KINDS
+    cycle_of(&KINDS, SEGMENT)
+}
+
+/// `kinds` at severity 3, and the schedule that cycles them in segments of `segment` frames.
+pub fn cycle_of(kinds: &[Kind], segment: usize) -> Result<(Vec<Corruption>, Schedule), Error> {
+    let kinds: Vec<Corruption> = kinds
         .iter()
         .map(|&k| Corruption::new(k, 3, 0, false))
         .collect::<Result<_, _>>()?;
     let schedule = Schedule::Continual {
         kinds: kinds.clone(),
-        segment: SEGMENT,
+        segment,
     };
     Ok((kinds, schedule))
 }
 
+/// A continual experiment: which world, drives and kinds, and how its report reads.
+pub struct Setup {
+    /// The world the drives are rendered in.
+    pub world: World,
+    /// The kinds cycling (severity 3), dictionary row k the k-th.
+    pub kinds: Vec<Kind>,
+    /// Frames per segment.
+    pub segment: usize,
+    /// The training drive of the calibration frames.
+    pub calib: DriveSpec,
+    /// The test drives, each with its name in the tables.
+    pub drives: Vec<(String, DriveSpec)>,
+    /// Frames of each test drive (all without).
+    pub frames: Option<usize>,
+    /// The report's title (a markdown heading's text).
+    pub title: String,
+    /// What ran, one sentence or two, before the adaptation's settings.
+    pub what: String,
+    /// The paper's numbers to print beside the average.
+    pub paper: String,
+    /// The plots' title of one drive, given its name.
+    pub plot_title: fn(&str) -> String,
+}
+
 /// Runs the experiment.
 pub fn run(c: &Common) -> Result<(), Error> {
-    let out = c.out("continual");
-    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let (kinds, schedule) = cycle()?;
-    let methods = c.methods()?;
-    let weights = c.weights();
-    let cfg = c.tta.config();
-    let calib = calibration(DriveSpec::Kitti(c.calib.clone()), &c.data, &kinds)?;
+    let setup = Setup {
+        world: World::Street,
+        kinds: KINDS.to_vec(),
+        segment: SEGMENT,
+        calib: DriveSpec::Kitti(c.calib.clone()),
+        drives: c
+            .seqs
+            .iter()
+            .map(|s| (s.clone(), DriveSpec::Kitti(s.clone())))
+            .collect(),
+        frames: c.frames,
+        title: format!(
+            "Continual TTA (paper Table 3), street world along KITTI {}",
+            c.seqs.join(", ")
+        ),
+        what: format!(
+            "Blur, rain, snow, contrast at severity 3 cycling in segments of {SEGMENT} frames \
+             (20 s) within each drive; K = 4; proxies from 16 pairs per domain of training \
+             drive {}.",
+            c.calib
+        ),
+        paper: "the paper: source .137 -> TTA .113, -18 %; ddf 99.6 %".into(),
+        plot_title: |seq| format!("KITTI {seq} street world, continual"),
+    };
+    run_setup(
+        &setup,
+        &c.out("continual"),
+        &c.methods()?,
+        &c.weights(),
+        &c.tta,
+        &c.data,
+    )
+}
+
+/// Runs `setup` with `methods` from `weights`, adapting as `tta` says, results into `out`
+/// (`data`: the KITTI root, for KITTI drives).
+pub fn run_setup(
+    setup: &Setup,
+    out: &Path,
+    methods: &[Method],
+    weights: &Weights,
+    tta: &TtaArgs,
+    data: &Path,
+) -> Result<(), Error> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let (kinds, schedule) = cycle_of(&setup.kinds, setup.segment)?;
+    let cfg = tta.config();
+    let calib = calibration_in(setup.world, setup.calib.clone(), data, &kinds)?;
+    let segment = setup.segment;
     let mut main_rows = Vec::new();
     let mut seg_rows = Vec::new();
     // Per method: the per-drive t_rmse and per-kind t_rmse.
@@ -163,13 +235,13 @@ pub fn run(c: &Common) -> Result<(), Error> {
     let nk = kinds.len() + 1;
     let mut confusion = vec![vec![0usize; nk]; nk];
     let mut ddf_points = Vec::new();
-    for seq in &c.seqs {
-        let r = Rendered::render(DriveSpec::Kitti(seq.clone()), &c.data, c.frames)?;
+    for (seq, drive) in &setup.drives {
+        let r = Rendered::render_in(setup.world, drive.clone(), data, setup.frames)?;
         let s = r.stream(&schedule)?;
         drop(r);
         let mut outs = Vec::new();
         for (m, drives, per_kind) in per_method.iter_mut() {
-            let o = run_method(*m, &s, &weights, &calib, &cfg)?;
+            let o = run_method(*m, &s, weights, &calib, &cfg)?;
             let sc = scores(&o, &s, 0..s.pairs());
             let kt: Vec<f64> = (1..nk)
                 .map(|k| {
@@ -193,15 +265,15 @@ pub fn run(c: &Common) -> Result<(), Error> {
             drives.push(sc.t_rmse);
             per_kind.push(kt);
             if let Some(k) = &o.matched {
-                for (seg, a) in (0..s.pairs()).step_by(SEGMENT).enumerate() {
-                    let b = (a + SEGMENT).min(s.pairs());
+                for (seg, a) in (0..s.pairs()).step_by(segment).enumerate() {
+                    let b = (a + segment).min(s.pairs());
                     let acc = scores(&o, &s, a..b).ddf.unwrap_or(f64::NAN);
                     seg_rows.push(vec![
                         seq.clone(),
                         seg.to_string(),
                         a.to_string(),
                         b.to_string(),
-                        KINDS[s.domain[a].max(1) - 1].to_string(),
+                        setup.kinds[s.domain[a].max(1) - 1].to_string(),
                         format!("{:.2}", 100.0 * acc),
                     ]);
                 }
@@ -214,19 +286,13 @@ pub fn run(c: &Common) -> Result<(), Error> {
             }
             outs.push(o);
         }
-        plot_drive(
-            &out,
-            seq,
-            &format!("KITTI {seq} street world, continual"),
-            &s,
-            &outs,
-            &[],
-        )?;
+        plot_drive(out, seq, &(setup.plot_title)(seq), &s, &outs, &[])?;
     }
     let names: Vec<String> = std::iter::once("clean".to_string())
-        .chain(KINDS.iter().map(|k| k.to_string()))
+        .chain(setup.kinds.iter().map(|k| k.to_string()))
         .collect();
-    plot_ddf(&out, &c.seqs, &ddf_points, &names)?;
+    let seqs: Vec<String> = setup.drives.iter().map(|d| d.0.clone()).collect();
+    plot_ddf(out, &seqs, &ddf_points, &names)?;
     let mut header = vec![
         "seq",
         "method",
@@ -237,7 +303,11 @@ pub fn run(c: &Common) -> Result<(), Error> {
         "ddf acc (%)",
         "ms/frame",
     ];
-    let kind_cols: Vec<String> = KINDS.iter().map(|k| format!("{k} t_rmse (m)")).collect();
+    let kind_cols: Vec<String> = setup
+        .kinds
+        .iter()
+        .map(|k| format!("{k} t_rmse (m)"))
+        .collect();
     header.extend(kind_cols.iter().map(String::as_str));
     // The summary: mean over the drives.
     let src = per_method
@@ -252,20 +322,25 @@ pub fn run(c: &Common) -> Result<(), Error> {
             format!("{mean:.4}"),
             src.map_or("-".into(), |s| format!("{:+.1}", 100.0 * (mean / s - 1.0))),
         ];
-        for k in 0..KINDS.len() {
+        for k in 0..setup.kinds.len() {
             let v = pk.iter().map(|r| r[k]).sum::<f64>() / pk.len() as f64;
             row.push(format!("{v:.4}"));
         }
         sum_rows.push(row);
     }
     let mut sum_header = vec!["method", "avg t_rmse (m)", "vs source (%)"];
-    let avg_cols: Vec<String> = KINDS.iter().map(|k| format!("{k} avg t_rmse")).collect();
+    let avg_cols: Vec<String> = setup
+        .kinds
+        .iter()
+        .map(|k| format!("{k} avg t_rmse"))
+        .collect();
     sum_header.extend(avg_cols.iter().map(String::as_str));
     let total: usize = confusion.iter().flatten().sum();
     let hits: usize = (0..nk).map(|k| confusion[k][k]).sum();
     let mut conf_header = vec!["true \\ matched".to_string(), "0 clean".to_string()];
     conf_header.extend(
-        KINDS
+        setup
+            .kinds
             .iter()
             .enumerate()
             .map(|(i, k)| format!("{} {k}", i + 1)),
@@ -275,24 +350,22 @@ pub fn run(c: &Common) -> Result<(), Error> {
         .enumerate()
         .filter(|(t, _)| *t > 0)
         .map(|(t, r)| {
-            let mut v = vec![format!("{t} {}", KINDS[t - 1])];
+            let mut v = vec![format!("{t} {}", setup.kinds[t - 1])];
             v.extend(r.iter().map(|n| n.to_string()));
             v
         })
         .collect();
     let ch: Vec<&str> = conf_header.iter().map(String::as_str).collect();
     let md = format!(
-        "# Continual TTA (paper Table 3), street world along KITTI {}\n\n\
-         Blur, rain, snow, contrast at severity 3 cycling in segments of {SEGMENT} frames (20 s) \
-         within each drive; K = 4; proxies from 16 pairs per domain of training drive {}; \
-         adaptation {}. Command: `{}`\n\n\
-         ## Average over the drives (the paper: source .137 -> TTA .113, -18 %; ddf 99.6 %)\n\n{}\n\
+        "# {}\n\n{} Adaptation {}. Command: `{}`\n\n\
+         ## Average over the drives ({})\n\n{}\n\
          ddf accuracy over all pairs: {:.2} % ({hits} of {total}).\n\n\
          ## Per drive\n\n{}\n## Confusion matrix (pairs; tta)\n\n{}",
-        c.seqs.join(", "),
-        c.calib,
-        c.tta.describe(),
+        setup.title,
+        setup.what,
+        tta.describe(),
         command_line(),
+        setup.paper,
         markdown(&sum_header, &sum_rows),
         100.0 * hits as f64 / total.max(1) as f64,
         markdown(&header, &main_rows),
@@ -307,7 +380,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
         "ddf acc (%)",
     ];
     publish(
-        &out,
+        out,
         &md,
         &[
             ("continual.csv", &header, &main_rows),

@@ -68,6 +68,14 @@ impl Method {
             )
         })
     }
+
+    /// Parses each of `names` ([`Method::parse`]).
+    pub fn parse_list(names: &[String]) -> Result<Vec<Method>, Error> {
+        Ok(names
+            .iter()
+            .map(|m| Method::parse(m))
+            .collect::<Result<_, _>>()?)
+    }
 }
 
 /// The calibration frame pairs of the dictionary: clean ones for the source proxy and, per

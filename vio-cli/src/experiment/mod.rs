@@ -5,6 +5,7 @@
 
 pub mod calib;
 pub mod continual;
+pub mod euroc;
 pub mod methods;
 pub mod open_set;
 pub mod score;
@@ -38,6 +39,9 @@ pub enum Which {
     SingleShift(Common),
     /// Table 2: one kind throughout, for each of the seven kinds.
     Stationary(stationary::StationaryArgs),
+    /// The paper's Table 5 in the drone world: blur, brightness, contrast cycling along a
+    /// procedural flight (K = 3), on the drone-world source model.
+    Euroc(euroc::EurocArgs),
     /// A kind absent from the dictionary (contrast) cycling with three known ones: the fixed
     /// dictionary against open-set row creation (runs source, tta and tta-open; `--methods`
     /// is not read).
@@ -65,9 +69,10 @@ pub struct TtaArgs {
 #[derive(clap::Args, Clone, Debug)]
 pub struct TeacherArgs {
     /// The pseudo-label's translation: `speed` (ours: its length from the speed filter,
-    /// `vio_tta::speed`) or `decoder` (the inertial decoder's as it is, the spec's).
-    #[arg(long, default_value = "speed", value_parser = ["speed", "decoder"])]
-    pub teacher: String,
+    /// `vio_tta::speed`) or `decoder` (the inertial decoder's as it is, the spec's). Default:
+    /// speed on the street, decoder for the drone (the speed filter assumes a ground vehicle).
+    #[arg(long, value_parser = ["speed", "decoder"])]
+    pub teacher: Option<String>,
     /// With the speed teacher: correct it on every N-th shifted pair with the source row's
     /// distance (a second forward); 0: with the adapted row's own, at no cost.
     #[arg(long, default_value_t = vio_tta::SpeedTeacher::default().source_every)]
@@ -80,13 +85,39 @@ pub struct TeacherArgs {
     /// learnt one, unless `--fixed-sigma`).
     #[arg(long, default_value_t = vio_tta::SpeedTeacher::default().shifted_sigma)]
     pub shifted_sigma: f64,
+    /// With the speed teacher: also read the speed from turns (`a_y / w_z`), with this error
+    /// (m/s^2) of the lateral force; without, distances only (the default).
+    #[arg(long)]
+    pub turn_sigma: Option<f64>,
     /// How a ddf is matched to the proxies: `whitened` (ours: the calibration frames' pooled
     /// covariance) or `euclidean` (the spec's).
     #[arg(long, default_value = "whitened", value_parser = ["whitened", "euclidean"])]
     pub matching: String,
 }
 
+impl TeacherArgs {
+    /// The teacher's name, `speed` unless `--teacher` said otherwise.
+    pub fn name(&self) -> &str {
+        self.teacher.as_deref().unwrap_or("speed")
+    }
+}
+
 impl TtaArgs {
+    /// These settings for a drone: the decoder's teacher unless `--teacher` said otherwise; the
+    /// speed teacher is refused (its filter follows a ground vehicle's forward speed).
+    pub fn for_drone(&self) -> Result<TtaArgs, Error> {
+        let mut a = self.clone();
+        match a.teacher.teacher.as_deref() {
+            Some("speed") => Err("the speed teacher assumes a ground vehicle; a drone takes \
+                                  `--teacher decoder` (the default there)"
+                .into()),
+            _ => {
+                a.teacher.teacher = Some("decoder".into());
+                Ok(a)
+            }
+        }
+    }
+
     /// The odometry's configuration at the experiments' frame size.
     pub fn config(&self) -> Config {
         let mut c = Config::new(stream::H, stream::W);
@@ -97,7 +128,7 @@ impl TtaArgs {
         };
         c.beta = self.beta;
         let t = &self.teacher;
-        if t.teacher == "decoder" {
+        if t.name() == "decoder" {
             c.speed = None;
         }
         if t.matching == "euclidean" {
@@ -107,6 +138,7 @@ impl TtaArgs {
             s.source_every = t.source_every;
             s.learn_sigma = !t.fixed_sigma;
             s.shifted_sigma = t.shifted_sigma;
+            s.turn_sigma = t.turn_sigma;
         }
         c
     }
@@ -114,20 +146,24 @@ impl TtaArgs {
     /// `SGD lr 0.001, beta 0, speed teacher`.
     pub fn describe(&self) -> String {
         format!(
-            "{} lr {}, beta {}, {} teacher{}{}{}",
+            "{} lr {}, beta {}, {} teacher{}{}{}{}",
             if self.adam { "Adam" } else { "SGD" },
             self.lr,
             self.beta,
-            self.teacher.teacher,
-            match (self.teacher.teacher.as_str(), self.teacher.source_every) {
+            self.teacher.name(),
+            match (self.teacher.name(), self.teacher.source_every) {
                 ("speed", 0) => " (the adapted row's distances)".to_string(),
                 ("speed", n) if n > 1 => format!(" (source distances every {n})"),
                 _ => String::new(),
             },
-            if self.teacher.fixed_sigma && self.teacher.teacher == "speed" {
+            if self.teacher.fixed_sigma && self.teacher.name() == "speed" {
                 format!(" (fixed sigma {})", self.teacher.shifted_sigma)
             } else {
                 String::new()
+            },
+            match (self.teacher.name(), self.teacher.turn_sigma) {
+                ("speed", Some(t)) => format!(" (speeds from turns, lateral error {t})"),
+                _ => String::new(),
             },
             if self.teacher.matching == "euclidean" {
                 "; Euclidean ddf matching"
@@ -172,11 +208,7 @@ pub struct Common {
 
 impl Common {
     fn methods(&self) -> Result<Vec<methods::Method>, Error> {
-        Ok(self
-            .methods
-            .iter()
-            .map(|m| methods::Method::parse(m))
-            .collect::<Result<_, _>>()?)
+        methods::Method::parse_list(&self.methods)
     }
 
     fn weights(&self) -> Weights {
@@ -228,5 +260,6 @@ pub fn run(a: &ExperimentArgs) -> Result<(), Error> {
         Which::SingleShift(c) => single_shift::run(c),
         Which::Stationary(s) => stationary::run(s),
         Which::OpenSet(c) => open_set::run(c),
+        Which::Euroc(e) => euroc::run(e),
     }
 }

@@ -1,6 +1,6 @@
-//! One drive's frames for the experiments: rendered once in the street world, kept as 8-bit
-//! images, then corrupted deterministically as a [`Schedule`] says, so that every method sees
-//! the same pixels.
+//! One drive's frames for the experiments: rendered once (in the street world, or in the drone
+//! world's room for `euroc`), kept as 8-bit images, then corrupted deterministically as a
+//! [`Schedule`] says, so that every method sees the same pixels.
 
 use datasets::corrupt::Corruption;
 use datasets::geometry::Pose;
@@ -49,12 +49,25 @@ impl Rendered {
         kitti_root: &Path,
         frames: Option<usize>,
     ) -> Result<Self, Error> {
-        let mut o = SynthOptions::new(World::Street, drive, "unused");
+        Self::render_in(World::Street, drive, kitti_root, frames)
+    }
+
+    /// [`Rendered::render`] in `world` (a drone flight is `frames` long, 1200 without).
+    pub fn render_in(
+        world: World,
+        drive: DriveSpec,
+        kitti_root: &Path,
+        frames: Option<usize>,
+    ) -> Result<Self, Error> {
+        let mut o = SynthOptions::new(world, drive, "unused");
         o.kitti_root = Some(kitti_root.to_path_buf());
         (o.height, o.width) = (Some(H), Some(W));
         o.frames = frames;
         let d = load_drive(&o)?;
-        let r = Renderer::street(d.poses.clone(), scene_seed(&o), W, H)?;
+        let r = match world {
+            World::Street => Renderer::street(d.poses.clone(), scene_seed(&o), W, H)?,
+            World::Drone => Renderer::drone(d.poses.clone(), scene_seed(&o), W, H)?,
+        };
         let frames = (0..r.len())
             .into_par_iter()
             .map(|i| r.render_frame(i).map(|(img, _)| img))

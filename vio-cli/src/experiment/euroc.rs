@@ -1,0 +1,94 @@
+//! `ulvio experiment euroc`: the paper's Table 5 (continual TTA on EuRoC MH_04) in the drone
+//! world. Blur, brightness and contrast (severity 3) cycle in segments of [`SEGMENT`] frames
+//! along procedural test flights (20 Hz, synthesised IMU) that no training step saw; K = 3,
+//! proxies from a training flight; the drone-world source model of `training/drone.sh`. The
+//! speed teacher follows a ground vehicle's forward speed, so the teacher here is the inertial
+//! decoder's pose (the spec's).
+
+use super::continual::{run_setup, Setup};
+use super::methods::Method;
+use super::TtaArgs;
+use crate::weights_arg::Weights;
+use datasets::corrupt::Kind;
+use datasets::synth::{DriveSpec, World};
+use std::path::{Path, PathBuf};
+
+type Error = Box<dyn std::error::Error + Send + Sync>;
+
+/// Frames per segment (10 s at the drone's 20 Hz). The paper gives no length; ours.
+pub const SEGMENT: usize = 200;
+
+/// The cycle, in order (the paper's EuRoC kinds).
+pub const KINDS: [Kind; 3] = [Kind::GaussianBlur, Kind::Brightness, Kind::Contrast];
+
+/// The options of `ulvio experiment euroc`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct EurocArgs {
+    /// The drone-world source model (`training/drone.sh` writes it there).
+    #[arg(long, default_value = "training/candidates/drone.safetensors")]
+    pub weights: PathBuf,
+    /// Seeds of the test flights (`procedural:SEED` in the drone world; the training flights
+    /// are 1-10).
+    #[arg(long, value_delimiter = ',', default_value = "104")]
+    pub flights: Vec<u64>,
+    /// The training flight whose first frames calibrate the proxies.
+    #[arg(long, default_value_t = 1)]
+    pub calib: u64,
+    /// Frames of each test flight (2400: two minutes, four cycles).
+    #[arg(long, default_value_t = 2400)]
+    pub frames: usize,
+    /// Output folder.
+    #[arg(long, default_value = "results/euroc")]
+    pub out: PathBuf,
+    /// The methods, comma-separated (source, tta, tta-open, tta-oracle, single-row, bn-stats).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "source,tta,single-row,bn-stats"
+    )]
+    pub methods: Vec<String>,
+    #[command(flatten)]
+    pub tta: TtaArgs,
+}
+
+/// Runs the experiment.
+pub fn run(a: &EurocArgs) -> Result<(), Error> {
+    let tta = a.tta.for_drone()?;
+    let flights: Vec<String> = a.flights.iter().map(|f| format!("flight {f}")).collect();
+    let setup = Setup {
+        world: World::Drone,
+        kinds: KINDS.to_vec(),
+        segment: SEGMENT,
+        calib: DriveSpec::Procedural(a.calib),
+        drives: a
+            .flights
+            .iter()
+            .zip(&flights)
+            .map(|(&f, name)| (name.clone(), DriveSpec::Procedural(f)))
+            .collect(),
+        frames: Some(a.frames),
+        title: format!(
+            "Continual TTA in the drone world (paper Table 5, EuRoC MH_04), {}",
+            flights.join(", ")
+        ),
+        what: format!(
+            "Procedural flights in the drone world's room (20 Hz, synthesised IMU, {} frames), \
+             never trained on; blur, brightness, contrast at severity 3 cycling in segments of \
+             {SEGMENT} frames (10 s); K = 3; proxies from 16 pairs per domain of training flight \
+             {}; the drone-world source model `{}` (`training/drone.sh`).",
+            a.frames,
+            a.calib,
+            a.weights.display()
+        ),
+        paper: "the paper, EuRoC MH_04: source .0262 -> TTA .0254, -3.1 %; ddf 98.5 %".into(),
+        plot_title: |f| format!("drone world, {f}, continual"),
+    };
+    run_setup(
+        &setup,
+        &a.out,
+        &Method::parse_list(&a.methods)?,
+        &Weights::File(a.weights.clone()),
+        &tta,
+        Path::new("unused"),
+    )
+}
