@@ -3,11 +3,12 @@
 #   stage 1 from the released checkpoint on the synthetic street world along the real KITTI
 #   training drives (with their real IMU) and three procedural drives (synthesised IMU),
 #   validated on 05, 07, 10 each epoch; then stage 2 (the inertial decoder alone); then a
-#   continuation of stage 1 at a low learning rate whose weights are averaged, and stage 2 again.
+#   continuation of stage 1 at a low learning rate whose weights are averaged, stage 2 again,
+#   and one least-squares scale of the fused translation over the training drives.
 # Each stage resumes from its checkpoint folder when one is there, so the run can span sittings
 # (resuming from a full checkpoint is exact). Logs go to training/logs/; `export` writes the
 # embedded default weights.
-# Usage: training/source.sh [stage1|stage2 [FROM NAME]|swa [FROM]|export [MODEL]|all]   (OUT=dir to move the checkpoints)
+# Usage: training/source.sh [stage1|stage2 [FROM NAME]|swa [FROM]|scale [FROM]|export [MODEL]|all]   (OUT=dir to move the checkpoints)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-target/source-model}
@@ -62,11 +63,23 @@ swa() {
   "$BIN" convert "$OUT/swa/average.safetensors" training/candidates/swa-e012.safetensors --dtype f16
 }
 
+# The translation scale (session 11): the fused distances came out 2-3 % long on the
+# training drives as on the held-out ones (path length 06 +2.0 %, 09 +3.0 %, 01 +1.8 %,
+# 04 -1.3 %), so one least-squares scale over every training pair is applied to D_f's last
+# layer (`ulvio train --fit-scale`; it reads no validation number to choose anything).
+# From $1 (default the second stage 2's model) into $OUT/scaled.
+scale() {
+  local from=${1:-$OUT/stage2-swa/model.safetensors}
+  "$BIN" --threads "$THREADS" train --fit-scale --drives "$DRIVES" --val "$VAL" --init "$from" \
+    --keep-frames-gb 9 --out "$OUT/scaled" | tee training/logs/scale.log
+}
+
 # A stage-2 model ($1) as the embedded default weights: f16, with a metadata record of how it
 # was made and the check numbers (computed on the f16 values) that vio-cli/tests/embedded.rs
-# reproduces. The embedded weights are the second stage 2's (on the weight average of `swa`).
+# reproduces. The embedded weights are the second stage 2's (on the weight average of `swa`),
+# their translation scaled (`scale`).
 export_weights() {
-  local model=${1:-$OUT/stage2-swa/model.safetensors}
+  local model=${1:-$OUT/scaled/model.safetensors}
   local dst=vio-model/weights/ulvio-source.safetensors tmp
   tmp=$(mktemp -d)
   "$BIN" convert "$model" "$tmp/f16.safetensors" --dtype f16 >/dev/null
@@ -83,6 +96,7 @@ export_weights() {
     --meta "epochs=${epochs%, }" \
     --meta "swa_last=$(grep '^epoch' training/logs/swa.log | tail -1)" \
     --meta "stage2_last=$(grep '^epoch' training/logs/stage2-swa.log | tail -1)" \
+    --meta "scale=$(grep '^scale' training/logs/scale.log)" \
     --meta "data=street world along KITTI $DRIVES (real IMU for kitti drives); validation $VAL"
   rm -r "$tmp"
   ls -l "$dst"
@@ -97,6 +111,7 @@ all() {
   "$BIN" convert "$OUT/stage2/model.safetensors" "$OUT/first.safetensors" --dtype f16 >/dev/null
   swa "$OUT/first.safetensors"
   stage2 training/candidates/swa-e012.safetensors stage2-swa
+  scale
   export_weights
 }
 
@@ -105,6 +120,7 @@ case "${1:-all}" in
   stage2) stage2 "${2:-}" "${3:-}" ;;
   export) export_weights "${2:-}" ;;
   swa) swa "${2:-}" ;;
+  scale) scale "${2:-}" ;;
   all) all ;;
-  *) echo "usage: $0 [stage1|stage2|export|all|swa [FROM]]" >&2; exit 2 ;;
+  *) echo "usage: $0 [stage1|stage2|export|all|swa [FROM]|scale [FROM]]" >&2; exit 2 ;;
 esac

@@ -84,6 +84,12 @@ pub struct TrainArgs {
     /// Seed of the scenes, the sample order, flips and dropout.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Instead of training: fit one scale of the fused pose's translation to the training
+    /// drives (least squares, the loss's translation term, over every pair), and write the
+    /// `--init` weights with it applied (`UlVio::scale_fused_translation`) as
+    /// `--out`/model.safetensors. Reports the validation drives before and after.
+    #[arg(long)]
+    pub fit_scale: bool,
     /// Corrupt the training frames (not the validation ones) with KIND:SEVERITY, e.g.
     /// `blur:3`, each frame's random layer drawn for its index: fine-tuning on one corruption,
     /// the paper's FT baseline.
@@ -182,6 +188,9 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
         }
         None => UlVio::new(a.seed, true),
     };
+    if a.fit_scale {
+        return fit_scale(&a, model, &mut train, val.as_mut());
+    }
     let mut cfg = if a.stage == 1 {
         TrainConfig::stage1(a.epochs)
     } else {
@@ -251,6 +260,106 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
         Some(e) => Err(e.into()),
         None => Ok(()),
     }
+}
+
+/// The model's eval-mode fused pose and the target, `[predicted, target]`, for every pair of
+/// `data`, with a progress bar labelled `what`.
+fn fused_poses(
+    model: &UlVio,
+    data: &mut KittiSource,
+    what: &str,
+) -> Result<Vec<[[f32; 6]; 2]>, Error> {
+    use vio_model::train::DataSource;
+    let (h, w) = data.frame_size();
+    let (mut pair, mut imu, mut target) = (vec![0.0; 6 * h * w], [0.0; 66], [0.0; 6]);
+    let mut session = vio_model::infer::Session::new();
+    let bar = crate::out::progress_bar(
+        data.len() as u64,
+        &format!("{what} [{{bar:30}}] {{pos}}/{{len}} ({{eta}})"),
+    );
+    let mut out = Vec::with_capacity(data.len());
+    for i in 0..data.len() {
+        data.fill(i, &mut pair, &mut imu, &mut target)
+            .map_err(|e| -> Error { e })?;
+        let p = session.run(model, &pair, tensor::Shape::from([1, 6, h, w]), &imu)?;
+        let mut y = [0.0; 6];
+        y.copy_from_slice(&p.fused[..6]);
+        out.push([y, target]);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(out)
+}
+
+/// Translation RMSE (m) of `[predicted, target]` poses with the prediction's translation
+/// times `s`.
+fn scaled_t_rmse(poses: &[[[f32; 6]; 2]], s: f64) -> f64 {
+    let sq: f64 = poses
+        .iter()
+        .map(|[y, t]| {
+            (3..6)
+                .map(|k| (s * f64::from(y[k]) - f64::from(t[k])).powi(2))
+                .sum::<f64>()
+        })
+        .sum();
+    (sq / poses.len().max(1) as f64).sqrt()
+}
+
+/// `--fit-scale`: the scale `s` minimising `sum ||s t_hat - t||^2` over the training pairs,
+/// `sum t_hat . t / sum ||t_hat||^2`, applied to the model and written to `--out`.
+fn fit_scale(
+    a: &TrainArgs,
+    mut model: UlVio,
+    train: &mut KittiSource,
+    val: Option<&mut KittiSource>,
+) -> Result<(), Error> {
+    let poses = fused_poses(&model, train, "training drives")?;
+    let (num, den) = poses.iter().fold((0.0, 0.0), |(n, d), [y, t]| {
+        (3..6).fold((n, d), |(n, d), k| {
+            let (y, t) = (f64::from(y[k]), f64::from(t[k]));
+            (n + y * t, d + y * y)
+        })
+    });
+    let s = num / den;
+    if !(s.is_finite() && s > 0.0) {
+        return Err(format!("no scale fits the training drives (got {s})").into());
+    }
+    outln!(
+        "scale {s:.5} from {} training pairs: their t_rmse {:.4} -> {:.4} m",
+        poses.len(),
+        scaled_t_rmse(&poses, 1.0),
+        scaled_t_rmse(&poses, s)
+    )?;
+    if let Some(v) = val {
+        let runs = v.runs();
+        let vp = fused_poses(&model, v, "validation drives")?;
+        let scaled: Vec<[[f32; 6]; 2]> = vp
+            .iter()
+            .map(|[y, t]| {
+                let mut y = *y;
+                y[3..]
+                    .iter_mut()
+                    .for_each(|x| *x = (f64::from(*x) * s) as f32);
+                [y, *t]
+            })
+            .collect();
+        outln!(
+            "validation t_rmse {:.4} -> {:.4} m\n  before{}\n  after {}",
+            scaled_t_rmse(&vp, 1.0),
+            scaled_t_rmse(&vp, s),
+            drive_errors(&runs, &vp),
+            drive_errors(&runs, &scaled)
+        )?;
+    }
+    model.scale_fused_translation(s as f32)?;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let path = a.out.join("model.safetensors");
+    let mut ck = model.to_checkpoint();
+    ck.metadata
+        .insert("fused_translation_scale".into(), format!("{s:.6}"));
+    vio_model::weights::write_safetensors(&ck, vio_model::weights::StoreAs::F32, &path)?;
+    outln!("wrote {}", path.display())?;
+    Ok(())
 }
 
 /// `  val t_rel (%) NAME x.xx ... mean x.xx  r_rel (deg/100 m) mean x.xx`: the KITTI devkit's

@@ -357,6 +357,24 @@ impl UlVio {
         &mut self.graph.params
     }
 
+    /// Multiplies the fused pose's translation by `s`, exactly: the rows `tx, ty, tz` of
+    /// `D_f`'s last layer (weight and bias). A least-squares scale refitted on training
+    /// drives takes out a systematic bias of the distances (`ulvio train --fit-scale`).
+    pub fn scale_fused_translation(&mut self, s: f32) -> Result<(), ModelError> {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(ModelError::Arg(format!(
+                "translation scale {s} must be positive"
+            )));
+        }
+        let (w, b) = self.pose_net.layers[3];
+        let w = &mut self.graph.params.get_mut(w).value;
+        let cols = w.numel() / 6;
+        w.data_mut()[3 * cols..].iter_mut().for_each(|v| *v *= s);
+        let b = &mut self.graph.params.get_mut(b).value;
+        b.data_mut()[3..].iter_mut().for_each(|v| *v *= s);
+        Ok(())
+    }
+
     /// Trainable values in the module whose name prefix is `module` (see [`MODULES`]).
     pub fn module_count(&self, module: &str) -> usize {
         let pre = format!("{module}.");

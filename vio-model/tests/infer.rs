@@ -148,3 +148,35 @@ fn a_session_sees_weights_changed_between_runs() {
         assert_ne!(again, before, "{name} changed nothing");
     }
 }
+
+/// Scaling the fused translation multiplies `tx, ty, tz` of the fused pose by the scale and
+/// leaves its rotation and the inertial pose as they were, to the bit.
+#[test]
+fn the_fused_translation_scales_exactly() {
+    let mut m = UlVio::new(5, true);
+    let mut rng = SplitMix64(6);
+    let (h, w) = (64, 128);
+    let pair: Vec<f32> = (0..6 * h * w).map(|_| rng.uniform() - 0.5).collect();
+    let imu: Vec<f32> = (0..66).map(|_| rng.uniform() - 0.5).collect();
+    let shape = Shape::from([1, 6, h, w]);
+    let mut s = Session::new();
+    let run = |s: &mut Session, m: &UlVio| {
+        let p = s.run(m, &pair, shape, &imu).unwrap();
+        (p.fused.to_vec(), p.inertial.unwrap().to_vec())
+    };
+    let (f0, i0) = run(&mut s, &m);
+    m.scale_fused_translation(0.97).unwrap();
+    let (f1, i1) = run(&mut s, &m);
+    assert_eq!(i0, i1);
+    assert_eq!(f0[..3], f1[..3]);
+    for k in 3..6 {
+        assert!(
+            (f1[k] - 0.97 * f0[k]).abs() <= 1e-6 * f0[k].abs().max(1e-3),
+            "{k}"
+        );
+    }
+    assert!(f0[3..] != f1[3..]);
+    for bad in [0.0, -1.0, f32::NAN] {
+        assert!(m.scale_fused_translation(bad).is_err());
+    }
+}

@@ -12,8 +12,8 @@ use vio_tta::CALIBRATION_FRAMES;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
-/// Frames between two calibration pairs.
-const STRIDE: usize = 10;
+/// Frames between two calibration pairs (1.6 s of a KITTI drive in all).
+pub const STRIDE: usize = 10;
 
 /// Seed of the calibration frames' random corruptions (the test streams use 0).
 const SEED: u64 = 7_919;
@@ -25,21 +25,23 @@ pub fn calibration(
     root: &Path,
     kinds: &[Corruption],
 ) -> Result<Calibration, Error> {
-    calibration_in(World::Street, drive, root, kinds)
+    calibration_in(World::Street, drive, root, kinds, STRIDE)
 }
 
-/// [`calibration`] from a drive of `world`.
+/// [`calibration`] from a drive of `world`, its pairs `stride` frames apart.
 pub fn calibration_in(
     world: World,
     drive: DriveSpec,
     root: &Path,
     kinds: &[Corruption],
+    stride: usize,
 ) -> Result<Calibration, Error> {
     let n = CALIBRATION_FRAMES;
-    let r = Rendered::render_in(world, drive, root, Some(STRIDE * (n - 1) + 2))?;
+    let stride = stride.max(1);
+    let r = Rendered::render_in(world, drive, root, Some(stride * (n - 1) + 2))?;
     let pairs = |s: &Schedule| -> Result<Vec<Vec<f32>>, Error> {
         let st = r.stream(s)?;
-        (0..n).map(|j| st.pair(STRIDE * j)).collect()
+        (0..n).map(|j| st.pair(stride * j)).collect()
     };
     let mut domains = Vec::new();
     for c in kinds {

@@ -158,8 +158,9 @@ pub struct Setup {
     pub kinds: Vec<Kind>,
     /// Frames per segment.
     pub segment: usize,
-    /// The training drive of the calibration frames.
+    /// The training drive of the calibration frames, and the frames between two of them.
     pub calib: DriveSpec,
+    pub calib_stride: usize,
     /// The test drives, each with its name in the tables.
     pub drives: Vec<(String, DriveSpec)>,
     /// Frames of each test drive (all without).
@@ -181,6 +182,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
         kinds: KINDS.to_vec(),
         segment: SEGMENT,
         calib: DriveSpec::Kitti(c.calib.clone()),
+        calib_stride: super::calib::STRIDE,
         drives: c
             .seqs
             .iter()
@@ -223,7 +225,13 @@ pub fn run_setup(
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let (kinds, schedule) = cycle_of(&setup.kinds, setup.segment)?;
     let cfg = tta.config();
-    let calib = calibration_in(setup.world, setup.calib.clone(), data, &kinds)?;
+    let calib = calibration_in(
+        setup.world,
+        setup.calib.clone(),
+        data,
+        &kinds,
+        setup.calib_stride,
+    )?;
     let segment = setup.segment;
     let mut main_rows = Vec::new();
     let mut seg_rows = Vec::new();

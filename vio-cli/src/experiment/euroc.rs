@@ -34,6 +34,9 @@ pub struct EurocArgs {
     /// The training flight whose first frames calibrate the proxies.
     #[arg(long, default_value_t = 1)]
     pub calib: u64,
+    /// Frames between two calibration pairs of the calibration flight.
+    #[arg(long, default_value_t = 10)]
+    pub calib_stride: usize,
     /// Frames of each test flight (2400: two minutes, four cycles).
     #[arg(long, default_value_t = 2400)]
     pub frames: usize,
@@ -60,6 +63,7 @@ pub fn run(a: &EurocArgs) -> Result<(), Error> {
         kinds: KINDS.to_vec(),
         segment: SEGMENT,
         calib: DriveSpec::Procedural(a.calib),
+        calib_stride: a.calib_stride,
         drives: a
             .flights
             .iter()
@@ -74,9 +78,10 @@ pub fn run(a: &EurocArgs) -> Result<(), Error> {
         what: format!(
             "Procedural flights in the drone world's room (20 Hz, synthesised IMU, {} frames), \
              never trained on; blur, brightness, contrast at severity 3 cycling in segments of \
-             {SEGMENT} frames (10 s); K = 3; proxies from 16 pairs per domain of training flight \
-             {}; the drone-world source model `{}` (`training/drone.sh`).",
+             {SEGMENT} frames (10 s); K = 3; proxies from 16 pairs per domain, {} frames apart, \
+             of training flight {}; the drone-world source model `{}` (`training/drone.sh`).",
             a.frames,
+            a.calib_stride,
             a.calib,
             a.weights.display()
         ),
