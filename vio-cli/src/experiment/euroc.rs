@@ -21,6 +21,17 @@ pub const SEGMENT: usize = 200;
 /// The cycle, in order (the paper's EuRoC kinds).
 pub const KINDS: [Kind; 3] = [Kind::GaussianBlur, Kind::Brightness, Kind::Contrast];
 
+/// The adaptation's learning rate here unless `--lr` says otherwise, chosen on training flight
+/// 2 (proxies from flight 1; `results/tuning/euroc-*`): SGD 1e-3 -6.8 %, 3e-3 -7.9 %, 1e-2
+/// -9.3 %, 3e-2 -10.9 % with the proxies 10 frames apart; 1e-2 -14.5 % 60 frames apart.
+pub const LR: f32 = 1e-2;
+
+/// Frames between two calibration pairs, chosen on training flight 2: 10 (0.5 s, the KITTI
+/// experiments' 1 s) left two thirds of the blurred pairs taken for clean (ddf 77.5 %); 60 (3 s,
+/// the pairs spread over 45 s of the flight) 99.5 %. The drone's room changes more from place
+/// to place than a blur changes it.
+pub const CALIB_STRIDE: usize = 60;
+
 /// The options of `ulvio experiment euroc`.
 #[derive(clap::Args, Clone, Debug)]
 pub struct EurocArgs {
@@ -35,7 +46,7 @@ pub struct EurocArgs {
     #[arg(long, default_value_t = 1)]
     pub calib: u64,
     /// Frames between two calibration pairs of the calibration flight.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = CALIB_STRIDE)]
     pub calib_stride: usize,
     /// Frames of each test flight (2400: two minutes, four cycles).
     #[arg(long, default_value_t = 2400)]
@@ -56,7 +67,8 @@ pub struct EurocArgs {
 
 /// Runs the experiment.
 pub fn run(a: &EurocArgs) -> Result<(), Error> {
-    let tta = a.tta.for_drone()?;
+    let mut tta = a.tta.for_drone()?;
+    tta.lr.get_or_insert(LR);
     let flights: Vec<String> = a.flights.iter().map(|f| format!("flight {f}")).collect();
     let setup = Setup {
         world: World::Drone,

@@ -51,9 +51,9 @@ pub enum Which {
 /// The adaptation's settings.
 #[derive(clap::Args, Clone, Debug)]
 pub struct TtaArgs {
-    /// Learning rate of the adaptation.
-    #[arg(long, default_value_t = DEFAULT_LR)]
-    pub lr: f32,
+    /// Learning rate of the adaptation (default 1e-3; `euroc`'s is its own).
+    #[arg(long)]
+    pub lr: Option<f32>,
     /// Adam instead of plain SGD.
     #[arg(long)]
     pub adam: bool,
@@ -118,13 +118,18 @@ impl TtaArgs {
         }
     }
 
+    /// The learning rate: `--lr`, else [`DEFAULT_LR`].
+    pub fn lr(&self) -> f32 {
+        self.lr.unwrap_or(DEFAULT_LR)
+    }
+
     /// The odometry's configuration at the experiments' frame size.
     pub fn config(&self) -> Config {
         let mut c = Config::new(stream::H, stream::W);
         c.optimizer = if self.adam {
-            Optimizer::adam(self.lr)
+            Optimizer::adam(self.lr())
         } else {
-            Optimizer::sgd(self.lr)
+            Optimizer::sgd(self.lr())
         };
         c.beta = self.beta;
         let t = &self.teacher;
@@ -148,7 +153,7 @@ impl TtaArgs {
         format!(
             "{} lr {}, beta {}, {} teacher{}{}{}{}",
             if self.adam { "Adam" } else { "SGD" },
-            self.lr,
+            self.lr(),
             self.beta,
             self.teacher.name(),
             match (self.teacher.name(), self.teacher.source_every) {

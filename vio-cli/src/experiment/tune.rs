@@ -69,7 +69,7 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
         for (adam, lrs) in [(false, &a.sgd_lrs), (true, &a.adam_lrs)] {
             for &lr in lrs {
                 grid.push(TtaArgs {
-                    lr,
+                    lr: Some(lr),
                     adam,
                     beta,
                     teacher: a.teacher.clone(),
@@ -116,7 +116,7 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
     for t in &grid {
         let mut row = vec![
             if t.adam { "Adam" } else { "SGD" }.to_string(),
-            format!("{}", t.lr),
+            format!("{}", t.lr()),
             format!("{}", t.beta),
         ];
         let mut change = 0.0;
