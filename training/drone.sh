@@ -40,7 +40,9 @@ export_weights() {
     --dtype f16 --meta "command=training/drone.sh all" \
     --meta "commit=$(git rev-parse --short HEAD)" \
     --meta "drives=$DRIVES (drone world, 1200 frames each); validation $VAL" \
-    --meta "stage1=$(grep -c '^epoch' training/logs/drone-stage1.log) epochs; stage2=$(grep -c '^epoch' training/logs/drone-stage2.log) epochs"
+    --meta "epochs=stage1: $(grep -c '^epoch' training/logs/drone-stage1.log), stage2: $(grep -c '^epoch' training/logs/drone-stage2.log)" \
+    --meta "stage1_last=$(grep '^epoch' training/logs/drone-stage1.log | tail -1)" \
+    --meta "stage2_last=$(grep '^epoch' training/logs/drone-stage2.log | tail -1)"
 }
 
 case "${1:-all}" in

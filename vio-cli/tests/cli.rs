@@ -190,6 +190,62 @@ fn synth_writes_a_folder_the_kitti_loader_reads_and_train_checkpoints() {
     assert!(err.contains("nowhere"), "{err}");
 }
 
+/// `ulvio train --fit-scale` on a short drone flight, from the drone model: the scale it prints is the least-squares
+/// factor of the translations it wrote, so refitting its own output finds 1 (to rounding), and
+/// the file's fused translations are the first model's times that factor.
+#[test]
+fn fit_scale_writes_weights_whose_own_fit_is_one() {
+    let init =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../training/candidates/drone.safetensors");
+    let fit = |from: &Path, name: &str| -> (f64, PathBuf) {
+        let out = tmp(name);
+        let (code, stdout, err) = ulvio(&[
+            "--threads",
+            "2",
+            "train",
+            "--world",
+            "drone",
+            "--drives",
+            "procedural:3",
+            "--frames",
+            "12",
+            "--size",
+            "128x256",
+            "--fit-scale",
+            "--init",
+            from.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let s: f64 = stdout
+            .split_whitespace()
+            .nth(1)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("no scale in {stdout}"));
+        (s, out.join("model.safetensors"))
+    };
+    let (s, first) = fit(&init, "scale-1");
+    assert!(s.is_finite() && s > 0.0 && (s - 1.0).abs() > 1e-3, "{s}");
+    let (again, _) = fit(&first, "scale-2");
+    assert!((again - 1.0).abs() < 1e-4, "refitted {again}");
+    // The written model's last fused layer: translation rows times s, rotation rows as they were.
+    let a = vio_model::weights::read_checkpoint(&init).unwrap();
+    let b = vio_model::weights::read_checkpoint(&first).unwrap();
+    let rows = |ck: &vio_model::weights::Checkpoint| match ck.get("pose_net.regressor.2.bias") {
+        Some(vio_model::weights::Value::F32(t)) => t.data().to_vec(),
+        _ => panic!("no fused bias"),
+    };
+    let (ra, rb) = (rows(&a), rows(&b));
+    assert_eq!(ra[..3], rb[..3]);
+    for k in 3..6 {
+        assert!(
+            (f64::from(rb[k]) - s * f64::from(ra[k])).abs() < 1e-5,
+            "{k}"
+        );
+    }
+}
+
 /// The JSON object `ulvio eval --json` prints: its keys in order and their values (`None`
 /// for `null`).
 fn eval_json(s: &str) -> Vec<(String, Option<f64>)> {

@@ -294,7 +294,8 @@ pub fn run_setup(
             }
             outs.push(o);
         }
-        plot_drive(out, seq, &(setup.plot_title)(seq), &s, &outs, &[])?;
+        let tag = seq.replace(' ', "-");
+        plot_drive(out, &tag, &(setup.plot_title)(seq), &s, &outs, &[])?;
     }
     let names: Vec<String> = std::iter::once("clean".to_string())
         .chain(setup.kinds.iter().map(|k| k.to_string()))

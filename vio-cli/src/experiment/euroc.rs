@@ -22,9 +22,12 @@ pub const SEGMENT: usize = 200;
 pub const KINDS: [Kind; 3] = [Kind::GaussianBlur, Kind::Brightness, Kind::Contrast];
 
 /// The adaptation's learning rate here unless `--lr` says otherwise, chosen on training flight
-/// 2 (proxies from flight 1; `results/tuning/euroc-*`): SGD 1e-3 -6.8 %, 3e-3 -7.9 %, 1e-2
-/// -9.3 %, 3e-2 -10.9 % with the proxies 10 frames apart; 1e-2 -14.5 % 60 frames apart.
-pub const LR: f32 = 1e-2;
+/// 2 (proxies from flight 1; `results/tuning/euroc-*`), change of t_rmse against the source:
+/// SGD 1e-3 -6.8 %, 3e-3 -7.9 %, 1e-2 -9.3 %, 3e-2 -10.9 % with the proxies 10 frames apart;
+/// 1e-2 -14.5 %, 3e-2 -16.4 %, 1e-1 -18.9 %, 3e-1 -15.6 % 60 frames apart. Far above the
+/// street's 1e-3: the drone's inertial decoder is a better teacher than its fused pose
+/// (validation t_rmse 0.013 against 0.019 m), so the nearer the row gets to it the better.
+pub const LR: f32 = 1e-1;
 
 /// Frames between two calibration pairs, chosen on training flight 2: 10 (0.5 s, the KITTI
 /// experiments' 1 s) left two thirds of the blurred pairs taken for clean (ddf 77.5 %); 60 (3 s,
@@ -42,7 +45,8 @@ pub struct EurocArgs {
     /// are 1-10).
     #[arg(long, value_delimiter = ',', default_value = "104")]
     pub flights: Vec<u64>,
-    /// The training flight whose first frames calibrate the proxies.
+    /// The training flight whose frames calibrate the proxies (16 pairs, `--calib-stride`
+    /// frames apart from its start).
     #[arg(long, default_value_t = 1)]
     pub calib: u64,
     /// Frames between two calibration pairs of the calibration flight.

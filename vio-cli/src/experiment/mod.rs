@@ -51,7 +51,7 @@ pub enum Which {
 /// The adaptation's settings.
 #[derive(clap::Args, Clone, Debug)]
 pub struct TtaArgs {
-    /// Learning rate of the adaptation (default 1e-3; `euroc`'s is its own).
+    /// Learning rate of the adaptation (default 1e-3; `euroc`'s 1e-1, tuned in the drone world).
     #[arg(long)]
     pub lr: Option<f32>,
     /// Adam instead of plain SGD.
