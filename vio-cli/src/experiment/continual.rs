@@ -182,7 +182,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
         kinds: KINDS.to_vec(),
         segment: SEGMENT,
         calib: DriveSpec::Kitti(c.calib.clone()),
-        calib_stride: super::calib::STRIDE,
+        calib_stride: c.calib_stride,
         drives: c
             .seqs
             .iter()

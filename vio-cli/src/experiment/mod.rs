@@ -191,6 +191,9 @@ pub struct Common {
     /// The training drive whose frames calibrate the dictionary's proxies.
     #[arg(long, default_value = "06")]
     pub calib: String,
+    /// Frames between two of its calibration pairs (16 pairs from its start).
+    #[arg(long, default_value_t = calib::STRIDE)]
+    pub calib_stride: usize,
     /// The test drives.
     #[arg(long, value_delimiter = ',', default_value = "05,07,10")]
     pub seqs: Vec<String>,
@@ -214,6 +217,20 @@ pub struct Common {
 impl Common {
     fn methods(&self) -> Result<Vec<methods::Method>, Error> {
         methods::Method::parse_list(&self.methods)
+    }
+
+    /// The proxies' calibration pairs for `kinds` from the `--calib` drive.
+    fn calibration(
+        &self,
+        kinds: &[datasets::corrupt::Corruption],
+    ) -> Result<methods::Calibration, Error> {
+        calib::calibration_in(
+            datasets::synth::World::Street,
+            datasets::synth::DriveSpec::Kitti(self.calib.clone()),
+            &self.data,
+            kinds,
+            self.calib_stride,
+        )
     }
 
     fn weights(&self) -> Weights {

@@ -7,7 +7,6 @@
 //! t_rmse on the unseen kind's pairs and on the known kinds' pairs, rows created, where the
 //! unseen pairs went.
 
-use super::calib::calibration;
 use super::continual::{cycle, plot_ddf, plot_drive, KINDS, SEGMENT};
 use super::methods::{run as run_method, Method};
 use super::score::{markdown, scores, subset_t_rmse};
@@ -28,7 +27,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
     let (kinds, schedule) = cycle()?;
     let weights = c.weights();
     let cfg = c.tta.config();
-    let calib = calibration(DriveSpec::Kitti(c.calib.clone()), &c.data, &kinds[..KNOWN])?;
+    let calib = c.calibration(&kinds[..KNOWN])?;
     let unseen = KNOWN + 1;
     // Its own three methods (`--methods` is not read).
     let methods = [Method::Source, Method::Tta, Method::TtaOpen];

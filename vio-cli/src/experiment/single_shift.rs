@@ -3,7 +3,6 @@
 //! (K = 1). Per method: t_rmse before, during and after the episode (after: the gating check,
 //! clean frames after an adaptation episode), the per-pair error curve and its windowed mean.
 
-use super::calib::calibration;
 use super::continual::{corrupted_spans, plot_drive};
 use super::methods::{run as run_method, Method};
 use super::score::{
@@ -30,7 +29,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     let seq = c.seqs.first().ok_or("no test drive given")?;
     let blur = Corruption::new(Kind::GaussianBlur, 3, 0, false)?;
-    let calib = calibration(DriveSpec::Kitti(c.calib.clone()), &c.data, &[blur])?;
+    let calib = c.calibration(&[blur])?;
     let r = Rendered::render(DriveSpec::Kitti(seq.clone()), &c.data, c.frames)?;
     let s = r.stream(&Schedule::SingleShift {
         corruption: blur,

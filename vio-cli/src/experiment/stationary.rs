@@ -4,7 +4,6 @@
 //! `--passes` passes (the paper: five) and scored on the last; with `--ft`, the paper's FT
 //! baseline (a model fine-tuned on each kind) beside them.
 
-use super::calib::calibration;
 use super::methods::{run as run_method, tta_passes, Calibration, Method, Outcome};
 use super::score::{markdown, opt, scores};
 use super::stream::{Rendered, Stream};
@@ -58,7 +57,7 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
         .iter()
         .map(|&j| Corruption::new(KINDS[j].0, 3, 0, false))
         .collect::<Result<_, _>>()?;
-    let all = calibration(DriveSpec::Kitti(c.calib.clone()), &c.data, &kinds)?;
+    let all = c.calibration(&kinds)?;
     let methods: Vec<Method> = c.methods()?;
     let weights = c.weights();
     let cfg = c.tta.config();
