@@ -269,26 +269,12 @@ fn fused_poses(
     data: &mut KittiSource,
     what: &str,
 ) -> Result<Vec<[[f32; 6]; 2]>, Error> {
-    use vio_model::train::DataSource;
-    let (h, w) = data.frame_size();
-    let (mut pair, mut imu, mut target) = (vec![0.0; 6 * h * w], [0.0; 66], [0.0; 6]);
-    let mut session = vio_model::infer::Session::new();
-    let bar = crate::out::progress_bar(
-        data.len() as u64,
-        &format!("{what} [{{bar:30}}] {{pos}}/{{len}} ({{eta}})"),
-    );
-    let mut out = Vec::with_capacity(data.len());
-    for i in 0..data.len() {
-        data.fill(i, &mut pair, &mut imu, &mut target)
-            .map_err(|e| -> Error { e })?;
-        let p = session.run(model, &pair, tensor::Shape::from([1, 6, h, w]), &imu)?;
-        let mut y = [0.0; 6];
-        y.copy_from_slice(&p.fused[..6]);
-        out.push([y, target]);
-        bar.inc(1);
-    }
+    let n = vio_model::train::DataSource::len(data) as u64;
+    let bar =
+        crate::out::progress_bar(n, &format!("{what} [{{bar:30}}] {{pos}}/{{len}} ({{eta}})"));
+    let poses = vio_model::train::evaluate_poses_with(model, data, Stage::One, &mut || bar.inc(1))?;
     bar.finish_and_clear();
-    Ok(out)
+    Ok(poses)
 }
 
 /// Translation RMSE (m) of `[predicted, target]` poses with the prediction's translation

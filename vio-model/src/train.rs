@@ -493,6 +493,16 @@ pub fn evaluate_poses(
     data: &mut dyn DataSource,
     stage: Stage,
 ) -> Result<Vec<[[f32; 6]; 2]>, ModelError> {
+    evaluate_poses_with(model, data, stage, &mut || {})
+}
+
+/// [`evaluate_poses`], calling `tick` after each sample (a progress bar).
+pub fn evaluate_poses_with(
+    model: &UlVio,
+    data: &mut dyn DataSource,
+    stage: Stage,
+    tick: &mut dyn FnMut(),
+) -> Result<Vec<[[f32; 6]; 2]>, ModelError> {
     let (h, w) = data.frame_size();
     let (mut pair, mut imu, mut target) = (
         vec![0.0; 6 * h * w],
@@ -515,6 +525,7 @@ pub fn evaluate_poses(
         pt[0].copy_from_slice(&y[..6]);
         pt[1].copy_from_slice(&target[..6]);
         out.push(pt);
+        tick();
     }
     Ok(out)
 }
