@@ -113,16 +113,21 @@ fn other_sizes_and_batches_run_and_agree_with_the_tape() {
     assert!(err.to_string().contains("H, W >= 1"), "{err}");
 }
 
+/// A 64 x 128 pair and an IMU window of uniform noise in [-0.5, 0.5) from `seed`.
+fn noise_input(seed: u64) -> (Vec<f32>, Vec<f32>, Shape) {
+    let mut rng = SplitMix64(seed);
+    let (h, w) = (64, 128);
+    let pair: Vec<f32> = (0..6 * h * w).map(|_| rng.uniform() - 0.5).collect();
+    let imu: Vec<f32> = (0..66).map(|_| rng.uniform() - 0.5).collect();
+    (pair, imu, Shape::from([1, 6, h, w]))
+}
+
 /// A session keeps the direct kernel's reordered weights between frames; changing a weight
 /// (as training or loading does) must be seen by the next run of the same session.
 #[test]
 fn a_session_sees_weights_changed_between_runs() {
     let mut m = UlVio::new(3, true);
-    let mut rng = SplitMix64(4);
-    let (h, w) = (64, 128);
-    let pair: Vec<f32> = (0..6 * h * w).map(|_| rng.uniform() - 0.5).collect();
-    let imu: Vec<f32> = (0..66).map(|_| rng.uniform() - 0.5).collect();
-    let shape = Shape::from([1, 6, h, w]);
+    let (pair, imu, shape) = noise_input(4);
     let mut s = Session::new();
     let before = s.run(&m, &pair, shape, &imu).unwrap().fused.to_vec();
     // conv1, conv3 and conv4_1 take the direct kernel (conv1 chained with conv2).
@@ -154,11 +159,7 @@ fn a_session_sees_weights_changed_between_runs() {
 #[test]
 fn the_fused_translation_scales_exactly() {
     let mut m = UlVio::new(5, true);
-    let mut rng = SplitMix64(6);
-    let (h, w) = (64, 128);
-    let pair: Vec<f32> = (0..6 * h * w).map(|_| rng.uniform() - 0.5).collect();
-    let imu: Vec<f32> = (0..66).map(|_| rng.uniform() - 0.5).collect();
-    let shape = Shape::from([1, 6, h, w]);
+    let (pair, imu, shape) = noise_input(6);
     let mut s = Session::new();
     let run = |s: &mut Session, m: &UlVio| {
         let p = s.run(m, &pair, shape, &imu).unwrap();
