@@ -158,9 +158,9 @@ pub struct Setup {
     pub kinds: Vec<Kind>,
     /// Frames per segment.
     pub segment: usize,
-    /// The training drive of the calibration frames, and the frames between two of them.
+    /// The training drive of the calibration frames, and how they spread over it.
     pub calib: DriveSpec,
-    pub calib_stride: usize,
+    pub spread: super::calib::Spread,
     /// The test drives, each with its name in the tables.
     pub drives: Vec<(String, DriveSpec)>,
     /// Frames of each test drive (all without).
@@ -182,7 +182,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
         kinds: KINDS.to_vec(),
         segment: SEGMENT,
         calib: DriveSpec::Kitti(c.calib.clone()),
-        calib_stride: c.calib_stride,
+        spread: c.spread(),
         drives: c
             .seqs
             .iter()
@@ -195,9 +195,9 @@ pub fn run(c: &Common) -> Result<(), Error> {
         ),
         what: format!(
             "Blur, rain, snow, contrast at severity 3 cycling in segments of {SEGMENT} frames \
-             (20 s) within each drive; K = 4; proxies from 16 pairs per domain of training \
+             (20 s) within each drive; K = 4; proxies from {} pairs per domain of training \
              drive {}.",
-            c.calib
+            c.calib_pairs, c.calib
         ),
         paper: "the paper: source .137 -> TTA .113, -18 %; ddf 99.6 %".into(),
         plot_title: |seq| format!("KITTI {seq} street world, continual"),
@@ -225,13 +225,7 @@ pub fn run_setup(
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let (kinds, schedule) = cycle_of(&setup.kinds, setup.segment)?;
     let cfg = tta.config();
-    let calib = calibration_in(
-        setup.world,
-        setup.calib.clone(),
-        data,
-        &kinds,
-        setup.calib_stride,
-    )?;
+    let calib = calibration_in(setup.world, setup.calib.clone(), data, &kinds, setup.spread)?;
     let segment = setup.segment;
     let mut main_rows = Vec::new();
     let mut seg_rows = Vec::new();

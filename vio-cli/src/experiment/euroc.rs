@@ -79,7 +79,10 @@ pub fn run(a: &EurocArgs) -> Result<(), Error> {
         kinds: KINDS.to_vec(),
         segment: SEGMENT,
         calib: DriveSpec::Procedural(a.calib),
-        calib_stride: a.calib_stride,
+        spread: super::calib::Spread {
+            stride: a.calib_stride,
+            ..Default::default()
+        },
         drives: a
             .flights
             .iter()

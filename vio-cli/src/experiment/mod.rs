@@ -191,7 +191,10 @@ pub struct Common {
     /// The training drive whose frames calibrate the dictionary's proxies.
     #[arg(long, default_value = "06")]
     pub calib: String,
-    /// Frames between two of its calibration pairs (16 pairs from its start).
+    /// Calibration pairs per domain from that drive (16 until session 11).
+    #[arg(long, default_value_t = calib::PAIRS)]
+    pub calib_pairs: usize,
+    /// Frames between two of its calibration pairs (from its start).
     #[arg(long, default_value_t = calib::STRIDE)]
     pub calib_stride: usize,
     /// The test drives.
@@ -229,8 +232,16 @@ impl Common {
             datasets::synth::DriveSpec::Kitti(self.calib.clone()),
             &self.data,
             kinds,
-            self.calib_stride,
+            self.spread(),
         )
+    }
+
+    /// `--calib-pairs`, `--calib-stride`.
+    fn spread(&self) -> calib::Spread {
+        calib::Spread {
+            pairs: self.calib_pairs,
+            stride: self.calib_stride,
+        }
     }
 
     fn weights(&self) -> Weights {

@@ -140,11 +140,12 @@ pub fn run(c: &Common) -> Result<(), Error> {
         "# Open-set TTA, street world along KITTI {}\n\n\
          Blur, rain, snow, contrast at severity 3 cycling in segments of {SEGMENT} frames within \
          each drive (as `continual`); the dictionary knows blur, rain and snow only (K = 3, \
-         proxies from 16 pairs per domain of training drive {}), so contrast is unseen. `tta`: \
+         proxies from {} pairs per domain of training drive {}), so contrast is unseen. `tta`: \
          the fixed dictionary; `tta-open`: rows created for far ddfs (factor 3 of a proxy's \
          radius, at most 4 rows). Adaptation {}. Command: `{}`\n\n\
          ## Average over the drives\n\n{}\n## Per drive\n\n{}",
         c.seqs.join(", "),
+        c.calib_pairs,
         c.calib,
         c.tta.describe(),
         command_line(),

@@ -148,10 +148,11 @@ pub fn run(c: &Common) -> Result<(), Error> {
     )?;
     let md = format!(
         "# Single shift (paper Fig. 6), street world along KITTI {seq}\n\n\
-         Clean, blur severity 3 from {T0} s to {T1} s, clean again; K = 1 (blur) calibrated on 16 \
+         Clean, blur severity 3 from {T0} s to {T1} s, clean again; K = 1 (blur) calibrated on {} \
          pairs per domain of training drive {}; adaptation {}. \"after\" is the gating check: \
          clean frames after the adaptation episode. The paper: t_rmse .133 -> .093 with TTA \
          (-29.7 %). Command: `{}`\n\n{}",
+        c.calib_pairs,
         c.calib,
         c.tta.describe(),
         command_line(),

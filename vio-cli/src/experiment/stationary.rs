@@ -185,13 +185,14 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
     ];
     let md = format!(
         "# Stationary TTA (paper Table 2), street world along KITTI {}\n\n\
-         Each kind at severity 3 throughout each drive; K = 1 (that kind) calibrated on 16 pairs \
+         Each kind at severity 3 throughout each drive; K = 1 (that kind) calibrated on {} pairs \
          per domain of training drive {}; adaptation {}; the row adapted over the drives in turn \
          for {} pass(es) (the paper: five), carried from drive to drive, and scored on the \
          last (`tta-pass-1`: the first pass's score); FT: {}. Average over the drives of the pose-wise t_rmse. TTA better than the \
          source on {wins} of {} kinds. Command: `{}`\n\n{}\n\
          ## Per drive\n\n{}",
         c.seqs.join(", "),
+        c.calib_pairs,
         c.calib,
         c.tta.describe(),
         a.passes,
