@@ -1,12 +1,14 @@
-//! The dictionary's calibration frames: 16 pairs per domain, spread over the first frames of a
-//! training drive (never a test drive), clean for the source proxy and corrupted for each known
-//! kind.
+//! The dictionary's calibration frames: a few dozen pairs per domain, evenly spaced from the
+//! start of a training drive (never a test drive), clean for the source proxy and corrupted for
+//! each known kind. Only the pairs' frames are rendered and corrupted.
 
 use super::methods::Calibration;
-use super::stream::Rendered;
+use super::stream::{drive_renderer, H, W};
 use datasets::corrupt::Corruption;
-use datasets::schedule::Schedule;
+use datasets::image::Image;
+use datasets::resize::to_network_input;
 use datasets::synth::{DriveSpec, World};
+use rayon::prelude::*;
 use std::path::Path;
 use vio_tta::CALIBRATION_FRAMES;
 
@@ -61,18 +63,39 @@ pub fn calibration_in(
     spread: Spread,
 ) -> Result<Calibration, Error> {
     let (n, stride) = (spread.pairs.max(1), spread.stride.max(1));
-    let r = Rendered::render_in(world, drive, root, Some(stride * (n - 1) + 2))?;
-    let pairs = |s: &Schedule| -> Result<Vec<Vec<f32>>, Error> {
-        let st = r.stream(s)?;
-        (0..n).map(|j| st.pair(stride * j)).collect()
+    let (_, r) = drive_renderer(world, drive, root, Some(stride * (n - 1) + 2))?;
+    // Pair j is frames stride j and stride j + 1, each corrupted with its random layer drawn
+    // for its index, as a stream's frames are.
+    let frames: Vec<(usize, Image)> = (0..2 * n)
+        .into_par_iter()
+        .map(|f| {
+            let i = stride * (f / 2) + f % 2;
+            Ok((i, r.render_frame(i)?.0))
+        })
+        .collect::<Result<_, Error>>()?;
+    let pairs = |c: Option<&Corruption>| -> Result<Vec<Vec<f32>>, Error> {
+        frames
+            .par_chunks(2)
+            .map(|two| {
+                let mut pair = vec![0.0; 6 * H * W];
+                for ((i, img), out) in two.iter().zip(pair.chunks_mut(3 * H * W)) {
+                    let img = match c {
+                        Some(c) => c.apply(img, *i as u64)?,
+                        None => img.clone(),
+                    };
+                    to_network_input(&img, out)?;
+                }
+                Ok(pair)
+            })
+            .collect()
     };
     let mut domains = Vec::new();
     for c in kinds {
         let c = Corruption::new(c.kind, c.severity, SEED, false)?;
-        domains.push(pairs(&Schedule::Stationary(c))?);
+        domains.push(pairs(Some(&c))?);
     }
     Ok(Calibration {
-        clean: pairs(&Schedule::Clean)?,
+        clean: pairs(None)?,
         domains,
     })
 }

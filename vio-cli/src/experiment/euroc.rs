@@ -74,15 +74,16 @@ pub fn run(a: &EurocArgs) -> Result<(), Error> {
     let mut tta = a.tta.for_drone()?;
     tta.lr.get_or_insert(LR);
     let flights: Vec<String> = a.flights.iter().map(|f| format!("flight {f}")).collect();
+    let spread = super::calib::Spread {
+        stride: a.calib_stride,
+        ..Default::default()
+    };
     let setup = Setup {
         world: World::Drone,
         kinds: KINDS.to_vec(),
         segment: SEGMENT,
         calib: DriveSpec::Procedural(a.calib),
-        spread: super::calib::Spread {
-            stride: a.calib_stride,
-            ..Default::default()
-        },
+        spread,
         drives: a
             .flights
             .iter()
@@ -97,10 +98,11 @@ pub fn run(a: &EurocArgs) -> Result<(), Error> {
         what: format!(
             "Procedural flights in the drone world's room (20 Hz, synthesised IMU, {} frames), \
              never trained on; blur, brightness, contrast at severity 3 cycling in segments of \
-             {SEGMENT} frames (10 s); K = 3; proxies from 16 pairs per domain, {} frames apart, \
+             {SEGMENT} frames (10 s); K = 3; proxies from {} pairs per domain, {} frames apart, \
              of training flight {}; the drone-world source model `{}` (`training/drone.sh`).",
             a.frames,
-            a.calib_stride,
+            spread.pairs,
+            spread.stride,
             a.calib,
             a.weights.display()
         ),

@@ -8,7 +8,7 @@ use datasets::image::Image;
 use datasets::kitti::{KittiSequence, SequenceParts};
 use datasets::resize::to_network_input;
 use datasets::schedule::Schedule;
-use datasets::synth::{load_drive, scene_seed, DriveSpec, Renderer, SynthOptions, World};
+use datasets::synth::{load_drive, scene_seed, Drive, DriveSpec, Renderer, SynthOptions, World};
 use rayon::prelude::*;
 use std::path::Path;
 
@@ -41,6 +41,26 @@ pub struct Stream {
     pub domain: Vec<usize>,
 }
 
+/// `drive` (its first `frames` frames when given) and the renderer of `world` along it at
+/// `H x W`, scene seed as `ulvio run` and training use.
+pub fn drive_renderer(
+    world: World,
+    drive: DriveSpec,
+    kitti_root: &Path,
+    frames: Option<usize>,
+) -> Result<(Drive, Renderer), Error> {
+    let mut o = SynthOptions::new(world, drive, "unused");
+    o.kitti_root = Some(kitti_root.to_path_buf());
+    (o.height, o.width) = (Some(H), Some(W));
+    o.frames = frames;
+    let d = load_drive(&o)?;
+    let r = match world {
+        World::Street => Renderer::street(d.poses.clone(), scene_seed(&o), W, H)?,
+        World::Drone => Renderer::drone(d.poses.clone(), scene_seed(&o), W, H)?,
+    };
+    Ok((d, r))
+}
+
 impl Rendered {
     /// Renders `drive` (its first `frames` frames when given) in the street world at `H x W`,
     /// scene seed as `ulvio run --world street` and training use.
@@ -59,15 +79,7 @@ impl Rendered {
         kitti_root: &Path,
         frames: Option<usize>,
     ) -> Result<Self, Error> {
-        let mut o = SynthOptions::new(world, drive, "unused");
-        o.kitti_root = Some(kitti_root.to_path_buf());
-        (o.height, o.width) = (Some(H), Some(W));
-        o.frames = frames;
-        let d = load_drive(&o)?;
-        let r = match world {
-            World::Street => Renderer::street(d.poses.clone(), scene_seed(&o), W, H)?,
-            World::Drone => Renderer::drone(d.poses.clone(), scene_seed(&o), W, H)?,
-        };
+        let (d, r) = drive_renderer(world, drive, kitti_root, frames)?;
         let frames = (0..r.len())
             .into_par_iter()
             .map(|i| r.render_frame(i).map(|(img, _)| img))
@@ -159,12 +171,5 @@ impl Stream {
             }
         }
         self
-    }
-
-    /// Pair `i` as a new buffer.
-    pub fn pair(&self, i: usize) -> Result<Vec<f32>, Error> {
-        let mut v = vec![0.0; 6 * H * W];
-        self.pair_into(i, &mut v)?;
-        Ok(v)
     }
 }
