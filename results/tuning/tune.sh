@@ -11,3 +11,15 @@ for s in 06:09 09:06; do q=${s%:*}; c=${s#*:}
   $B experiment tune --data /work/shared/data/kitti --seq $q --calib $c --frames 500 --clean-secs 10 --kinds blur,rain,snow,contrast --betas 1 --sgd-lrs 1e-3 --adam-lrs --fixed-sigma --matching euclidean --out results/tuning/speed-source-fixed-sigma-$q
   $B experiment tune --data /work/shared/data/kitti --seq $q --calib $c --frames 500 --clean-secs 10 --kinds blur,rain,snow,contrast --betas 1 --sgd-lrs 1e-3 --adam-lrs --source-every 0 --matching euclidean --out results/tuning/speed-adapted-distances-$q
 done
+
+# Session 12 (distance maps fitted on the calibration drive, `--map-distances`; kept off by
+# these): continual on the training drives 06 and 09 (proxies and maps from the other), and on
+# the first 1,500 frames of 00, 02, 08 (proxies and maps from 06, as the test experiments).
+B=${B:-target/release/ulvio}
+for s in 06:09 09:06 00:06 02:06 08:06; do q=${s%:*}; c=${s#*:}
+  f=""; [ $q = 00 ] || [ $q = 02 ] || [ $q = 08 ] && f="--frames 1500"
+  for m in raw mapped; do
+    flag=""; [ $m = mapped ] && flag="--map-distances"
+    $B --threads 1 experiment continual --data /work/shared/data/kitti --seqs $q --calib $c $f --methods source,tta $flag --out results/tuning/maps-$q-$m
+  done
+done

@@ -188,7 +188,14 @@ fn dictionary(root: &Path, tmp: &Path) -> Result<(), Error> {
     }
     assert_eq!(DDF_LEN, domains.proxies()[0].ddf.len());
     let file = tmp.join("dict.safetensors");
-    vio_tta::store::write(&file, &dict, &domains)?;
+    let maps = [
+        vio_tta::DistanceMap::IDENTITY,
+        vio_tta::DistanceMap {
+            slope: 0.8,
+            offset: 0.1,
+        },
+    ];
+    vio_tta::store::write(&file, &dict, &domains, &maps)?;
     put(root, "dictionary", "two-rows", &std::fs::read(&file)?)
 }
 

@@ -4,7 +4,7 @@
 //! source model and the adapting one run on the same frames; a table, plots and CSVs go to
 //! `--out`.
 
-use crate::experiment::calib::calibration;
+use crate::experiment::calib::{calibration, fit_distances};
 use crate::experiment::continual::corrupted_spans;
 use crate::experiment::methods::{run_with, Method, Outcome};
 use crate::experiment::score::{csv, opt, per_pair_t_err, scores, subset_t_rmse, Scores};
@@ -13,7 +13,7 @@ use crate::experiment::{write, TtaArgs};
 use crate::weights_arg::Weights;
 use datasets::corrupt::{Corruption, Kind};
 use datasets::schedule::Schedule;
-use datasets::synth::DriveSpec;
+use datasets::synth::{DriveSpec, World};
 use std::path::{Path, PathBuf};
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
@@ -84,7 +84,10 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
         a.calib_seed,
         a.tta.describe()
     )?;
-    let calib = calibration(DriveSpec::Procedural(a.calib_seed), none, &[blur, rain])?;
+    let drive = DriveSpec::Procedural(a.calib_seed);
+    let mut calib = calibration(drive.clone(), none, &[blur, rain])?;
+    let (t, w) = (&a.tta.teacher, &Weights::Embedded);
+    fit_distances(&mut calib, World::Street, drive, none, &[blur, rain], t, w)?;
     let r = Rendered::render(DriveSpec::Procedural(a.seed), none, Some(a.frames))?;
     let clean = r.stream(&Schedule::Clean)?;
     let corrupted = r.stream_by(schedule(a.frames, blur, rain))?;

@@ -7,7 +7,7 @@ use crate::ddf::{ddf_from_conv1, Ddf, SourceNorm};
 use crate::dictionary::BnDictionary;
 use crate::imu::{check_samples, flat, ImuHistory, ImuSample, ImuWindow, Seq};
 use crate::matching::{Domains, Match, Metric, OpenSet, Proxy};
-use crate::speed::{SpeedFilter, SpeedTeacher};
+use crate::speed::{DistanceMap, SpeedFilter, SpeedTeacher};
 use crate::TtaError;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -27,6 +27,10 @@ pub const DEFAULT_LR: f32 = 1e-3;
 /// The default translation weight `beta` of `L_TTA`: 1, the spec's loss (see [`Config::beta`]
 /// and [`DEFAULT_LR`]).
 pub const DEFAULT_BETA: f32 = 1.0;
+
+/// The least spread (standard deviation, m) of the clean distances that
+/// [`Odometry::calibrate_distances`] fits a line to; below it, a ratio.
+pub const MIN_SPREAD: f64 = 0.1;
 
 /// How an [`Odometry`] runs.
 #[derive(Clone, Debug)]
@@ -191,7 +195,9 @@ pub struct Estimate {
 ///
 /// Before the first frame, record the source domain's ddf proxy with
 /// [`Odometry::calibrate_source`] (clean frame pairs) and the known corrupted domains with
-/// [`Odometry::add_domain`], or load a saved dictionary ([`Odometry::load_dictionary`]).
+/// [`Odometry::add_domain`] (and, for the speed teacher, each one's distance map with
+/// [`Odometry::calibrate_distances`] where clean twins of its pairs exist), or load a saved
+/// dictionary ([`Odometry::load_dictionary`]).
 ///
 /// Once warm (every row in use stepped once), a frame allocates nothing, except one that
 /// creates an open-set row.
@@ -539,6 +545,109 @@ impl Odometry {
         Ok(k)
     }
 
+    /// **\[ours\]** Fits how known domain `k` distorts the source row's distances, for the
+    /// speed teacher ([`SpeedFilter::set_map`]): over `pairs` of `(shifted, clean, imu)` (a
+    /// pair of domain `k`, `6 x H x W`; the same pair before the corruption; its IMU window,
+    /// `11 x 6` values row-major as the network takes it), the least-squares line of the
+    /// fused translation's length on the shifted pair against that on the clean one. Clean
+    /// distances that spread less than [`MIN_SPREAD`] (one speed) cannot place a line: the
+    /// map is then their ratio. No ground truth is needed; the pairs may be made as they are
+    /// taken (a calibration drive of a few hundred pairs need not be held in memory). Returns
+    /// the map; without one a domain's distances are taken as they are. On error the map
+    /// stays as it was.
+    ///
+    /// Needs pairs of one scene in both domains, as a recorded drive corrupted on purpose
+    /// gives; pairs of a real rain drive have no clean twin.
+    pub fn calibrate_distances<I, P, Q, R>(
+        &mut self,
+        k: usize,
+        pairs: I,
+    ) -> Result<DistanceMap, TtaError>
+    where
+        I: IntoIterator<Item = (P, Q, R)>,
+        P: AsRef<[f32]>,
+        Q: AsRef<[f32]>,
+        R: AsRef<[f32]>,
+    {
+        self.check_shifted(k)?;
+        let (len, shape) = (2 * self.frame_len(), self.pair_shape());
+        // Sums of x (clean), y (shifted), x^2, x y.
+        let (mut sx, mut sy, mut sxx, mut sxy, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0usize);
+        for (shifted, clean, imu) in pairs {
+            let w = imu.as_ref();
+            if w.len() != IMU_LEN * IMU_CH || w.iter().any(|v| !v.is_finite()) {
+                return Err(TtaError::Arg(format!(
+                    "IMU window {n}: {} values, wanted {} finite ones",
+                    w.len(),
+                    IMU_LEN * IMU_CH
+                )));
+            }
+            let mut d = [0.0f64; 2];
+            for (d, pair) in d.iter_mut().zip([shifted.as_ref(), clean.as_ref()]) {
+                check_frame(pair, len)?;
+                let (adapter, model, dict) = (&mut self.adapter, &mut self.model, &self.dict);
+                let p =
+                    tensor::flushed(|| adapter.pose_with_row(model, dict, (0, 0), pair, shape, w))?;
+                *d = p[3..].iter().map(|v| f64::from(v * v)).sum::<f64>().sqrt();
+            }
+            let [y, x] = d;
+            (sx, sy, sxx, sxy, n) = (sx + x, sy + y, sxx + x * x, sxy + x * y, n + 1);
+        }
+        let nf = n as f64;
+        let var = sxx / nf.max(1.0) - (sx / nf.max(1.0)).powi(2);
+        let map = if var >= MIN_SPREAD * MIN_SPREAD {
+            let slope = (sxy - sx * sy / nf) / (sxx - sx * sx / nf);
+            DistanceMap {
+                slope,
+                offset: (sy - slope * sx) / nf,
+            }
+        } else {
+            DistanceMap {
+                slope: sy / sx,
+                offset: 0.0,
+            }
+        };
+        if n == 0 || sx <= 1e-3 * nf || !map.is_valid() {
+            return Err(TtaError::Arg(format!(
+                "a distance map from {n} pairs: clean ones moved {sx:.4} m, shifted ones \
+                 {sy:.4} m, giving {map:?} (its slope must be {} or more)",
+                DistanceMap::MIN_SLOPE
+            )));
+        }
+        self.speed.set_map(k, map);
+        Ok(self.speed.map(k))
+    }
+
+    /// Sets known domain `k`'s distance map (see [`Odometry::calibrate_distances`]) to one
+    /// fitted elsewhere: [`DistanceMap::is_valid`], `k` a known shifted domain.
+    pub fn set_distance_map(&mut self, k: usize, map: DistanceMap) -> Result<(), TtaError> {
+        self.check_shifted(k)?;
+        if !map.is_valid() {
+            return Err(TtaError::Arg(format!(
+                "distance map {map:?}: finite, its slope {} or more",
+                DistanceMap::MIN_SLOPE
+            )));
+        }
+        self.speed.set_map(k, map);
+        Ok(())
+    }
+
+    /// Known domain `k`'s distance map ([`Odometry::calibrate_distances`]; the identity for
+    /// the source and for a domain never fitted).
+    pub fn distance_map(&self, k: usize) -> DistanceMap {
+        self.speed.map(k)
+    }
+
+    fn check_shifted(&self, k: usize) -> Result<(), TtaError> {
+        if k == 0 || k >= self.dict.rows() {
+            return Err(TtaError::Arg(format!(
+                "a distance map for known domain {k}: rows 1..{} are known",
+                self.dict.rows()
+            )));
+        }
+        Ok(())
+    }
+
     /// Forgets the stream (previous frame, kept IMU samples, accumulated pose, speed), keeping the
     /// dictionary and proxies: the next frame starts a new trajectory at the identity.
     pub fn reset(&mut self) {
@@ -549,17 +658,19 @@ impl Odometry {
         self.speed.reset();
     }
 
-    /// Saves the dictionary rows, the proxies and the open-set bookkeeping to `path`
+    /// Saves the dictionary rows, the proxies, the distance maps and the open-set bookkeeping to `path`
     /// (safetensors, written atomically; see [`crate::store`]). Needs the source proxy.
     pub fn save_dictionary(&self, path: &Path) -> Result<(), TtaError> {
-        crate::store::write(path, &self.dict, &self.domains)
+        let maps: Vec<DistanceMap> = (0..self.dict.rows()).map(|k| self.speed.map(k)).collect();
+        crate::store::write(path, &self.dict, &self.domains, &maps)
     }
 
     /// Replaces the dictionary and proxies by those saved in `path`; errors, naming the file and
     /// leaving the odometry as it was, when it is not a dictionary file or one for another
     /// model. Every row's optimizer state starts afresh.
     pub fn load_dictionary(&mut self, path: &Path) -> Result<(), TtaError> {
-        let (dict, domains) = crate::store::read(path, &self.dict)?;
+        let (dict, domains, maps) = crate::store::read(path, &self.dict)?;
+        self.speed.set_maps(&maps[1..]);
         self.rows = vec![RowState::new(&self.cfg); dict.rows()];
         self.dict = dict;
         self.domains = domains;

@@ -17,6 +17,19 @@
 //! pull (07 under blur at `beta = 1`: +63 % t_rmse; on training drive 06, +212 %), because the
 //! row is taught the filter's distances and the filter then hears them back.
 //!
+//! A corruption that hides texture pulls the source row's distances toward a middling one (snow
+//! at severity 3 over training drives 06 and 09: `0.63 d + 0.20` m for a clean distance `d`,
+//! right at 0.6 m per pair, 18 % short at 1.2 m): an error that lasts as long as the domain
+//! does, which no filter averages out, and the labels inherit it. Each known domain's map is
+//! fitted once on calibration pairs, corrupted against clean, with no ground truth
+//! ([`crate::Odometry::calibrate_distances`], **\[ours\]**), and the filter takes that
+//! domain's distances through its inverse ([`SpeedFilter::set_map`]). Opt-in: fitted on one
+//! drive, a map judges another's distortion only roughly (it depends on the scene as well as
+//! the speed). The street continual experiment gained with them on training drives 06 and 09
+//! (each with maps from the other: -20.9 -> -28.1 %, -4.1 -> -32.5 %) and lost on the first
+//! 1,500 frames of 00, 02, 08 (maps from 06; mean -7.3 -> -5.5 %; `results/tuning/README.md`,
+//! session 12).
+//!
 //! Chosen on the training drives 06 and 09 only (street world, real IMU, `results/tuning/`):
 //! over blur, rain, snow and contrast at severity 3 the labels' t_rmse is 0.44-1.01 times the
 //! source's fused pose's.
@@ -57,6 +70,44 @@ pub struct SpeedTeacher {
     /// `Some(0.2)` gained (continual -24 % against -14 %), on the test drives it lost (-11.5 %
     /// against -13.0 %): see `results/tuning/README.md`, session 11.
     pub turn_sigma: Option<f64>,
+}
+
+/// **\[ours\]** How a shifted domain distorts the source row's distances: a true distance `d`
+/// (m) comes out as `slope d + offset`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DistanceMap {
+    /// Metres out per metre in.
+    pub slope: f64,
+    /// Metres out at no motion.
+    pub offset: f64,
+}
+
+impl DistanceMap {
+    /// Distances as they are.
+    pub const IDENTITY: DistanceMap = DistanceMap {
+        slope: 1.0,
+        offset: 0.0,
+    };
+
+    /// The least slope a map may have: a flatter one would tell distances apart too little to
+    /// invert.
+    pub const MIN_SLOPE: f64 = 0.2;
+
+    /// Whether both numbers are finite and the slope at least [`DistanceMap::MIN_SLOPE`].
+    pub fn is_valid(&self) -> bool {
+        self.slope.is_finite() && self.offset.is_finite() && self.slope >= Self::MIN_SLOPE
+    }
+
+    /// The true distance a distance `z` out of the map stands for, never below 0 (a car does
+    /// not move backwards by a pair's worth); a NaN stays NaN (no distance).
+    pub fn invert(&self, z: f64) -> f64 {
+        let d = (z - self.offset) / self.slope;
+        if d < 0.0 {
+            0.0
+        } else {
+            d
+        }
+    }
 }
 
 /// The least yaw rate (rad/s) whose turn [`SpeedTeacher::turn_sigma`] reads a speed from.
@@ -139,6 +190,9 @@ pub struct SpeedFilter {
     /// Per shifted domain `k` (at `k - 1`): what its innovations told of its distances' error
     /// ([`SpeedTeacher::learn_sigma`]).
     noise: Vec<Noise>,
+    /// Per shifted domain `k` (at `k - 1`): the source row's distance under it as a function of
+    /// the clean one ([`SpeedFilter::set_map`]); the identity until set.
+    maps: Vec<DistanceMap>,
     /// Shifted pairs seen since the last reset, for [`SpeedTeacher::source_every`].
     shifted_pairs: u64,
     /// Running mean of the lateral specific force the speed does not explain, `a_y - v w_z`
@@ -220,6 +274,7 @@ impl SpeedFilter {
             cfg,
             state: None,
             noise: Vec::new(),
+            maps: Vec::new(),
             shifted_pairs: 0,
             lateral: (0.0, 0),
         }
@@ -271,6 +326,41 @@ impl SpeedFilter {
         }
     }
 
+    /// **\[ours\]** Says that under shifted domain `k` a true distance `d` comes out of the
+    /// source row as `map.slope d + map.offset` (the odometry fits it on calibration pairs:
+    /// [`crate::Odometry::calibrate_distances`]); the filter then takes domain `k`'s distances
+    /// through the inverse. Kept in f32; ignored for `k = 0` or a map that is not
+    /// [`DistanceMap::is_valid`].
+    pub fn set_map(&mut self, k: usize, map: DistanceMap) {
+        if k == 0 || !map.is_valid() {
+            return;
+        }
+        if self.maps.len() < k {
+            self.maps.resize(k, DistanceMap::IDENTITY);
+        }
+        // In f32, as a dictionary file keeps it: a saved filter comes back to the bit.
+        let f = |v: f64| f64::from(v as f32);
+        self.maps[k - 1] = DistanceMap {
+            slope: f(map.slope),
+            offset: f(map.offset),
+        };
+    }
+
+    /// Replaces every shifted domain's map: `maps[k - 1]` is domain `k`'s (as a dictionary
+    /// file holds them).
+    pub(crate) fn set_maps(&mut self, maps: &[DistanceMap]) {
+        self.maps = maps.to_vec();
+    }
+
+    /// Domain `k`'s distance map ([`SpeedFilter::set_map`]; the identity for the source and
+    /// for a domain never fitted).
+    pub fn map(&self, k: usize) -> DistanceMap {
+        k.checked_sub(1)
+            .and_then(|i| self.maps.get(i))
+            .copied()
+            .unwrap_or(DistanceMap::IDENTITY)
+    }
+
     /// The speed (m/s) at the end of the last updated pair, once one distance was seen.
     pub fn speed(&self) -> Option<f64> {
         self.state.map(|s| s.v)
@@ -294,11 +384,13 @@ impl SpeedFilter {
 
     /// Takes the fused pose's distance `z` (m) over the pair, matched to domain `k` (0: the
     /// source), and moves the filter to the pair's end. A non-finite `z` only moves it; the
-    /// first finite one starts it.
+    /// first finite one starts it. Domain `k`'s distances count through the inverse of its
+    /// [`SpeedFilter::map`].
     pub fn update(&mut self, window: &ImuWindow, dt: f64, z: f64, k: usize) {
         if !(dt.is_finite() && dt > 0.0) {
             return;
         }
+        let z = self.map(k).invert(z);
         let Integrals {
             dv,
             s,
@@ -483,6 +575,52 @@ mod tests {
         }
         let d = f.predict(&w, dt).unwrap();
         assert!((d - 0.8).abs() < 0.02, "{d}");
+    }
+
+    #[test]
+    fn a_domains_map_is_taken_off_its_distances() {
+        // 8 m/s throughout; 30 s of clean distances, then a minute of a domain whose distances
+        // are 0.6 d + 0.2 (0.68 m for the true 0.8). Unmapped the filter comes to believe them;
+        // told the domain's map, it keeps the true speed.
+        let (dt, w) = (0.1, window(|_| 0.0));
+        let map = DistanceMap {
+            slope: 0.6,
+            offset: 0.2,
+        };
+        let run = |map: Option<DistanceMap>| {
+            let mut f = SpeedFilter::new(SpeedTeacher::default());
+            if let Some(m) = map {
+                f.set_map(1, m);
+            }
+            for _ in 0..300 {
+                f.update(&w, dt, 0.8, 0);
+            }
+            for _ in 0..600 {
+                f.update(&w, dt, 0.6 * 0.8 + 0.2, 1);
+            }
+            f.predict(&w, dt).unwrap()
+        };
+        let raw = run(None);
+        assert!((raw - 0.68).abs() < 0.02, "{raw}");
+        let mapped = run(Some(map));
+        assert!((mapped - 0.8).abs() < 1e-6, "{mapped}");
+        // Kept in f32; the source's and invalid maps are ignored.
+        let mut f = SpeedFilter::new(SpeedTeacher::default());
+        f.set_map(2, map);
+        assert_eq!(f.map(2).slope, f64::from(0.6f32));
+        assert_eq!(f.map(1), DistanceMap::IDENTITY);
+        for (k, slope, offset) in [
+            (0, 0.5, 0.0),
+            (1, f64::NAN, 0.0),
+            (1, 0.1, 0.0),
+            (1, 1.0, f64::INFINITY),
+        ] {
+            f.set_map(k, DistanceMap { slope, offset });
+        }
+        assert_eq!([f.map(0), f.map(1)], [DistanceMap::IDENTITY; 2]);
+        // A distance below the offset stands for no motion; no distance stays none.
+        assert_eq!(map.invert(0.1), 0.0);
+        assert!(map.invert(f64::NAN).is_nan());
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! | `ddf.radius` | f32 `[K+1]` | their radii `r_k` |
 //! | `ddf.frames` | i64 `[K+1]` | frames each proxy is the mean of |
 //! | `ddf.created` | i64 `[K+1]` | 1 for a proxy created at run time, 0 for a calibrated one |
+//! | `speed.slope`, `speed.offset` | f32 `[K+1]` each | each domain's distance map, the identity (1, 0) for row 0 ([`crate::SpeedFilter::set_map`]; optional: absent, all the identity) |
 //!
 //! Metadata: `format` = [`FORMAT`], `bn_layout` = the rows' parameter names and lengths
 //! ([`BnDictionary::layout`]), `frozen_fingerprint` = the hash of the model's other weights
@@ -19,7 +20,7 @@
 use crate::ddf::DDF_LEN;
 use crate::dictionary::BnDictionary;
 use crate::matching::{Domains, Origin, Proxy};
-use crate::{DictionaryProblem, TtaError};
+use crate::{DictionaryProblem, DistanceMap, TtaError};
 use std::path::Path;
 use tensor::Tensor;
 use vio_model::weights::{
@@ -44,17 +45,24 @@ fn model_err(path: &Path, e: ModelError) -> TtaError {
     }
 }
 
-/// Writes `dict` and its proxies `domains` (one per row) to `path`, atomically.
-pub fn write(path: &Path, dict: &BnDictionary, domains: &Domains) -> Result<(), TtaError> {
+/// Writes `dict`, its proxies `domains` and its distance maps `maps` (one of each per row) to
+/// `path`, atomically.
+pub fn write(
+    path: &Path,
+    dict: &BnDictionary,
+    domains: &Domains,
+    maps: &[DistanceMap],
+) -> Result<(), TtaError> {
     let p = domains.proxies();
     if p.is_empty() {
         return Err(TtaError::NotCalibrated);
     }
     let k = dict.rows();
-    if p.len() != k {
+    if p.len() != k || maps.len() != k {
         return Err(TtaError::Arg(format!(
-            "{} proxies for {k} dictionary rows",
-            p.len()
+            "{} proxies and {} distance maps for {k} dictionary rows",
+            p.len(),
+            maps.len()
         )));
     }
     let f32t = |dims: &[usize], v: Vec<f32>| {
@@ -90,6 +98,14 @@ pub fn write(path: &Path, dict: &BnDictionary, domains: &Domains) -> Result<(), 
             ),
         ),
     ];
+    tensors.push((
+        "speed.slope".into(),
+        f32t(&[k], maps.iter().map(|m| m.slope as f32).collect())?,
+    ));
+    tensors.push((
+        "speed.offset".into(),
+        f32t(&[k], maps.iter().map(|m| m.offset as f32).collect())?,
+    ));
     if let Some(w) = domains.whitening() {
         let w = w.to_vec();
         tensors.push(("ddf.whitening".into(), f32t(&[DDF_LEN, DDF_LEN], w)?));
@@ -112,27 +128,24 @@ pub fn write(path: &Path, dict: &BnDictionary, domains: &Domains) -> Result<(), 
 }
 
 /// Reads a dictionary saved by [`write()`] for the model whose source dictionary is `source`
-/// (its row 0 and layout are checked against it). Returns the dictionary and its proxies.
-pub fn read(path: &Path, source: &BnDictionary) -> Result<(BnDictionary, Domains), TtaError> {
+/// (its row 0 and layout are checked against it). Returns the dictionary, its proxies and
+/// its distance maps.
+pub fn read(path: &Path, source: &BnDictionary) -> Result<Saved, TtaError> {
     let ck = read_safetensors(path).map_err(|e| model_err(path, e))?;
     from_checkpoint(&ck, path, source)
 }
 
 /// [`read()`] on a dictionary file's bytes; `path` names them in errors.
-pub fn parse(
-    bytes: &[u8],
-    path: &Path,
-    source: &BnDictionary,
-) -> Result<(BnDictionary, Domains), TtaError> {
+pub fn parse(bytes: &[u8], path: &Path, source: &BnDictionary) -> Result<Saved, TtaError> {
     let ck = parse_safetensors(bytes, path).map_err(|e| model_err(path, e))?;
     from_checkpoint(&ck, path, source)
 }
 
-fn from_checkpoint(
-    ck: &Checkpoint,
-    path: &Path,
-    source: &BnDictionary,
-) -> Result<(BnDictionary, Domains), TtaError> {
+/// What a dictionary file holds: the rows, their proxies, and their distance maps (row 0's
+/// the identity).
+pub type Saved = (BnDictionary, Domains, Vec<DistanceMap>);
+
+fn from_checkpoint(ck: &Checkpoint, path: &Path, source: &BnDictionary) -> Result<Saved, TtaError> {
     let format = |m: String| err(path, DictionaryProblem::Format(m));
     let mismatch = |m: String| err(path, DictionaryProblem::Mismatch(m));
     match ck.metadata.get("format") {
@@ -226,6 +239,34 @@ fn from_checkpoint(
             Some(m)
         }
     };
+    let maps = match (ck.get("speed.slope"), ck.get("speed.offset")) {
+        (None, None) => vec![DistanceMap::IDENTITY; k],
+        _ => {
+            let (ns, slope) = floats("speed.slope", None)?;
+            let (no, offset) = floats("speed.offset", None)?;
+            let maps: Vec<DistanceMap> = slope
+                .iter()
+                .zip(offset)
+                .map(|(&s, &o)| DistanceMap {
+                    slope: f64::from(s),
+                    offset: f64::from(o),
+                })
+                .collect();
+            if ns != k || no != k || maps[0] != DistanceMap::IDENTITY {
+                return Err(format(format!(
+                    "`speed.slope` and `speed.offset` must hold {k} values each, row 0's 1 and 0"
+                )));
+            }
+            if let Some(i) = maps.iter().position(|m| !m.is_valid()) {
+                return Err(format(format!(
+                    "distance map {i}: {:?}, its slope under {}",
+                    maps[i],
+                    DistanceMap::MIN_SLOPE
+                )));
+            }
+            maps
+        }
+    };
     let mut dict = source.clone();
     dict.set_rows_after_source(&rows[source.row_len()..]);
     let mut domains = Domains::new();
@@ -254,5 +295,5 @@ fn from_checkpoint(
             },
         );
     }
-    Ok((dict, domains))
+    Ok((dict, domains, maps))
 }

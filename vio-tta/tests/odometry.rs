@@ -7,7 +7,8 @@ use tensor::{Shape, Threads};
 use vio_model::net::{pose_loss, ALPHA};
 use vio_model::{ForwardOpts, UlVio};
 use vio_tta::{
-    Config, ImuSample, ImuWindow, OpenSet, Optimizer, Origin, SpeedFilter, TtaError, Update,
+    Config, DistanceMap, ImuSample, ImuWindow, OpenSet, Optimizer, Origin, SpeedFilter, TtaError,
+    Update,
 };
 
 mod common;
@@ -839,5 +840,187 @@ fn a_distance_from_another_sensor_sets_the_next_label_only() {
             .unwrap()
             .unwrap();
         assert!(norm(e.label).is_finite());
+    });
+}
+
+/// The pairs `[f(j) | f(j + 1)]` for `j` in `from..from + n`.
+fn pairs_of(f: fn(u64) -> Vec<f32>, from: u64, n: u64) -> Vec<Vec<f32>> {
+    (from..from + n).map(|j| pair(&f(j), &f(j + 1))).collect()
+}
+
+#[test]
+fn a_domains_distance_map_is_the_line_through_the_source_rows_distances() {
+    // Fitted with the source row on dark pairs against the same pairs clean; checked against a
+    // least-squares line through the inference path's own distances (another implementation).
+    let (dark_pairs, clean_pairs) = (pairs_of(dark, 300, 4), pairs_of(clean, 300, 4));
+    // Windows of four speeds, so that the clean distances spread.
+    let windows: Vec<Vec<f32>> = (0..4)
+        .map(|i| {
+            window(i)
+                .iter()
+                .enumerate()
+                .map(|(j, v)| if j % 6 == 0 { v + 2.0 * i as f32 } else { *v })
+                .collect()
+        })
+        .collect();
+    let triples = |a: &[Vec<f32>], b: &[Vec<f32>]| {
+        let (a, b) = (a.to_vec(), b.to_vec());
+        a.into_iter()
+            .zip(b)
+            .zip(windows.clone())
+            .map(|((a, b), w)| (a, b, w))
+    };
+    pooled(|| {
+        // Trained weights: a fresh initialisation hardly tells dark pairs from clean ones.
+        let mut o = calibrated_on(UlVio::embedded().unwrap(), Config::new(H, W));
+        assert_eq!(o.distance_map(1), DistanceMap::IDENTITY);
+        let m = UlVio::embedded().unwrap();
+        let mut session = vio_model::infer::Session::new();
+        let mut lengths = |pairs: &[Vec<f32>]| -> Vec<f64> {
+            pairs
+                .iter()
+                .zip(&windows)
+                .map(|(p, w)| {
+                    let y = session
+                        .run(&m, p, tensor::Shape::from([1, 6, H, W]), w)
+                        .unwrap();
+                    y.fused[3..]
+                        .iter()
+                        .map(|v| f64::from(v * v))
+                        .sum::<f64>()
+                        .sqrt()
+                })
+                .collect()
+        };
+        let (y, x) = (lengths(&dark_pairs), lengths(&clean_pairs));
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let (mx, my) = (mean(&x), mean(&y));
+        let spread = (x.iter().map(|v| (v - mx).powi(2)).sum::<f64>() / 4.0).sqrt();
+        assert!(
+            spread > vio_tta::MIN_SPREAD,
+            "the windows spread the speeds: {spread}"
+        );
+        let slope = x
+            .iter()
+            .zip(&y)
+            .map(|(a, b)| (a - mx) * (b - my))
+            .sum::<f64>()
+            / x.iter().map(|a| (a - mx).powi(2)).sum::<f64>();
+        let want = (slope, my - slope * mx);
+        let got = o
+            .calibrate_distances(1, triples(&dark_pairs, &clean_pairs))
+            .unwrap();
+        assert_eq!(o.distance_map(1), got);
+        assert!(
+            (got.slope - want.0).abs() < 1e-4 && (got.offset - want.1).abs() < 1e-4,
+            "{got:?} vs {want:?}"
+        );
+        assert!(
+            (got.slope - 1.0).abs() > 1e-2,
+            "dark pairs move the model: {got:?}"
+        );
+        // A domain's pairs that are their clean twins map to themselves.
+        let same = o
+            .calibrate_distances(1, triples(&clean_pairs, &clean_pairs))
+            .unwrap();
+        assert!(
+            (same.slope - 1.0).abs() < 1e-6 && same.offset.abs() < 1e-6,
+            "{same:?}"
+        );
+        // One speed: a ratio.
+        let one = vec![windows[1].clone(); 4];
+        let ratio = o
+            .calibrate_distances(
+                1,
+                dark_pairs
+                    .iter()
+                    .zip(&clean_pairs)
+                    .zip(&one)
+                    .map(|((a, b), w)| (a, b, w)),
+            )
+            .unwrap();
+        assert_eq!(ratio.offset, 0.0);
+    });
+}
+
+#[test]
+fn a_distance_map_changes_the_labels_after_the_first_shifted_pair() {
+    // Clean pairs teach the speed, dark ones follow. Told that domain 1's distances are half
+    // the true ones, the filter doubles them; the labels up to the first shifted pair's,
+    // predicted before any shifted distance, are the same.
+    let frames: Vec<Vec<f32>> = (10..14).map(clean).chain((201..206).map(dark)).collect();
+    let labels = |slope: Option<f64>| {
+        let mut o = calibrated(5, Config::new(H, W));
+        if let Some(slope) = slope {
+            let offset = 0.0;
+            o.set_distance_map(1, DistanceMap { slope, offset })
+                .unwrap();
+        }
+        o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
+        (1..frames.len())
+            .map(|i| {
+                let e = o
+                    .push(&frames[i], i as f64 * DT, &imu_for_frame(i))
+                    .unwrap()
+                    .unwrap();
+                e.label.to_array()
+            })
+            .collect::<Vec<_>>()
+    };
+    pooled(|| {
+        let (plain, one, half) = (labels(None), labels(Some(1.0)), labels(Some(0.5)));
+        assert_eq!(plain, one);
+        assert_eq!(plain[..4], half[..4]);
+        let len = |l: &[f32; 6]| l[3..].iter().map(|v| v * v).sum::<f32>().sqrt();
+        let ratio = len(&half[7]) / len(&plain[7]);
+        assert!(ratio > 1.05, "{:?} vs {:?}", half[7], plain[7]);
+    });
+}
+
+#[test]
+fn a_distance_map_checks_its_arguments_and_changes_nothing_on_error() {
+    let p = pairs_of(dark, 300, 2);
+    let w: Vec<Vec<f32>> = (0..2).map(window).collect();
+    pooled(|| {
+        let mut o = calibrated(5, Config::new(H, W));
+        let before = snapshot(&o);
+        let t = |p: &[Vec<f32>], w: &[Vec<f32>]| {
+            p.iter()
+                .zip(w)
+                .map(|(a, w)| (a.clone(), a.clone(), w.clone()))
+                .collect::<Vec<_>>()
+        };
+        let moved = t(&p, &w);
+        let mut short_pair = moved.clone();
+        short_pair[1].0.truncate(10);
+        let mut short_clean = moved.clone();
+        short_clean[1].1.truncate(10);
+        for e in [
+            o.calibrate_distances(0, moved.clone()),
+            o.calibrate_distances(2, moved.clone()),
+            o.calibrate_distances(1, Vec::<(Vec<f32>, Vec<f32>, Vec<f32>)>::new()),
+            o.calibrate_distances(1, t(&p, &[vec![0.0f32; 65], window(1)])),
+            o.calibrate_distances(1, t(&p, &[window(0), vec![f32::NAN; 66]])),
+            o.calibrate_distances(1, short_pair),
+            o.calibrate_distances(1, short_clean),
+        ] {
+            assert!(
+                matches!(e, Err(TtaError::Arg(_) | TtaError::FrameSize { .. })),
+                "{e:?}"
+            );
+        }
+        for (slope, offset) in [
+            (0.1, 0.0),
+            (-1.0, 0.0),
+            (f64::NAN, 0.0),
+            (1.0, f64::INFINITY),
+        ] {
+            let e = o.set_distance_map(1, DistanceMap { slope, offset });
+            assert!(matches!(e, Err(TtaError::Arg(_))), "{e:?}");
+        }
+        let e = o.set_distance_map(0, DistanceMap::IDENTITY);
+        assert!(matches!(e, Err(TtaError::Arg(_))));
+        assert_eq!(o.distance_map(1), DistanceMap::IDENTITY);
+        assert_eq!(snapshot(&o), before);
     });
 }

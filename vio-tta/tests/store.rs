@@ -30,6 +30,11 @@ fn adapted(seed: u64) -> vio_tta::Odometry {
     for (i, f) in [bright(1), bright(2), bright(3)].iter().enumerate() {
         o.push(f, i as f64 * DT, &imu_for_frame(i)).unwrap();
     }
+    let map = vio_tta::DistanceMap {
+        slope: 0.8,
+        offset: 0.1,
+    };
+    o.set_distance_map(1, map).unwrap();
     let p = o.domains().proxies();
     assert_eq!(p.len(), 3);
     assert_eq!((p[2].origin, p[2].frames), (Origin::Created, 2));
@@ -68,6 +73,19 @@ fn a_saved_dictionary_restores_every_row_and_proxy() {
         fresh.load_dictionary(&file).unwrap();
         assert_eq!(fresh.dictionary(), o.dictionary());
         assert_eq!(fresh.domains(), o.domains());
+        // The distance maps travel too (in f32); the open-set row's is the identity.
+        let f32_map = vio_tta::DistanceMap {
+            slope: f64::from(0.8f32),
+            offset: f64::from(0.1f32),
+        };
+        assert_eq!(
+            (0..3).map(|k| fresh.distance_map(k)).collect::<Vec<_>>(),
+            [
+                vio_tta::DistanceMap::IDENTITY,
+                f32_map,
+                vio_tta::DistanceMap::IDENTITY
+            ]
+        );
         // The whitened matching travels with the file (a fresh odometry's is only the default).
         assert_eq!(fresh.domains().metric(), vio_tta::Metric::Whitened);
         let (p, q) = (o.domains().proxies()[0].ddf, o.domains().proxies()[1].ddf);
@@ -154,6 +172,27 @@ fn bad_files_give_typed_errors_naming_the_file_and_change_nothing() {
         check(
             "no_radius.safetensors",
             Some(edit(&|ck| ck.tensors.retain(|(n, _)| n != "ddf.radius"))),
+            false,
+        );
+        for (name, tensor, at, v) in [
+            ("flat_map.safetensors", "speed.slope", 1, 0.05),
+            ("source_map.safetensors", "speed.offset", 0, 0.1),
+        ] {
+            check(
+                name,
+                Some(edit(&|ck| {
+                    if let Some((_, Value::F32(t))) =
+                        ck.tensors.iter_mut().find(|(n, _)| n == tensor)
+                    {
+                        t.data_mut()[at] = v;
+                    }
+                })),
+                false,
+            );
+        }
+        check(
+            "half_map.safetensors",
+            Some(edit(&|ck| ck.tensors.retain(|(n, _)| n != "speed.offset"))),
             false,
         );
         check(

@@ -4,6 +4,8 @@
 
 use super::methods::Calibration;
 use super::stream::{drive_renderer, H, W};
+use super::TeacherArgs;
+use crate::weights_arg::Weights;
 use datasets::corrupt::Corruption;
 use datasets::image::Image;
 use datasets::resize::to_network_input;
@@ -97,5 +99,93 @@ pub fn calibration_in(
     Ok(Calibration {
         clean: pairs(None)?,
         domains,
+        maps: None,
     })
+}
+
+/// Pairs per domain the speed teacher's distance maps are fitted on (`--map-distances`,
+/// `--map-pairs`; session 12), spread evenly over the whole calibration drive, so that they
+/// span its speeds: a corruption's distortion depends on the speed (snow's `0.63 d + 0.20`:
+/// right at 0.6 m per pair, 18 % short at 1.2 m).
+pub const MAP_PAIRS: usize = 200;
+
+/// When `teacher` is the speed teacher with `--map-distances`, fits each of `kinds`' distance
+/// map ([`vio_tta::Odometry::calibrate_distances`]) with the source row of `weights` on
+/// `--map-pairs` pairs spread evenly over `drive` of `world` (each clean and corrupted as the
+/// calibration's; no ground truth), into `calib.maps`; else leaves them `None`. The frames
+/// are rendered once; the pairs are made as they are measured.
+pub fn fit_distances(
+    calib: &mut Calibration,
+    world: World,
+    drive: DriveSpec,
+    root: &Path,
+    kinds: &[Corruption],
+    teacher: &TeacherArgs,
+    weights: &Weights,
+) -> Result<(), Error> {
+    if teacher.name() != "speed" || !teacher.map_distances {
+        calib.maps = None;
+        return Ok(());
+    }
+    let model = super::methods::load(weights)?;
+    let pairs = teacher.map_pairs;
+    let (d, r) = drive_renderer(world, drive, root, None)?;
+    let last = r
+        .len()
+        .checked_sub(2)
+        .ok_or("a calibration drive of one frame")?;
+    let n = pairs.clamp(1, last + 1);
+    // Pair j: frames i, i + 1 for i evenly spread over 0..=last.
+    let firsts: Vec<usize> = (0..n).map(|j| j * last / (n - 1).max(1)).collect();
+    let frames: Vec<(usize, Image)> = firsts
+        .par_iter()
+        .flat_map(|&i| [i, i + 1])
+        .map(|i| Ok((i, r.render_frame(i)?.0)))
+        .collect::<Result<_, Error>>()?;
+    let imu: Vec<[f32; 66]> = firsts
+        .iter()
+        .map(|&i| {
+            let mut w = [0.0f32; 66];
+            // Samples 10 i ..= 10 (i + 1): the window of the pair starting at frame i.
+            for (o, x) in w
+                .iter_mut()
+                .zip(d.imu[10 * i..=10 * i + 10].iter().flatten())
+            {
+                *o = *x as f32;
+            }
+            w
+        })
+        .collect();
+    let pair = |c: Option<&Corruption>, two: &[(usize, Image)]| -> Result<Vec<f32>, Error> {
+        let mut pair = vec![0.0; 6 * H * W];
+        for ((i, img), out) in two.iter().zip(pair.chunks_mut(3 * H * W)) {
+            match c {
+                Some(c) => to_network_input(&c.apply(img, *i as u64)?, out)?,
+                None => to_network_input(img, out)?,
+            }
+        }
+        Ok(pair)
+    };
+    let mut odo = super::methods::calibrated_odometry(model, calib, &vio_tta::Config::new(H, W))?;
+    let mut maps = Vec::new();
+    for (k, c) in kinds.iter().enumerate() {
+        let c = Corruption::new(c.kind, c.severity, SEED, false)?;
+        let mut failed = None;
+        let triples = frames.chunks(2).zip(&imu).map_while(|(two, w)| {
+            match pair(Some(&c), two).and_then(|p| Ok((p, pair(None, two)?, w))) {
+                Ok(t) => Some(t),
+                Err(e) => {
+                    failed = Some(e);
+                    None
+                }
+            }
+        });
+        let m = odo.calibrate_distances(k + 1, triples);
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        maps.push(m?);
+    }
+    calib.maps = Some(maps);
+    Ok(())
 }

@@ -4,7 +4,7 @@
 //! overall and per kind, t_rel, r_rel, ddf accuracy per segment, the confusion matrix, ms per
 //! frame; plots of the error over time and the trajectories.
 
-use super::calib::calibration_in;
+use super::calib::{calibration_in, fit_distances};
 use super::methods::{run as run_method, Method, Outcome};
 use super::score::{markdown, opt, per_pair_t_err, scores, subset_t_rmse, windowed_mean};
 use super::stream::{Rendered, Stream};
@@ -225,7 +225,20 @@ pub fn run_setup(
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let (kinds, schedule) = cycle_of(&setup.kinds, setup.segment)?;
     let cfg = tta.config();
-    let calib = calibration_in(setup.world, setup.calib.clone(), data, &kinds, setup.spread)?;
+    let mut calib = calibration_in(setup.world, setup.calib.clone(), data, &kinds, setup.spread)?;
+    let (world, drive) = (setup.world, setup.calib.clone());
+    fit_distances(
+        &mut calib,
+        world,
+        drive,
+        data,
+        &kinds,
+        &tta.teacher,
+        weights,
+    )?;
+    if calib.maps.is_some() {
+        outln!("calibration{}", calib.describe_maps(&kinds))?;
+    }
     let segment = setup.segment;
     let mut main_rows = Vec::new();
     let mut seg_rows = Vec::new();
@@ -360,13 +373,14 @@ pub fn run_setup(
         .collect();
     let ch: Vec<&str> = conf_header.iter().map(String::as_str).collect();
     let md = format!(
-        "# {}\n\n{} Adaptation {}. Command: `{}`\n\n\
+        "# {}\n\n{} Adaptation {}{}. Command: `{}`\n\n\
          ## Average over the drives ({})\n\n{}\n\
          ddf accuracy over all pairs: {:.2} % ({hits} of {total}).\n\n\
          ## Per drive\n\n{}\n## Confusion matrix (pairs; tta)\n\n{}",
         setup.title,
         setup.what,
         tta.describe(),
+        calib.describe_maps(&kinds),
         command_line(),
         setup.paper,
         markdown(&sum_header, &sum_rows),

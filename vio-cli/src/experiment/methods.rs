@@ -82,7 +82,29 @@ impl Method {
 /// known domain `k = 1..`, corrupted ones (from a training drive, never the test drive).
 pub struct Calibration {
     pub clean: Vec<Vec<f32>>,
+    /// Per known domain, the clean pairs corrupted.
     pub domains: Vec<Vec<Vec<f32>>>,
+    /// Per known domain, the speed teacher's distance map ([`super::calib::fit_distances`];
+    /// `None`, the default: every domain's distances as they are).
+    pub maps: Option<Vec<vio_tta::DistanceMap>>,
+}
+
+impl Calibration {
+    /// `"; distance maps blur 0.80 d + 0.18, rain 1.05 d - 0.02"` for the known `kinds` (row
+    /// k is `kinds[k - 1]`), or nothing without maps.
+    pub fn describe_maps(&self, kinds: &[datasets::corrupt::Corruption]) -> String {
+        self.maps.as_ref().map_or(String::new(), |m| {
+            let each: Vec<String> = kinds
+                .iter()
+                .zip(m)
+                .map(|(c, m)| {
+                    let sign = if m.offset < 0.0 { '-' } else { '+' };
+                    format!("{} {:.2} d {sign} {:.2}", c.kind, m.slope, m.offset.abs())
+                })
+                .collect();
+            format!("; distance maps {}", each.join(", "))
+        })
+    }
 }
 
 /// What a method gave on a stream.
@@ -228,7 +250,10 @@ pub fn calibrated_odometry(
     let mut odo = Odometry::new(model, cfg.clone())?;
     odo.calibrate_source(&calib.clean)?;
     for d in &calib.domains {
-        odo.add_domain(d)?;
+        let k = odo.add_domain(d)?;
+        if let Some(m) = &calib.maps {
+            odo.set_distance_map(k, m[k - 1])?;
+        }
     }
     Ok(odo)
 }

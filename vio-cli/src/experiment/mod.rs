@@ -89,6 +89,16 @@ pub struct TeacherArgs {
     /// (m/s^2) of the lateral force; without, distances only (the default).
     #[arg(long)]
     pub turn_sigma: Option<f64>,
+    /// With the speed teacher: take each known domain's distances through a map fitted on the
+    /// calibration drive, corrupted against clean (`vio_tta::Odometry::calibrate_distances`;
+    /// session 12). Off by default: it gained on training drives 06/09 (continual -12.5 ->
+    /// -30.3 %) and lost on 00/02/08 (-7.3 -> -5.5 %): `results/tuning/README.md`.
+    #[arg(long)]
+    pub map_distances: bool,
+    /// With `--map-distances`: the pairs per domain, spread over the calibration drive, that
+    /// each domain's distance map is fitted on.
+    #[arg(long, default_value_t = calib::MAP_PAIRS)]
+    pub map_pairs: usize,
     /// How a ddf is matched to the proxies: `whitened` (ours: the calibration frames' pooled
     /// covariance) or `euclidean` (the spec's).
     #[arg(long, default_value = "whitened", value_parser = ["whitened", "euclidean"])]
@@ -151,7 +161,7 @@ impl TtaArgs {
     /// `SGD lr 0.001, beta 0, speed teacher`.
     pub fn describe(&self) -> String {
         format!(
-            "{} lr {}, beta {}, {} teacher{}{}{}{}",
+            "{} lr {}, beta {}, {} teacher{}{}{}{}{}",
             if self.adam { "Adam" } else { "SGD" },
             self.lr(),
             self.beta,
@@ -165,6 +175,11 @@ impl TtaArgs {
                 format!(" (fixed sigma {})", self.teacher.shifted_sigma)
             } else {
                 String::new()
+            },
+            if self.teacher.map_distances && self.teacher.name() == "speed" {
+                " (mapped distances)"
+            } else {
+                ""
             },
             match (self.teacher.name(), self.teacher.turn_sigma) {
                 ("speed", Some(t)) => format!(" (speeds from turns, lateral error {t})"),
@@ -227,13 +242,15 @@ impl Common {
         &self,
         kinds: &[datasets::corrupt::Corruption],
     ) -> Result<methods::Calibration, Error> {
-        calib::calibration_in(
+        let (world, drive) = (
             datasets::synth::World::Street,
             datasets::synth::DriveSpec::Kitti(self.calib.clone()),
-            &self.data,
-            kinds,
-            self.spread(),
-        )
+        );
+        let mut c = calib::calibration_in(world, drive.clone(), &self.data, kinds, self.spread())?;
+        let w = self.weights();
+        let t = &self.tta.teacher;
+        calib::fit_distances(&mut c, world, drive, &self.data, kinds, t, &w)?;
+        Ok(c)
     }
 
     /// `--calib-pairs`, `--calib-stride`.

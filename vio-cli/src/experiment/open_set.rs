@@ -142,12 +142,13 @@ pub fn run(c: &Common) -> Result<(), Error> {
          each drive (as `continual`); the dictionary knows blur, rain and snow only (K = 3, \
          proxies from {} pairs per domain of training drive {}), so contrast is unseen. `tta`: \
          the fixed dictionary; `tta-open`: rows created for far ddfs (factor 3 of a proxy's \
-         radius, at most 4 rows). Adaptation {}. Command: `{}`\n\n\
+         radius, at most 4 rows). Adaptation {}{}. Command: `{}`\n\n\
          ## Average over the drives\n\n{}\n## Per drive\n\n{}",
         c.seqs.join(", "),
         c.calib_pairs,
         c.calib,
         c.tta.describe(),
+        calib.describe_maps(&kinds[..KNOWN]),
         command_line(),
         markdown(&sum_header, &sum_rows),
         markdown(&header, &rows),

@@ -149,12 +149,13 @@ pub fn run(c: &Common) -> Result<(), Error> {
     let md = format!(
         "# Single shift (paper Fig. 6), street world along KITTI {seq}\n\n\
          Clean, blur severity 3 from {T0} s to {T1} s, clean again; K = 1 (blur) calibrated on {} \
-         pairs per domain of training drive {}; adaptation {}. \"after\" is the gating check: \
+         pairs per domain of training drive {}; adaptation {}{}. \"after\" is the gating check: \
          clean frames after the adaptation episode. The paper: t_rmse .133 -> .093 with TTA \
          (-29.7 %). Command: `{}`\n\n{}",
         c.calib_pairs,
         c.calib,
         c.tta.describe(),
+        calib.describe_maps(&[blur]),
         command_line(),
         markdown(&header, &table)
     );

@@ -89,6 +89,7 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
         let calib = Calibration {
             clean: all.clean.clone(),
             domains: vec![all.domains[j].clone()],
+            maps: all.maps.as_ref().map(|m| vec![m[j]]),
         };
         let each = |m: Method, w: &Weights| -> Result<Vec<Outcome>, Error> {
             streams
@@ -186,7 +187,7 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
     let md = format!(
         "# Stationary TTA (paper Table 2), street world along KITTI {}\n\n\
          Each kind at severity 3 throughout each drive; K = 1 (that kind) calibrated on {} pairs \
-         per domain of training drive {}; adaptation {}; the row adapted over the drives in turn \
+         per domain of training drive {}; adaptation {}{}; the row adapted over the drives in turn \
          for {} pass(es) (the paper: five), carried from drive to drive, and scored on the \
          last (`tta-pass-1`: the first pass's score); FT: {}. Average over the drives of the pose-wise t_rmse. TTA better than the \
          source on {wins} of {} kinds. Command: `{}`\n\n{}\n\
@@ -195,6 +196,7 @@ pub fn run(a: &StationaryArgs) -> Result<(), Error> {
         c.calib_pairs,
         c.calib,
         c.tta.describe(),
+        all.describe_maps(&kinds),
         a.passes,
         a.ft.as_ref().map_or("not run".into(), |d| format!(
             "the source model fine-tuned on each kind (`training/finetune.sh`, into {})",

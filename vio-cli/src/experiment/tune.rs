@@ -3,6 +3,7 @@
 //! dictionary of all the kinds calibrated on another training drive; t_rmse against the
 //! source's on the same frames.
 
+use super::calib::fit_distances;
 use super::methods::{run as run_method, Method};
 use super::score::{csv, markdown, opt, scores};
 use super::stream::Rendered;
@@ -11,6 +12,7 @@ use crate::weights_arg::Weights;
 use datasets::corrupt::Corruption;
 use datasets::schedule::Schedule;
 use datasets::synth::DriveSpec;
+use datasets::synth::World;
 use std::path::PathBuf;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
@@ -61,9 +63,19 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
         .iter()
         .map(|k| Corruption::new(k.parse()?, 3, 0, false))
         .collect::<Result<Vec<_>, _>>()?;
-    let calib = calibration(DriveSpec::Kitti(a.calib.clone()), &a.data, &kinds)?;
-    let r = Rendered::render(DriveSpec::Kitti(a.seq.clone()), &a.data, Some(a.frames))?;
+    let drive = DriveSpec::Kitti(a.calib.clone());
+    let mut calib = calibration(drive.clone(), &a.data, &kinds)?;
     let weights = Weights::Embedded;
+    fit_distances(
+        &mut calib,
+        World::Street,
+        drive,
+        &a.data,
+        &kinds,
+        &a.teacher,
+        &weights,
+    )?;
+    let r = Rendered::render(DriveSpec::Kitti(a.seq.clone()), &a.data, Some(a.frames))?;
     let mut grid = Vec::new();
     for &beta in &a.betas {
         for (adam, lrs) in [(false, &a.sgd_lrs), (true, &a.adam_lrs)] {
