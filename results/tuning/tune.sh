@@ -17,9 +17,9 @@ done
 # the first 1,500 frames of 00, 02, 08 (proxies and maps from 06, as the test experiments).
 B=${B:-target/release/ulvio}
 for s in 06:09 09:06 00:06 02:06 08:06; do q=${s%:*}; c=${s#*:}
-  f=""; [ $q = 00 ] || [ $q = 02 ] || [ $q = 08 ] && f="--frames 1500"
+  f=""; case $q in 00|02|08) f="--frames 1500";; esac
   for m in raw mapped; do
     flag=""; [ $m = mapped ] && flag="--map-distances"
-    $B --threads 1 experiment continual --data /work/shared/data/kitti --seqs $q --calib $c $f --methods source,tta $flag --out results/tuning/maps-$q-$m
+    echo "$B --threads 1 experiment continual --data /work/shared/data/kitti --seqs $q --calib $c $f --methods source,tta $flag --out results/tuning/maps-$q-$m"
   done
-done
+done | xargs -P 2 -I{} sh -c "{} > /dev/null"
