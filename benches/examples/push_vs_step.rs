@@ -62,6 +62,24 @@ fn main() {
         })
         .collect();
     println!("ddf {:.3} ms", median(&mut td));
+    // A frame's handling: the finiteness check (as `Odometry::push` folds it) and the pair
+    // buffer's two halves copied.
+    let mut pair = vec![0.0f32; 2 * n3];
+    let mut tf: Vec<f64> = (0..100)
+        .map(|i| {
+            let f = &shifted[i % 8][..n3];
+            let t = Instant::now();
+            let bad = f
+                .chunks(256)
+                .any(|c| c.iter().fold(false, |bad, v| bad | !v.is_finite()));
+            let (a, b) = pair.split_at_mut(n3);
+            a.copy_from_slice(&shifted[(i + 1) % 8][n3..]);
+            b.copy_from_slice(f);
+            std::hint::black_box((bad, &pair));
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    println!("frame check and copies {:.3} ms", median(&mut tf));
     let mut d: Vec<f64> = tp.iter().zip(&ts).map(|(a, b)| a - b).collect();
     println!(
         "push {:.2} ms, step {:.2} ms, push - step {:.2} ms (medians of {} pairs)",
