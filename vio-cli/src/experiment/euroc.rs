@@ -43,7 +43,7 @@ pub struct EurocArgs {
     pub weights: PathBuf,
     /// Seeds of the test flights (`procedural:SEED` in the drone world; the training flights
     /// are 1-10).
-    #[arg(long, value_delimiter = ',', default_value = "104")]
+    #[arg(long, value_delimiter = ',', default_value = "104,105")]
     pub flights: Vec<u64>,
     /// The training flight whose frames calibrate the proxies (16 pairs, `--calib-stride`
     /// frames apart from its start).
