@@ -554,7 +554,7 @@ impl Odometry {
     /// map is then their ratio. No ground truth is needed; the pairs may be made as they are
     /// taken (a calibration drive of a few hundred pairs need not be held in memory). Returns
     /// the map; without one a domain's distances are taken as they are. On error the map
-    /// stays as it was.
+    /// stays as it was. The model holds the source row after it (the next frame loads its own).
     ///
     /// Needs pairs of one scene in both domains, as a recorded drive corrupted on purpose
     /// gives; pairs of a real rain drive have no clean twin.
@@ -658,14 +658,16 @@ impl Odometry {
         self.speed.reset();
     }
 
-    /// Saves the dictionary rows, the proxies, the distance maps and the open-set bookkeeping to `path`
-    /// (safetensors, written atomically; see [`crate::store`]). Needs the source proxy.
+    /// Saves the dictionary rows, the proxies, the distance maps and the open-set bookkeeping
+    /// to `path` (safetensors, written atomically; see [`crate::store`]). Needs the source
+    /// proxy.
     pub fn save_dictionary(&self, path: &Path) -> Result<(), TtaError> {
         let maps: Vec<DistanceMap> = (0..self.dict.rows()).map(|k| self.speed.map(k)).collect();
         crate::store::write(path, &self.dict, &self.domains, &maps)
     }
 
-    /// Replaces the dictionary and proxies by those saved in `path`; errors, naming the file and
+    /// Replaces the dictionary, proxies and distance maps by those saved in `path` (a file
+    /// without maps: every domain's distances as they are); errors, naming the file and
     /// leaving the odometry as it was, when it is not a dictionary file or one for another
     /// model. Every row's optimizer state starts afresh.
     pub fn load_dictionary(&mut self, path: &Path) -> Result<(), TtaError> {

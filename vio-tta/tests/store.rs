@@ -103,6 +103,16 @@ fn a_saved_dictionary_restores_every_row_and_proxy() {
             .unwrap()
             .unwrap();
         assert_eq!((e.domain.k, e.update), (1, vio_tta::Update::Applied));
+        // A file from before the maps (no `speed.*` tensors) loads with every map the identity.
+        let mut ck = read_safetensors(&file).unwrap();
+        ck.tensors.retain(|(n, _)| !n.starts_with("speed."));
+        let old = d.join("before-maps.safetensors");
+        write_safetensors(&ck, StoreAs::F32, &old).unwrap();
+        let mut before = vio_tta::Odometry::new(model(4), Config::new(H, W)).unwrap();
+        before.load_dictionary(&old).unwrap();
+        assert_eq!(before.dictionary(), o.dictionary());
+        assert_eq!(before.distance_map(1), vio_tta::DistanceMap::IDENTITY);
+        std::fs::remove_file(&old).unwrap();
         // Saving over an existing file replaces it.
         fresh.save_dictionary(&file).unwrap();
         let mut again = vio_tta::Odometry::new(model(4), Config::new(H, W)).unwrap();
