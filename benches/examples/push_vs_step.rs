@@ -36,7 +36,12 @@ fn main() {
         let t0 = i as f64 * 0.1;
         let imu = &data.imus[i % 8];
         let samples: Vec<ImuSample> = (1..=10)
-            .map(|j| ImuSample::new(t0 + 0.01 * j as f64, std::array::from_fn(|c| imu[6 * j + c])))
+            .map(|j| {
+                ImuSample::new(
+                    t0 + 0.01 * j as f64,
+                    std::array::from_fn(|c| imu[6 * j + c]),
+                )
+            })
             .collect();
         let frame = &shifted[i % 8][..n3];
         let t = Instant::now();
