@@ -43,6 +43,12 @@ fn help_and_usage_errors() {
     let (code, _, err) = ulvio(&["info", "/nonexistent/w.safetensors"]);
     assert_eq!(code, 1);
     assert!(err.contains("/nonexistent/w.safetensors"), "{err}");
+    // A pair of numbers is checked before anything runs.
+    for bad in ["0.1", "0.1,x", "0.1,-1", "0.1,0.2,0.3"] {
+        let (code, _, err) = ulvio(&["experiment", "continual", "--learn-scale", bad]);
+        assert_eq!(code, 2, "--learn-scale {bad}");
+        assert!(err.contains("learn-scale"), "{err}");
+    }
 }
 
 #[test]

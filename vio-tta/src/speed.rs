@@ -70,6 +70,16 @@ pub struct SpeedTeacher {
     /// `Some(0.2)` gained (continual -24 % against -14 %), on the test drives it lost (-11.5 %
     /// against -13.0 %): see `results/tuning/README.md`, session 11.
     pub turn_sigma: Option<f64>,
+    /// **\[ours\]** Learn each shifted domain's distance scale online, as a third state of
+    /// the filter (`z = scale d`, extended Kalman): `(prior_sd, walk)`, the prior's error
+    /// around 1 and how fast the scale may wander (per sqrt(s)). Where the speed is known (a
+    /// domain's first pairs after a clean or a learnt one) a shifted domain's distances tell
+    /// their scale; so do the accelerations. `None` (the default): no scale state. Session 12,
+    /// continual on the training drives, change against the source: `Some((0.1, 0.002))` 06
+    /// -22.0 % and 09 -16.7 % (raw -20.9, -4.1 %), on the first 1,500 frames of 00, 02, 08
+    /// -9.7, -18.9, +1.4 % (raw -12.2, -8.7, -1.1 %); `Some((0.2, 0.01))` ran away on 06
+    /// (+76 %). See `results/tuning/README.md`.
+    pub learn_scale: Option<(f64, f64)>,
 }
 
 /// **\[ours\]** How a shifted domain distorts the source row's distances: a true distance `d`
@@ -110,6 +120,9 @@ impl DistanceMap {
     }
 }
 
+/// The least learnt scale ([`SpeedTeacher::learn_scale`]); its inverse the most.
+const MIN_SCALE: f64 = 0.3;
+
 /// The least yaw rate (rad/s) whose turn [`SpeedTeacher::turn_sigma`] reads a speed from.
 pub const TURN_MIN_RATE: f64 = 0.1;
 
@@ -123,6 +136,7 @@ impl Default for SpeedTeacher {
             source_every: 1,
             learn_sigma: true,
             turn_sigma: None,
+            learn_scale: None,
         }
     }
 }
@@ -138,16 +152,22 @@ impl SpeedTeacher {
         ]
         .iter()
         .chain(&self.turn_sigma)
+        .chain(self.learn_scale.iter().flat_map(|(a, b)| [a, b]))
         .all(|v| v.is_finite() && *v > 0.0)
     }
 }
 
-/// Speed and forward offset with their covariance, at the start of the next pair.
+/// Speed, forward offset and the active domain's distance scale with their covariance, at the
+/// start of the next pair.
 #[derive(Clone, Copy, Debug)]
 struct State {
     v: f64,
     b: f64,
-    p: [[f64; 2]; 2],
+    /// The scale of domain `active`'s distances (1 with no variance unless learnt).
+    s: f64,
+    /// The domain whose scale `s` is (0: none).
+    active: usize,
+    p: [[f64; 3]; 3],
 }
 
 impl State {
@@ -157,21 +177,23 @@ impl State {
         self.v * dt + s - self.b * dt * dt / 2.0
     }
 
-    /// The Kalman update by a measured distance `z` with error `sigma` (H = [dt, -dt^2 / 2]);
-    /// returns the innovation and the prediction's own variance `H P H^T`.
-    fn correct(&mut self, dt: f64, s: f64, z: f64, sigma: f64) -> (f64, f64) {
-        let hm = [dt, -dt * dt / 2.0];
+    /// The Kalman update by a measured distance `z` with error `sigma`, of the true distance
+    /// (`scaled` false: H = [dt, -dt^2 / 2, 0]) or of the active scale times it (extended:
+    /// H = [s dt, -s dt^2 / 2, d]); returns the innovation and the prediction's own variance
+    /// `H P H^T`.
+    fn correct(&mut self, dt: f64, s: f64, z: f64, sigma: f64, scaled: bool) -> (f64, f64) {
+        let d = self.distance(dt, s);
+        let (k, ds) = if scaled { (self.s, d) } else { (1.0, 0.0) };
+        let hm = [k * dt, -k * dt * dt / 2.0, ds];
         let p = self.p;
-        let ph = [
-            p[0][0] * hm[0] + p[0][1] * hm[1],
-            p[1][0] * hm[0] + p[1][1] * hm[1],
-        ];
-        let hph = hm[0] * ph[0] + hm[1] * ph[1];
+        let ph: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| p[i][j] * hm[j]).sum());
+        let hph: f64 = (0..3).map(|i| hm[i] * ph[i]).sum();
         let innov = hph + sigma * sigma;
-        let gain = [ph[0] / innov, ph[1] / innov];
-        let r = z - self.distance(dt, s);
+        let gain = ph.map(|x| x / innov);
+        let r = z - k * d;
         self.v += gain[0] * r;
         self.b += gain[1] * r;
+        self.s += gain[2] * r;
         for (i, row) in self.p.iter_mut().enumerate() {
             for (j, p) in row.iter_mut().enumerate() {
                 *p -= gain[i] * ph[j];
@@ -193,6 +215,9 @@ pub struct SpeedFilter {
     /// Per shifted domain `k` (at `k - 1`): the source row's distance under it as a function of
     /// the clean one ([`SpeedFilter::set_map`]); the identity until set.
     maps: Vec<DistanceMap>,
+    /// Per shifted domain `k` (at `k - 1`): its learnt scale and the scale's variance, while
+    /// it is not the active one ([`SpeedTeacher::learn_scale`]).
+    learnt: Vec<(f64, f64)>,
     /// Shifted pairs seen since the last reset, for [`SpeedTeacher::source_every`].
     shifted_pairs: u64,
     /// Running mean of the lateral specific force the speed does not explain, `a_y - v w_z`
@@ -275,6 +300,7 @@ impl SpeedFilter {
             state: None,
             noise: Vec::new(),
             maps: Vec::new(),
+            learnt: Vec::new(),
             shifted_pairs: 0,
             lateral: (0.0, 0),
         }
@@ -283,7 +309,10 @@ impl SpeedFilter {
     /// Forgets the speed (a new drive); what it learnt of each domain's error and of the
     /// lateral offset stays.
     pub fn reset(&mut self) {
-        self.state = None;
+        if let Some(mut st) = self.state.take() {
+            // Park the active domain's learnt scale with the others.
+            self.activate(&mut st, 0);
+        }
         self.shifted_pairs = 0;
     }
 
@@ -399,22 +428,35 @@ impl SpeedFilter {
             wz,
         } = integrals(window, dt);
         let sigma = self.sigma(k);
+        let scaled = k > 0 && self.cfg.learn_scale.is_some();
         let (mut st, measure) = match self.state {
             Some(st) => (st, z.is_finite()),
             // The first distance gives the speed, with its own error; the offset starts at 0
             // give or take 0.2 m/s^2.
             None if z.is_finite() => {
+                let (sc, var) = if scaled { self.scale_of(k) } else { (1.0, 0.0) };
                 let st = State {
-                    v: (z - s) / dt,
+                    v: (z / sc - s) / dt,
                     b: 0.0,
-                    p: [[(sigma / dt).powi(2), 0.0], [0.0, 0.04]],
+                    s: sc,
+                    active: if scaled { k } else { 0 },
+                    p: [
+                        [(sigma / (sc * dt)).powi(2), 0.0, 0.0],
+                        [0.0, 0.04, 0.0],
+                        [0.0, 0.0, var],
+                    ],
                 };
                 (st, false)
             }
             None => return,
         };
+        if scaled {
+            self.activate(&mut st, k);
+        }
         if measure {
-            let (r, prior_var) = st.correct(dt, s, z, sigma);
+            let (r, prior_var) = st.correct(dt, s, z, sigma, scaled);
+            // A scale the distances alone cannot hold sane (a stop, a bad pair) stays in reach.
+            st.s = st.s.clamp(MIN_SCALE, 1.0 / MIN_SCALE);
             if k > 0 && self.cfg.learn_sigma {
                 self.learn(k, r, r * r - prior_var);
             }
@@ -424,9 +466,9 @@ impl SpeedFilter {
             let ay = ay - *offset;
             if wz.abs() > TURN_MIN_RATE {
                 // In a turn the mean speed is a_y / w_z, give or take sa / |w_z|: a distance
-                // of dt times that, the same measurement as the fused distance's.
+                // of dt times that, of the true distance.
                 if ay / wz > 0.0 {
-                    st.correct(dt, s, dt * ay / wz, dt * sa / wz.abs());
+                    st.correct(dt, s, dt * ay / wz, dt * sa / wz.abs(), false);
                 }
             } else if (ay - st.v * wz).is_finite() {
                 *n = (*n + 1).min(LATERAL_COUNT);
@@ -434,27 +476,50 @@ impl SpeedFilter {
             }
         }
         // Propagate: v' = v + dv - b dt, b' = b + g pitch (a grade's gravity follows the
-        // pitch the gyro measures); F = [[1, -dt], [0, 1]].
+        // pitch the gyro measures), s' = s; F = [[1, -dt, 0], [0, 1, 0], [0, 0, 1]].
         let p = st.p;
-        let fp = [
-            [p[0][0] - dt * p[1][0], p[0][1] - dt * p[1][1]],
-            [p[1][0], p[1][1]],
-        ];
-        st.p = [
-            [
-                fp[0][0] - dt * fp[0][1] + self.cfg.accel_noise.powi(2) * dt,
-                fp[0][1],
-            ],
-            [
-                fp[1][0] - dt * fp[1][1],
-                fp[1][1] + self.cfg.offset_walk.powi(2) * dt,
-            ],
-        ];
+        let fp: [[f64; 3]; 3] = [std::array::from_fn(|j| p[0][j] - dt * p[1][j]), p[1], p[2]];
+        st.p = fp.map(|r| [r[0] - dt * r[1], r[1], r[2]]);
+        st.p[0][0] += self.cfg.accel_noise.powi(2) * dt;
+        st.p[1][1] += self.cfg.offset_walk.powi(2) * dt;
+        if let (Some((_, walk)), true) = (self.cfg.learn_scale, st.active > 0) {
+            st.p[2][2] += walk * walk * dt;
+        }
         st.v += dv - st.b * dt;
         st.b += G * pitch;
-        let finite =
-            st.v.is_finite() && st.b.is_finite() && st.p.iter().flatten().all(|x| x.is_finite());
+        let finite = st.v.is_finite()
+            && st.b.is_finite()
+            && st.s.is_finite()
+            && st.p.iter().flatten().all(|x| x.is_finite());
         self.state = finite.then_some(st);
+    }
+
+    /// Domain `k`'s learnt scale and its variance, the prior (1, `prior_sd^2`) until learnt.
+    fn scale_of(&self, k: usize) -> (f64, f64) {
+        let prior = self.cfg.learn_scale.map_or(0.0, |(sd, _)| sd * sd);
+        self.learnt.get(k - 1).copied().unwrap_or((1.0, prior))
+    }
+
+    /// Puts domain `k`'s scale into the state's third slot, the active domain's kept for
+    /// later; their correlations with the speed and offset are let go.
+    fn activate(&mut self, st: &mut State, k: usize) {
+        if st.active == k {
+            return;
+        }
+        if st.active > 0 {
+            let prior = self.scale_of(st.active);
+            if self.learnt.len() < st.active {
+                self.learnt.resize(st.active, prior);
+            }
+            self.learnt[st.active - 1] = (st.s, st.p[2][2]);
+        }
+        let (sc, var) = if k > 0 { self.scale_of(k) } else { (1.0, 0.0) };
+        (st.s, st.active) = (sc, k);
+        for i in 0..2 {
+            st.p[i][2] = 0.0;
+            st.p[2][i] = 0.0;
+        }
+        st.p[2][2] = var;
     }
 
     /// Moves domain `k`'s running means by one innovation `r` whose estimate of the squared
@@ -621,6 +686,39 @@ mod tests {
         // A distance below the offset stands for no motion; no distance stays none.
         assert_eq!(map.invert(0.1), 0.0);
         assert!(map.invert(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn a_domains_scale_is_learnt_where_the_speed_is_known() {
+        // 8 m/s; 30 s clean, then a minute of a domain whose distances are 0.8 of the truth.
+        // With the scale learnt online the filter keeps the true speed; coming back to the
+        // domain after a reset it starts from what it learnt.
+        let (dt, w) = (0.1, window(|_| 0.0));
+        let cfg = SpeedTeacher {
+            learn_scale: Some((0.3, 0.01)),
+            ..SpeedTeacher::default()
+        };
+        let mut f = SpeedFilter::new(cfg);
+        for _ in 0..300 {
+            f.update(&w, dt, 0.8, 0);
+        }
+        for _ in 0..600 {
+            f.update(&w, dt, 0.64, 1);
+        }
+        let d = f.predict(&w, dt).unwrap();
+        assert!((d - 0.8).abs() < 0.03, "{d}");
+        f.reset();
+        let (s, var) = f.scale_of(1);
+        assert!((s - 0.8).abs() < 0.04 && var < 0.3 * 0.3, "{s} {var}");
+        // Off, the same distances are believed.
+        let mut g = SpeedFilter::new(SpeedTeacher::default());
+        for _ in 0..300 {
+            g.update(&w, dt, 0.8, 0);
+        }
+        for _ in 0..600 {
+            g.update(&w, dt, 0.64, 1);
+        }
+        assert!((g.predict(&w, dt).unwrap() - 0.64).abs() < 0.02);
     }
 
     #[test]

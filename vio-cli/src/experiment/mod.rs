@@ -95,6 +95,10 @@ pub struct TeacherArgs {
     /// -30.3 %) and lost on 00/02/08 (-7.3 -> -5.5 %): `results/tuning/README.md`.
     #[arg(long)]
     pub map_distances: bool,
+    /// With the speed teacher: learn each shifted domain's distance scale online
+    /// (`SpeedTeacher::learn_scale`): `PRIOR_SD,WALK`.
+    #[arg(long, value_parser = two_numbers)]
+    pub learn_scale: Option<(f64, f64)>,
     /// With `--map-distances`: the pairs per domain, spread over the calibration drive, that
     /// each domain's distance map is fitted on.
     #[arg(long, default_value_t = calib::MAP_PAIRS)]
@@ -103,6 +107,18 @@ pub struct TeacherArgs {
     /// covariance) or `euclidean` (the spec's).
     #[arg(long, default_value = "whitened", value_parser = ["whitened", "euclidean"])]
     pub matching: String,
+}
+
+/// `A,B` as two finite positive numbers.
+fn two_numbers(s: &str) -> Result<(f64, f64), String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [a, b] if [a, b].iter().all(|x| x.is_finite() && *x > 0.0) => Ok((a, b)),
+        _ => Err(format!("{s:?}: two positive numbers, A,B")),
+    }
 }
 
 impl TeacherArgs {
@@ -154,6 +170,7 @@ impl TtaArgs {
             s.learn_sigma = !t.fixed_sigma;
             s.shifted_sigma = t.shifted_sigma;
             s.turn_sigma = t.turn_sigma;
+            s.learn_scale = t.learn_scale;
         }
         c
     }
@@ -161,7 +178,7 @@ impl TtaArgs {
     /// `SGD lr 0.001, beta 0, speed teacher`.
     pub fn describe(&self) -> String {
         format!(
-            "{} lr {}, beta {}, {} teacher{}{}{}{}{}",
+            "{} lr {}, beta {}, {} teacher{}{}{}{}{}{}",
             if self.adam { "Adam" } else { "SGD" },
             self.lr(),
             self.beta,
@@ -175,6 +192,12 @@ impl TtaArgs {
                 format!(" (fixed sigma {})", self.teacher.shifted_sigma)
             } else {
                 String::new()
+            },
+            match (&self.teacher.learn_scale, self.teacher.name()) {
+                (Some((sd, walk)), "speed") => {
+                    format!(" (scales learnt, prior sd {sd}, walk {walk})")
+                }
+                _ => String::new(),
             },
             if self.teacher.map_distances && self.teacher.name() == "speed" {
                 " (mapped distances)"
