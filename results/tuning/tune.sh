@@ -23,3 +23,14 @@ for s in 06:09 09:06 00:06 02:06 08:06; do q=${s%:*}; c=${s#*:}
     echo "$B --threads 1 experiment continual --data /work/shared/data/kitti --seqs $q --calib $c $f --methods source,tta $flag --out results/tuning/maps-$q-$m"
   done
 done | xargs -P 2 -I{} sh -c "{} > /dev/null"
+
+# Session 12 (the distance scale learnt online, `--learn-scale PRIOR_SD,WALK`): continual on
+# 06/09 (proxies from each other) with two settings, then 0.1,0.002 on 00/02/08 (proxies from 06).
+for s in 06:09 09:06; do q=${s%:*}; c=${s#*:}
+  for ls in 0.2,0.01 0.1,0.002; do
+    echo "$B --threads 1 experiment continual --data /work/shared/data/kitti --seqs $q --calib $c --methods source,tta --learn-scale $ls --out results/tuning/learn-scale-${ls%,*}-$q"
+  done
+done | xargs -P 2 -I{} sh -c "{} > /dev/null"
+for q in 00 02 08; do
+  echo "$B --threads 1 experiment continual --data /work/shared/data/kitti --seqs $q --calib 06 --frames 1500 --methods source,tta --learn-scale 0.1,0.002 --out results/tuning/learn-scale-0.1-$q"
+done | xargs -P 2 -I{} sh -c "{} > /dev/null"

@@ -74,11 +74,12 @@ pub struct SpeedTeacher {
     /// the filter (`z = scale d`, extended Kalman): `(prior_sd, walk)`, the prior's error
     /// around 1 and how fast the scale may wander (per sqrt(s)). Where the speed is known (a
     /// domain's first pairs after a clean or a learnt one) a shifted domain's distances tell
-    /// their scale; so do the accelerations. `None` (the default): no scale state. Session 12,
-    /// continual on the training drives, change against the source: `Some((0.1, 0.002))` 06
-    /// -22.0 % and 09 -16.7 % (raw -20.9, -4.1 %), on the first 1,500 frames of 00, 02, 08
-    /// -9.7, -18.9, +1.4 % (raw -12.2, -8.7, -1.1 %); `Some((0.2, 0.01))` ran away on 06
-    /// (+76 %). See `results/tuning/README.md`.
+    /// their scale; so do the accelerations. `None`: no scale state (session 11's filter, to
+    /// the bit). Default `Some((0.1, 0.002))`, chosen in session 12 on continual runs of the
+    /// training drives, change against the source: 06 -22.0 % and 09 -16.7 % (without it
+    /// -20.9, -4.1 %), the first 1,500 frames of 00, 02, 08 -9.7, -18.9, +1.4 % (without it
+    /// -12.2, -8.7, -1.1 %); `Some((0.2, 0.01))` ran away on 06 (+76 %). See
+    /// `results/tuning/README.md`.
     pub learn_scale: Option<(f64, f64)>,
 }
 
@@ -136,7 +137,7 @@ impl Default for SpeedTeacher {
             source_every: 1,
             learn_sigma: true,
             turn_sigma: None,
-            learn_scale: None,
+            learn_scale: Some((0.1, 0.002)),
         }
     }
 }
@@ -653,7 +654,11 @@ mod tests {
             offset: 0.2,
         };
         let run = |map: Option<DistanceMap>| {
-            let mut f = SpeedFilter::new(SpeedTeacher::default());
+            // The map alone: no scale learnt on top of it.
+            let mut f = SpeedFilter::new(SpeedTeacher {
+                learn_scale: None,
+                ..SpeedTeacher::default()
+            });
             if let Some(m) = map {
                 f.set_map(1, m);
             }
@@ -691,34 +696,33 @@ mod tests {
     #[test]
     fn a_domains_scale_is_learnt_where_the_speed_is_known() {
         // 8 m/s; 30 s clean, then a minute of a domain whose distances are 0.8 of the truth.
-        // With the scale learnt online the filter keeps the true speed; coming back to the
-        // domain after a reset it starts from what it learnt.
+        // With the scale learnt online the filter comes back toward the true speed (a loose
+        // prior all the way, the default's tight one more than half of it); coming back to
+        // the domain after a reset it starts from what it learnt. Off, the distorted
+        // distances are believed.
         let (dt, w) = (0.1, window(|_| 0.0));
-        let cfg = SpeedTeacher {
-            learn_scale: Some((0.3, 0.01)),
-            ..SpeedTeacher::default()
+        let run = |learn_scale: Option<(f64, f64)>| {
+            let mut f = SpeedFilter::new(SpeedTeacher {
+                learn_scale,
+                ..SpeedTeacher::default()
+            });
+            for _ in 0..300 {
+                f.update(&w, dt, 0.8, 0);
+            }
+            for _ in 0..600 {
+                f.update(&w, dt, 0.64, 1);
+            }
+            (f.predict(&w, dt).unwrap(), f)
         };
-        let mut f = SpeedFilter::new(cfg);
-        for _ in 0..300 {
-            f.update(&w, dt, 0.8, 0);
-        }
-        for _ in 0..600 {
-            f.update(&w, dt, 0.64, 1);
-        }
-        let d = f.predict(&w, dt).unwrap();
-        assert!((d - 0.8).abs() < 0.03, "{d}");
+        let (loose, mut f) = run(Some((0.3, 0.01)));
+        assert!((loose - 0.8).abs() < 0.03, "{loose}");
         f.reset();
         let (s, var) = f.scale_of(1);
         assert!((s - 0.8).abs() < 0.04 && var < 0.3 * 0.3, "{s} {var}");
-        // Off, the same distances are believed.
-        let mut g = SpeedFilter::new(SpeedTeacher::default());
-        for _ in 0..300 {
-            g.update(&w, dt, 0.8, 0);
-        }
-        for _ in 0..600 {
-            g.update(&w, dt, 0.64, 1);
-        }
-        assert!((g.predict(&w, dt).unwrap() - 0.64).abs() < 0.02);
+        let (tight, _) = run(SpeedTeacher::default().learn_scale);
+        assert!((tight - 0.8).abs() < 0.08, "{tight}");
+        let (off, _) = run(None);
+        assert!((off - 0.64).abs() < 0.02, "{off}");
     }
 
     #[test]

@@ -95,10 +95,13 @@ pub struct TeacherArgs {
     /// -30.3 %) and lost on 00/02/08 (-7.3 -> -5.5 %): `results/tuning/README.md`.
     #[arg(long)]
     pub map_distances: bool,
-    /// With the speed teacher: learn each shifted domain's distance scale online
-    /// (`SpeedTeacher::learn_scale`): `PRIOR_SD,WALK`.
+    /// With the speed teacher: each shifted domain's distance scale learnt online
+    /// (`SpeedTeacher::learn_scale`), `PRIOR_SD,WALK` (default 0.1,0.002, session 12).
     #[arg(long, value_parser = two_numbers)]
     pub learn_scale: Option<(f64, f64)>,
+    /// With the speed teacher: no distance scale learnt (session 11's filter).
+    #[arg(long, conflicts_with = "learn_scale")]
+    pub fixed_scale: bool,
     /// With `--map-distances`: the pairs per domain, spread over the calibration drive, that
     /// each domain's distance map is fitted on.
     #[arg(long, default_value_t = calib::MAP_PAIRS)]
@@ -170,7 +173,12 @@ impl TtaArgs {
             s.learn_sigma = !t.fixed_sigma;
             s.shifted_sigma = t.shifted_sigma;
             s.turn_sigma = t.turn_sigma;
-            s.learn_scale = t.learn_scale;
+            if t.learn_scale.is_some() {
+                s.learn_scale = t.learn_scale;
+            }
+            if t.fixed_scale {
+                s.learn_scale = None;
+            }
         }
         c
     }
@@ -193,8 +201,13 @@ impl TtaArgs {
             } else {
                 String::new()
             },
-            match (&self.teacher.learn_scale, self.teacher.name()) {
-                (Some((sd, walk)), "speed") => {
+            match (
+                self.teacher.fixed_scale,
+                self.teacher.learn_scale,
+                self.teacher.name()
+            ) {
+                (true, _, "speed") => " (no scale learnt)".to_string(),
+                (_, Some((sd, walk)), "speed") => {
                     format!(" (scales learnt, prior sd {sd}, walk {walk})")
                 }
                 _ => String::new(),
