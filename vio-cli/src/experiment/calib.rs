@@ -46,6 +46,19 @@ impl Default for Spread {
 /// Seed of the calibration frames' random corruptions (the test streams use 0).
 const SEED: u64 = 7_919;
 
+/// Two rendered frames `(index, image)` as a network pair (`6 x H x W`), each corrupted by `c`
+/// with the random layer drawn for its index, as a stream's frames are.
+fn network_pair(c: Option<&Corruption>, two: &[(usize, Image)]) -> Result<Vec<f32>, Error> {
+    let mut pair = vec![0.0; 6 * H * W];
+    for ((i, img), out) in two.iter().zip(pair.chunks_mut(3 * H * W)) {
+        match c {
+            Some(c) => to_network_input(&c.apply(img, *i as u64)?, out)?,
+            None => to_network_input(img, out)?,
+        }
+    }
+    Ok(pair)
+}
+
 /// Calibration pairs from `drive` for the source and each of `kinds` (in order: row k is
 /// `kinds[k - 1]`).
 pub fn calibration(
@@ -78,17 +91,7 @@ pub fn calibration_in(
     let pairs = |c: Option<&Corruption>| -> Result<Vec<Vec<f32>>, Error> {
         frames
             .par_chunks(2)
-            .map(|two| {
-                let mut pair = vec![0.0; 6 * H * W];
-                for ((i, img), out) in two.iter().zip(pair.chunks_mut(3 * H * W)) {
-                    let img = match c {
-                        Some(c) => c.apply(img, *i as u64)?,
-                        None => img.clone(),
-                    };
-                    to_network_input(&img, out)?;
-                }
-                Ok(pair)
-            })
+            .map(|two| network_pair(c, two))
             .collect()
     };
     let mut domains = Vec::new();
@@ -156,23 +159,13 @@ pub fn fit_distances(
             w
         })
         .collect();
-    let pair = |c: Option<&Corruption>, two: &[(usize, Image)]| -> Result<Vec<f32>, Error> {
-        let mut pair = vec![0.0; 6 * H * W];
-        for ((i, img), out) in two.iter().zip(pair.chunks_mut(3 * H * W)) {
-            match c {
-                Some(c) => to_network_input(&c.apply(img, *i as u64)?, out)?,
-                None => to_network_input(img, out)?,
-            }
-        }
-        Ok(pair)
-    };
     let mut odo = super::methods::calibrated_odometry(model, calib, &vio_tta::Config::new(H, W))?;
     let mut maps = Vec::new();
     for (k, c) in kinds.iter().enumerate() {
         let c = Corruption::new(c.kind, c.severity, SEED, false)?;
         let mut failed = None;
         let triples = frames.chunks(2).zip(&imu).map_while(|(two, w)| {
-            match pair(Some(&c), two).and_then(|p| Ok((p, pair(None, two)?, w))) {
+            match network_pair(Some(&c), two).and_then(|p| Ok((p, network_pair(None, two)?, w))) {
                 Ok(t) => Some(t),
                 Err(e) => {
                     failed = Some(e);
