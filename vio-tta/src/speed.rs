@@ -495,10 +495,17 @@ impl SpeedFilter {
         self.state = finite.then_some(st);
     }
 
-    /// Domain `k`'s learnt scale and its variance, the prior (1, `prior_sd^2`) until learnt.
+    /// A scale not yet learnt and its variance: 1 give or take the prior's `prior_sd`.
+    fn prior_scale(&self) -> (f64, f64) {
+        (1.0, self.cfg.learn_scale.map_or(0.0, |(sd, _)| sd * sd))
+    }
+
+    /// Domain `k`'s learnt scale and its variance, [`SpeedFilter::prior_scale`] until learnt.
     fn scale_of(&self, k: usize) -> (f64, f64) {
-        let prior = self.cfg.learn_scale.map_or(0.0, |(sd, _)| sd * sd);
-        self.learnt.get(k - 1).copied().unwrap_or((1.0, prior))
+        self.learnt
+            .get(k - 1)
+            .copied()
+            .unwrap_or_else(|| self.prior_scale())
     }
 
     /// Puts domain `k`'s scale into the state's third slot, the active domain's kept for
@@ -508,9 +515,8 @@ impl SpeedFilter {
             return;
         }
         if st.active > 0 {
-            let prior = self.scale_of(st.active);
             if self.learnt.len() < st.active {
-                self.learnt.resize(st.active, prior);
+                self.learnt.resize(st.active, self.prior_scale());
             }
             self.learnt[st.active - 1] = (st.s, st.p[2][2]);
         }

@@ -721,17 +721,7 @@ fn the_label_carries_the_speed_filters_distance_and_the_loss_uses_it() {
     let teacher = cfg.speed.expect("the speed teacher is on by default");
     let frames = [clean(10), clean(11), clean(12), dark(201), dark(202)];
     // The estimates of frames 1.. (frame i at time i DT) from a fresh calibrated odometry.
-    let estimates = |cfg: Config| {
-        let mut o = calibrated(5, cfg);
-        o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
-        (1..frames.len())
-            .map(|i| {
-                o.push(&frames[i], i as f64 * DT, &imu_for_frame(i))
-                    .unwrap()
-                    .unwrap()
-            })
-            .collect::<Vec<_>>()
-    };
+    let estimates = |cfg: Config| drive(&mut calibrated(5, cfg), &frames);
     pooled(|| {
         let mut f = SpeedFilter::new(teacher);
         for (i, e) in (1..).zip(estimates(cfg.clone())) {
@@ -789,14 +779,10 @@ fn with_source_distances_the_labels_do_not_follow_the_adaptation() {
         cfg.optimizer = vio_tta::Optimizer::sgd(lr);
         cfg.loss_guard = None;
         cfg.speed.as_mut().unwrap().source_every = source_every;
-        let mut o = calibrated(5, cfg);
-        o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
-        (1..frames.len())
-            .map(|i| {
-                let e = o
-                    .push(&frames[i], i as f64 * DT, &imu_for_frame(i))
-                    .unwrap()
-                    .unwrap();
+        let estimates = drive(&mut calibrated(5, cfg), &frames);
+        (1..)
+            .zip(estimates)
+            .map(|(i, e)| {
                 assert_eq!(e.domain.k, usize::from(i >= 4));
                 bits(&e.label.to_array())
             })
@@ -956,15 +942,9 @@ fn a_distance_map_changes_the_labels_after_the_first_shifted_pair() {
             o.set_distance_map(1, DistanceMap { slope, offset })
                 .unwrap();
         }
-        o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
-        (1..frames.len())
-            .map(|i| {
-                let e = o
-                    .push(&frames[i], i as f64 * DT, &imu_for_frame(i))
-                    .unwrap()
-                    .unwrap();
-                e.label.to_array()
-            })
+        drive(&mut o, &frames)
+            .iter()
+            .map(|e| e.label.to_array())
             .collect::<Vec<_>>()
     };
     pooled(|| {

@@ -3,7 +3,7 @@
 //! each known kind. Only the pairs' frames are rendered and corrupted.
 
 use super::methods::Calibration;
-use super::stream::{drive_renderer, H, W};
+use super::stream::{drive_renderer, window_f32, H, W};
 use super::TeacherArgs;
 use crate::weights_arg::Weights;
 use datasets::corrupt::Corruption;
@@ -145,19 +145,10 @@ pub fn fit_distances(
         .flat_map(|&i| [i, i + 1])
         .map(|i| Ok((i, r.render_frame(i)?.0)))
         .collect::<Result<_, Error>>()?;
+    // Samples 10 i ..= 10 (i + 1): the window of the pair starting at frame i.
     let imu: Vec<[f32; 66]> = firsts
         .iter()
-        .map(|&i| {
-            let mut w = [0.0f32; 66];
-            // Samples 10 i ..= 10 (i + 1): the window of the pair starting at frame i.
-            for (o, x) in w
-                .iter_mut()
-                .zip(d.imu[10 * i..=10 * i + 10].iter().flatten())
-            {
-                *o = *x as f32;
-            }
-            w
-        })
+        .map(|&i| window_f32(&d.imu[10 * i..=10 * i + 10]))
         .collect();
     let mut odo = super::methods::calibrated_odometry(model, calib, &vio_tta::Config::new(H, W))?;
     let mut maps = Vec::new();

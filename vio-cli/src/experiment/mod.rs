@@ -173,12 +173,11 @@ impl TtaArgs {
             s.learn_sigma = !t.fixed_sigma;
             s.shifted_sigma = t.shifted_sigma;
             s.turn_sigma = t.turn_sigma;
-            if t.learn_scale.is_some() {
-                s.learn_scale = t.learn_scale;
-            }
-            if t.fixed_scale {
-                s.learn_scale = None;
-            }
+            s.learn_scale = if t.fixed_scale {
+                None
+            } else {
+                t.learn_scale.or(s.learn_scale)
+            };
         }
         c
     }

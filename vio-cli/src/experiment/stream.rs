@@ -123,12 +123,7 @@ impl Rendered {
         let pairs = self.seq.pairs();
         let mut imu = Vec::with_capacity(pairs);
         for p in 0..pairs {
-            let win = self.seq.imu_window(p)?;
-            let mut v = [0.0f32; 66];
-            for (o, x) in v.iter_mut().zip(win.iter().flatten()) {
-                *o = *x as f32;
-            }
-            imu.push(v);
+            imu.push(window_f32(&self.seq.imu_window(p)?));
         }
         let p0 = self.seq.poses()[0];
         Ok(Stream {
@@ -142,6 +137,16 @@ impl Rendered {
             times,
         })
     }
+}
+
+/// An IMU window's 11 rows `[ax, ay, az, wx, wy, wz]` as the network takes them (11 x 6 f32,
+/// row-major).
+pub fn window_f32(rows: &[[f64; 6]]) -> [f32; 66] {
+    let mut v = [0.0f32; 66];
+    for (o, x) in v.iter_mut().zip(rows.iter().flatten()) {
+        *o = *x as f32;
+    }
+    v
 }
 
 impl Stream {

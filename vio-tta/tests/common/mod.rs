@@ -4,7 +4,7 @@
 
 use tensor::dropout::SplitMix64;
 use vio_model::UlVio;
-use vio_tta::{Config, ImuSample, Odometry, Proxy};
+use vio_tta::{Config, Estimate, ImuSample, Odometry, Proxy};
 
 /// Small frames: the tests run in seconds.
 pub const H: usize = 64;
@@ -83,6 +83,19 @@ pub fn window(i: usize) -> Vec<f32> {
             } else {
                 imu_values(i, j)
             }
+        })
+        .collect()
+}
+
+/// Drives `o` through `frames` (frame i at time i DT with its interval's IMU samples) and
+/// returns the estimates of frames 1.. (the first only starts the stream).
+pub fn drive(o: &mut Odometry, frames: &[Vec<f32>]) -> Vec<Estimate> {
+    o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
+    (1..frames.len())
+        .map(|i| {
+            o.push(&frames[i], i as f64 * DT, &imu_for_frame(i))
+                .unwrap()
+                .expect("a frame after the first gives an estimate")
         })
         .collect()
 }
