@@ -7,7 +7,9 @@
 use crate::experiment::calib::{calibration, fit_distances};
 use crate::experiment::continual::corrupted_spans;
 use crate::experiment::methods::{run_with, Method, Outcome};
-use crate::experiment::score::{csv, opt, per_pair_t_err, scores, subset_t_rmse, Scores};
+use crate::experiment::score::{
+    csv, opt, per_pair_t_err, scores, subset_t_rmse, subset_teacher_t_rmse, t_errs, Scores,
+};
 use crate::experiment::stream::{Rendered, Stream};
 use crate::experiment::{write, TtaArgs};
 use crate::weights_arg::Weights;
@@ -189,14 +191,25 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
         100.0 * (tta.blur / src.blur - 1.0),
         100.0 * (tta.rain / src.rain - 1.0),
     )?;
+    // What the adaptation was taught: a row learns no better than its labels.
+    let teacher = |idx: &[usize]| opt(subset_teacher_t_rmse(&outs[2], &corrupted, idx), 4);
+    outln!(
+        "The adaptation's pseudo-labels (its teacher): t_rmse blur {}, rain {} (m)",
+        teacher(&bi),
+        teacher(&ri),
+    )?;
     write(&a.out, "demo.csv", &csv(&header, &table))?;
-    // Per pair: time, true domain, matched row, each run's translation error.
+    // Per pair: time, true domain, matched row, each run's translation error, the label's.
     let errs: Vec<Vec<f64>> = outs
         .iter()
         .zip([&clean, &corrupted, &corrupted])
         .map(|(o, s)| per_pair_t_err(o, s))
         .collect();
     let matched = outs[2].matched.as_deref().unwrap_or(&[]);
+    let label_err = outs[2]
+        .labels
+        .as_deref()
+        .map_or(Vec::new(), |l| t_errs(l, &corrupted));
     let per_pair: Vec<Vec<String>> = (0..corrupted.pairs())
         .map(|i| {
             let mut v = vec![
@@ -206,6 +219,7 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
                 matched.get(i).map_or("-".into(), |k| k.to_string()),
             ];
             v.extend(errs.iter().map(|e| format!("{:.5}", e[i])));
+            v.push(label_err.get(i).map_or("-".into(), |e| format!("{e:.5}")));
             v
         })
         .collect();
@@ -221,6 +235,7 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
                 "clean source err (m)",
                 "corrupted source err (m)",
                 "corrupted tta err (m)",
+                "tta label err (m)",
             ],
             &per_pair,
         ),

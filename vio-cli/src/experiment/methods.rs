@@ -8,6 +8,9 @@
 //!   what a better speed teacher could do, not a method;
 //! - `single-row`: one shared row (the model's own visual BatchNorm gamma/beta) stepped on every
 //!   pair, clean or corrupted, with no dictionary and no gating ([`Adapter::step`]);
+//! - `single-row-frozen` (single shift only, not on the command line): `single-row` stepped
+//!   until the corruption episode ends, then run as it stands (no more steps): on the clean
+//!   frames after, what the one row forgot of them, apart from what its later steps win back;
 //! - `bn-stats`: BatchNorm-statistics adaptation. Per pair, a training-mode forward updates the
 //!   visual encoder's running mean and variance with the pair's statistics (over H x W of the
 //!   one pair, PyTorch's momentum 0.1); the pose is then the eval-mode output with the updated
@@ -34,6 +37,8 @@ pub enum Method {
     TtaOpen,
     TtaOracle,
     SingleRow,
+    /// `single-row`, no steps from the pair given to [`run_single_row_frozen`] on.
+    SingleRowFrozen,
     BnStats,
 }
 
@@ -46,6 +51,7 @@ impl Method {
             Method::TtaOpen => "tta-open",
             Method::TtaOracle => "tta-oracle",
             Method::SingleRow => "single-row",
+            Method::SingleRowFrozen => "single-row-frozen",
             Method::BnStats => "bn-stats",
         }
     }
@@ -169,7 +175,12 @@ pub fn run_with(
             let r = tta_on(&mut odo, stream, oracle, tick)?;
             (r.fused, Some((r.matched, r.ddfs, r.labels)), r.secs)
         }
-        Method::SingleRow => plain(single_row(stream, model, cfg, tick)?),
+        Method::SingleRow => plain(single_row(stream, model, cfg, stream.pairs(), tick)?),
+        Method::SingleRowFrozen => {
+            return Err(
+                "single-row-frozen needs the pair it stops at: run_single_row_frozen".into(),
+            )
+        }
         Method::BnStats => plain(bn_stats(stream, model, tick)?),
     };
     Ok(outcome(method, stream, fused, tta_out, secs))
@@ -205,10 +216,20 @@ fn source(
     model: &UlVio,
     tick: &mut dyn FnMut(),
 ) -> Result<(Vec<[f64; 6]>, f64), Error> {
+    infer(stream, model, 0..stream.pairs(), tick)
+}
+
+/// The inference path's fused poses of `model` on the pairs `range`, and the time it took.
+fn infer(
+    stream: &Stream,
+    model: &UlVio,
+    range: std::ops::Range<usize>,
+    tick: &mut dyn FnMut(),
+) -> Result<(Vec<[f64; 6]>, f64), Error> {
     let mut session = Session::new();
     let mut pair = vec![0.0; 6 * H * W];
-    let (mut out, mut secs) = (Vec::with_capacity(stream.pairs()), 0.0);
-    for i in 0..stream.pairs() {
+    let (mut out, mut secs) = (Vec::with_capacity(range.len()), 0.0);
+    for i in range {
         stream.pair_into(i, &mut pair)?;
         let t = Instant::now();
         let y = session.run(model, &pair, shape(), &stream.imu[i])?;
@@ -328,10 +349,25 @@ fn tta_on(
     Ok(r)
 }
 
+/// `single-row` stepped on pairs `..until` only, then run frozen (the gating check's measure of
+/// forgetting: [`Method::SingleRowFrozen`]).
+pub fn run_single_row_frozen(
+    stream: &Stream,
+    weights: &Weights,
+    cfg: &Config,
+    until: usize,
+) -> Result<Outcome, Error> {
+    let (fused, secs) = single_row(stream, load(weights)?, cfg, until, &mut || {})?;
+    Ok(outcome(Method::SingleRowFrozen, stream, fused, None, secs))
+}
+
+/// One shared row stepped on pairs `..until`; from `until` on the model as it then stands, with
+/// no more steps.
 fn single_row(
     stream: &Stream,
     mut m: UlVio,
     cfg: &Config,
+    until: usize,
     tick: &mut dyn FnMut(),
 ) -> Result<(Vec<[f64; 6]>, f64), Error> {
     let mut a = Adapter::new(&mut m, cfg.optimizer.clone())?;
@@ -344,7 +380,7 @@ fn single_row(
     dict.add_source_copy();
     let mut pair = vec![0.0; 6 * H * W];
     let (mut out, mut secs) = (Vec::with_capacity(stream.pairs()), 0.0);
-    for i in 0..stream.pairs() {
+    for i in 0..until.min(stream.pairs()) {
         stream.pair_into(i, &mut pair)?;
         let t = Instant::now();
         let window: ImuWindow =
@@ -365,7 +401,9 @@ fn single_row(
         out.push(to_f64(&r.pose_fused));
         tick();
     }
-    Ok((out, secs))
+    let (frozen, frozen_secs) = infer(stream, &m, out.len()..stream.pairs(), tick)?;
+    out.extend(frozen);
+    Ok((out, secs + frozen_secs))
 }
 
 fn bn_stats(
@@ -419,4 +457,48 @@ fn bn_stats(
         tick();
     }
     Ok((out, secs))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::stream::Rendered;
+    use datasets::corrupt::{Corruption, Kind};
+    use datasets::synth::DriveSpec;
+
+    #[test]
+    fn a_frozen_single_row_steps_until_told_then_keeps_what_it_learnt() {
+        let blur = Corruption::new(Kind::GaussianBlur, 3, 0, false).unwrap();
+        let r =
+            Rendered::render(DriveSpec::Procedural(3), std::path::Path::new(""), Some(9)).unwrap();
+        let s = r.stream_by(|_, _| Some((1, blur))).unwrap();
+        let w = Weights::Embedded;
+        let cfg = Config::new(H, W);
+        let calib = Calibration {
+            clean: Vec::new(),
+            domains: Vec::new(),
+            maps: None,
+        };
+        let stepped = run(Method::SingleRow, &s, &w, &calib, &cfg).unwrap();
+        let src = run(Method::Source, &s, &w, &calib, &cfg).unwrap();
+        let until = 4;
+        let frozen = run_single_row_frozen(&s, &w, &cfg, until).unwrap();
+        assert_eq!(frozen.method.name(), "single-row-frozen");
+        assert_eq!(frozen.fused.len(), s.pairs());
+        // The same steps up to `until`, then none: its poses part from the stepped run's ...
+        assert_eq!(frozen.fused[..until], stepped.fused[..until]);
+        let differ = |a: &[[f64; 6]], b: &[[f64; 6]]| {
+            a.iter()
+                .zip(b)
+                .all(|(p, q)| p.iter().zip(q).any(|(x, y)| (x - y).abs() > 1e-6))
+        };
+        assert!(differ(
+            &frozen.fused[until + 1..],
+            &stepped.fused[until + 1..]
+        ));
+        // ... and keep what the steps did: not the source's.
+        assert!(differ(&frozen.fused[until..], &src.fused[until..]));
+        // The first pose precedes any step.
+        assert_eq!(frozen.fused[0], src.fused[0]);
+    }
 }

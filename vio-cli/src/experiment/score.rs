@@ -76,9 +76,15 @@ pub fn subset_teacher_t_rmse(o: &Outcome, s: &Stream, idx: &[usize]) -> Option<f
     Some(t_rmse(&e, &g))
 }
 
-/// Per-pair translation error `||t - t_hat||` (m).
+/// Per-pair translation error `||t - t_hat||` (m) of a method's fused poses.
 pub fn per_pair_t_err(o: &Outcome, s: &Stream) -> Vec<f64> {
-    o.fused
+    t_errs(&o.fused, s)
+}
+
+/// Per-pair translation error `||t - t_hat||` (m) of relative poses `poses` (fused poses,
+/// pseudo-labels).
+pub fn t_errs(poses: &[[f64; 6]], s: &Stream) -> Vec<f64> {
+    poses
         .iter()
         .zip(&s.targets)
         .map(|(p, t)| (3..6).map(|c| (p[c] - t[c]).powi(2)).sum::<f64>().sqrt())

@@ -2,9 +2,11 @@
 //! clean, then blur 3 from [`T0`] s to [`T1`] s, then clean again; the dictionary knows blur
 //! (K = 1). Per method: t_rmse before, during and after the episode (after: the gating check,
 //! clean frames after an adaptation episode), the per-pair error curve and its windowed mean.
+//! With `single-row` also `single-row-frozen`: the one row as the episode left it, not stepped
+//! on the clean frames after (what it forgot, apart from what later steps win back).
 
 use super::continual::{corrupted_spans, plot_drive};
-use super::methods::{run as run_method, Method};
+use super::methods::{run as run_method, run_single_row_frozen, Method};
 use super::score::{
     markdown, opt, per_pair_t_err, scores, subset_t_rmse, subset_teacher_t_rmse, windowed_mean,
 };
@@ -54,8 +56,19 @@ pub fn run(c: &Common) -> Result<(), Error> {
     let weights = c.weights();
     let cfg = c.tta.config();
     let (mut rows, mut outs) = (Vec::new(), Vec::new());
-    for m in c.methods()? {
-        let o = run_method(m, &s, &weights, &calib, &cfg)?;
+    let mut methods = c.methods()?;
+    if methods.contains(&Method::SingleRow) {
+        methods.push(Method::SingleRowFrozen);
+    }
+    for m in methods {
+        let o = match m {
+            // Forgetting apart from relearning: the one row as the episode left it.
+            Method::SingleRowFrozen => {
+                let until = idx[2].first().copied().unwrap_or(s.pairs());
+                run_single_row_frozen(&s, &weights, &cfg, until)?
+            }
+            _ => run_method(m, &s, &weights, &calib, &cfg)?,
+        };
         let sc = scores(&o, &s, 0..s.pairs());
         let ph: Vec<f64> = idx.iter().map(|ix| subset_t_rmse(&o, &s, ix)).collect();
         let teacher = subset_teacher_t_rmse(&o, &s, &idx[1]);
@@ -150,7 +163,8 @@ pub fn run(c: &Common) -> Result<(), Error> {
         "# Single shift (paper Fig. 6), street world along KITTI {seq}\n\n\
          Clean, blur severity 3 from {T0} s to {T1} s, clean again; K = 1 (blur) calibrated on {} \
          pairs per domain of training drive {}; adaptation {}{}. \"after\" is the gating check: \
-         clean frames after the adaptation episode. The paper: t_rmse .133 -> .093 with TTA \
+         clean frames after the adaptation episode (`single-row-frozen`: the single row as the \
+         episode left it, no steps after: what it forgot). The paper: t_rmse .133 -> .093 with TTA \
          (-29.7 %). Command: `{}`\n\n{}",
         c.calib_pairs,
         c.calib,
