@@ -604,6 +604,12 @@ fn demo_writes_its_table_and_plots() {
         let v: Vec<&str> = l.split(',').collect();
         assert_eq!(v[4], v[5], "{l}");
     }
+    // Every pair's label error: a distance, finite, in metres.
+    assert!(stdout.contains("pseudo-labels"), "{stdout}");
+    for l in pp.lines().skip(1) {
+        let e: f64 = l.split(',').nth(7).unwrap().parse().unwrap();
+        assert!(e.is_finite() && (0.0..2.0).contains(&e), "{l}");
+    }
 }
 
 #[test]
