@@ -37,8 +37,8 @@ pub enum Method {
     TtaOpen,
     TtaOracle,
     SingleRow,
-    /// `single-row`, no steps from the pair given to [`run_single_row_frozen`] on.
-    SingleRowFrozen,
+    /// `single-row`, no steps from this pair on.
+    SingleRowFrozen(usize),
     BnStats,
 }
 
@@ -51,7 +51,7 @@ impl Method {
             Method::TtaOpen => "tta-open",
             Method::TtaOracle => "tta-oracle",
             Method::SingleRow => "single-row",
-            Method::SingleRowFrozen => "single-row-frozen",
+            Method::SingleRowFrozen(_) => "single-row-frozen",
             Method::BnStats => "bn-stats",
         }
     }
@@ -176,11 +176,7 @@ pub fn run_with(
             (r.fused, Some((r.matched, r.ddfs, r.labels)), r.secs)
         }
         Method::SingleRow => plain(single_row(stream, model, cfg, stream.pairs(), tick)?),
-        Method::SingleRowFrozen => {
-            return Err(
-                "single-row-frozen needs the pair it stops at: run_single_row_frozen".into(),
-            )
-        }
+        Method::SingleRowFrozen(until) => plain(single_row(stream, model, cfg, until, tick)?),
         Method::BnStats => plain(bn_stats(stream, model, tick)?),
     };
     Ok(outcome(method, stream, fused, tta_out, secs))
@@ -349,20 +345,8 @@ fn tta_on(
     Ok(r)
 }
 
-/// `single-row` stepped on pairs `..until` only, then run frozen (the gating check's measure of
-/// forgetting: [`Method::SingleRowFrozen`]).
-pub fn run_single_row_frozen(
-    stream: &Stream,
-    weights: &Weights,
-    cfg: &Config,
-    until: usize,
-) -> Result<Outcome, Error> {
-    let (fused, secs) = single_row(stream, load(weights)?, cfg, until, &mut || {})?;
-    Ok(outcome(Method::SingleRowFrozen, stream, fused, None, secs))
-}
-
 /// One shared row stepped on pairs `..until`; from `until` on the model as it then stands, with
-/// no more steps.
+/// no more steps ([`Method::SingleRowFrozen`], the gating check's measure of forgetting).
 fn single_row(
     stream: &Stream,
     mut m: UlVio,
@@ -482,7 +466,7 @@ mod tests {
         let stepped = run(Method::SingleRow, &s, &w, &calib, &cfg).unwrap();
         let src = run(Method::Source, &s, &w, &calib, &cfg).unwrap();
         let until = 4;
-        let frozen = run_single_row_frozen(&s, &w, &cfg, until).unwrap();
+        let frozen = run(Method::SingleRowFrozen(until), &s, &w, &calib, &cfg).unwrap();
         assert_eq!(frozen.method.name(), "single-row-frozen");
         assert_eq!(frozen.fused.len(), s.pairs());
         // The same steps up to `until`, then none: its poses part from the stepped run's ...

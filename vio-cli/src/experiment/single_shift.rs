@@ -6,7 +6,7 @@
 //! on the clean frames after (what it forgot, apart from what later steps win back).
 
 use super::continual::{corrupted_spans, plot_drive};
-use super::methods::{run as run_method, run_single_row_frozen, Method};
+use super::methods::{run as run_method, Method};
 use super::score::{
     markdown, opt, per_pair_t_err, scores, subset_t_rmse, subset_teacher_t_rmse, windowed_mean,
 };
@@ -58,17 +58,13 @@ pub fn run(c: &Common) -> Result<(), Error> {
     let (mut rows, mut outs) = (Vec::new(), Vec::new());
     let mut methods = c.methods()?;
     if methods.contains(&Method::SingleRow) {
-        methods.push(Method::SingleRowFrozen);
+        // Forgetting apart from relearning: the one row as the episode left it.
+        methods.push(Method::SingleRowFrozen(
+            idx[2].first().copied().unwrap_or(s.pairs()),
+        ));
     }
     for m in methods {
-        let o = match m {
-            // Forgetting apart from relearning: the one row as the episode left it.
-            Method::SingleRowFrozen => {
-                let until = idx[2].first().copied().unwrap_or(s.pairs());
-                run_single_row_frozen(&s, &weights, &cfg, until)?
-            }
-            _ => run_method(m, &s, &weights, &calib, &cfg)?,
-        };
+        let o = run_method(m, &s, &weights, &calib, &cfg)?;
         let sc = scores(&o, &s, 0..s.pairs());
         let ph: Vec<f64> = idx.iter().map(|ix| subset_t_rmse(&o, &s, ix)).collect();
         let teacher = subset_teacher_t_rmse(&o, &s, &idx[1]);
