@@ -67,9 +67,9 @@ fn main() {
         })
         .collect();
     println!("ddf {:.3} ms", median(&mut td));
-    // A frame's handling: the finiteness check (as `Odometry::push` folds it) and the pair
-    // buffer's two halves copied.
-    let mut pair = vec![0.0f32; 2 * n3];
+    // A frame's handling: the finiteness check (as `Odometry::push` folds it) and the frame
+    // written into both pair buffers (the second half of this pair, the first of the next).
+    let (mut pair, mut next) = (vec![0.0f32; 2 * n3], vec![0.0f32; 2 * n3]);
     let mut tf: Vec<f64> = (0..100)
         .map(|i| {
             let f = &shifted[i % 8][..n3];
@@ -77,10 +77,9 @@ fn main() {
             let bad = f
                 .chunks(256)
                 .any(|c| c.iter().fold(false, |bad, v| bad | !v.is_finite()));
-            let (a, b) = pair.split_at_mut(n3);
-            a.copy_from_slice(&shifted[(i + 1) % 8][n3..]);
-            b.copy_from_slice(f);
-            std::hint::black_box((bad, &pair));
+            next[n3..].copy_from_slice(f);
+            pair[..n3].copy_from_slice(f);
+            std::hint::black_box((bad, &pair, &next));
             t.elapsed().as_secs_f64() * 1e3
         })
         .collect();

@@ -212,10 +212,13 @@ pub struct Odometry {
     domains: Domains,
     source: SourceNorm,
     cfg: Config,
-    /// `[previous frame | latest frame]`, 6 x H x W: the latest frame is kept in the second half.
-    pair: Vec<f32>,
-    /// The next pair, built here and swapped with `pair` once a frame is through.
+    /// `[latest frame | next frame]`, 6 x H x W: the next pair, its first half the latest frame;
+    /// a new frame goes into its second half and, once through, the buffers swap.
     next: Vec<f32>,
+    /// The buffer `next` swaps with: a new frame also goes into its first half, so that after
+    /// the swap it starts the pair after (each frame written twice, never copied from one pair
+    /// to the next).
+    pair: Vec<f32>,
     prev_time: Option<f64>,
     imu: ImuHistory,
     pose: Pose,
@@ -353,7 +356,7 @@ impl Odometry {
             // needed.
             seq.check_reaches_back(time)?;
             self.imu.advance(imu, time);
-            self.pair[n3..].copy_from_slice(frame);
+            self.next[..n3].copy_from_slice(frame);
             self.prev_time = Some(time);
             self.frames = 1;
             return Ok(None);
@@ -362,8 +365,10 @@ impl Odometry {
         let mut window: ImuWindow = [[0.0; IMU_CH]; IMU_LEN];
         seq.resample(t0, time, &mut window);
         // Checked: from here on only an internal model error can fail.
-        self.next[..n3].copy_from_slice(&self.pair[n3..]);
+        // A failed step leaves `next` as it was in its first half (`pair` is scratch until the
+        // swap), so the frame before stays the previous one.
         self.next[n3..].copy_from_slice(frame);
+        self.pair[..n3].copy_from_slice(frame);
         let (m, ddf, r) = tensor::flushed(|| tensor::with_team(|| self.adapt(&window, time - t0)))?;
         std::mem::swap(&mut self.pair, &mut self.next);
         self.imu.advance(imu, time);
@@ -711,7 +716,7 @@ impl Odometry {
 
     /// The latest frame (`3 x H x W`), `None` before the first frame.
     pub fn previous_frame(&self) -> Option<&[f32]> {
-        self.prev_time.map(|_| &self.pair[self.frame_len()..])
+        self.prev_time.map(|_| &self.next[..self.frame_len()])
     }
 
     /// The IMU samples kept for the next interval: from the last at or before the latest frame
