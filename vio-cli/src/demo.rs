@@ -4,7 +4,7 @@
 //! source model and the adapting one run on the same frames; a table, plots and CSVs go to
 //! `--out`.
 
-use crate::experiment::calib::{calibration, fit_distances};
+use crate::experiment::calib::{calibrate, Spread};
 use crate::experiment::continual::corrupted_spans;
 use crate::experiment::methods::{run_with, Method, Outcome};
 use crate::experiment::score::{
@@ -86,10 +86,15 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
         a.calib_seed,
         a.tta.describe()
     )?;
-    let drive = DriveSpec::Procedural(a.calib_seed);
-    let mut calib = calibration(drive.clone(), none, &[blur, rain])?;
-    let (t, w) = (&a.tta.teacher, &Weights::Embedded);
-    fit_distances(&mut calib, World::Street, drive, none, &[blur, rain], t, w)?;
+    let calib = calibrate(
+        World::Street,
+        DriveSpec::Procedural(a.calib_seed),
+        none,
+        &[blur, rain],
+        Spread::default(),
+        &a.tta.teacher,
+        &Weights::Embedded,
+    )?;
     let r = Rendered::render(DriveSpec::Procedural(a.seed), none, Some(a.frames))?;
     let clean = r.stream(&Schedule::Clean)?;
     let corrupted = r.stream_by(schedule(a.frames, blur, rain))?;

@@ -435,18 +435,18 @@ impl SpeedFilter {
             // The first distance gives the speed, with its own error; the offset starts at 0
             // give or take 0.2 m/s^2.
             None if z.is_finite() => {
-                let (sc, var) = if scaled { self.scale_of(k) } else { (1.0, 0.0) };
-                let st = State {
-                    v: (z / sc - s) / dt,
+                let mut st = State {
+                    v: 0.0,
                     b: 0.0,
-                    s: sc,
-                    active: if scaled { k } else { 0 },
-                    p: [
-                        [(sigma / (sc * dt)).powi(2), 0.0, 0.0],
-                        [0.0, 0.04, 0.0],
-                        [0.0, 0.0, var],
-                    ],
+                    s: 1.0,
+                    active: 0,
+                    p: [[0.0; 3], [0.0, 0.04, 0.0], [0.0; 3]],
                 };
+                if scaled {
+                    self.activate(&mut st, k);
+                }
+                st.v = (z / st.s - s) / dt;
+                st.p[0][0] = (sigma / (st.s * dt)).powi(2);
                 (st, false)
             }
             None => return,

@@ -59,18 +59,26 @@ fn network_pair(c: Option<&Corruption>, two: &[(usize, Image)]) -> Result<Vec<f3
     Ok(pair)
 }
 
-/// Calibration pairs from `drive` for the source and each of `kinds` (in order: row k is
-/// `kinds[k - 1]`).
-pub fn calibration(
+/// The dictionary's calibration as an experiment runs it: pairs from `drive` of `world` for
+/// the source and each of `kinds` (in order: row k is `kinds[k - 1]`), spread as `spread` says
+/// ([`calibration_in`]), and, when `teacher` says `--map-distances`, each kind's distance map
+/// fitted with the source row of `weights` ([`fit_distances`]).
+pub fn calibrate(
+    world: World,
     drive: DriveSpec,
     root: &Path,
     kinds: &[Corruption],
+    spread: Spread,
+    teacher: &TeacherArgs,
+    weights: &Weights,
 ) -> Result<Calibration, Error> {
-    calibration_in(World::Street, drive, root, kinds, Spread::default())
+    let mut c = calibration_in(world, drive.clone(), root, kinds, spread)?;
+    fit_distances(&mut c, world, drive, root, kinds, teacher, weights)?;
+    Ok(c)
 }
 
-/// [`calibration`] from a drive of `world`, its pairs spread as `spread` says.
-pub fn calibration_in(
+/// The proxies' pairs of [`calibrate`] (no distance maps).
+fn calibration_in(
     world: World,
     drive: DriveSpec,
     root: &Path,
@@ -117,7 +125,7 @@ pub const MAP_PAIRS: usize = 200;
 /// `--map-pairs` pairs spread evenly over `drive` of `world` (each clean and corrupted as the
 /// calibration's; no ground truth), into `calib.maps`; else leaves them `None`. The frames
 /// are rendered once; the pairs are made as they are measured.
-pub fn fit_distances(
+fn fit_distances(
     calib: &mut Calibration,
     world: World,
     drive: DriveSpec,

@@ -4,7 +4,7 @@
 //! overall and per kind, t_rel, r_rel, ddf accuracy per segment, the confusion matrix, ms per
 //! frame; plots of the error over time and the trajectories.
 
-use super::calib::{calibration_in, fit_distances};
+use super::calib::calibrate;
 use super::methods::{run as run_method, Method, Outcome};
 use super::score::{markdown, opt, per_pair_t_err, scores, subset_t_rmse, windowed_mean};
 use super::stream::{Rendered, Stream};
@@ -225,14 +225,12 @@ pub fn run_setup(
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let (kinds, schedule) = cycle_of(&setup.kinds, setup.segment)?;
     let cfg = tta.config();
-    let mut calib = calibration_in(setup.world, setup.calib.clone(), data, &kinds, setup.spread)?;
-    let (world, drive) = (setup.world, setup.calib.clone());
-    fit_distances(
-        &mut calib,
-        world,
-        drive,
+    let calib = calibrate(
+        setup.world,
+        setup.calib.clone(),
         data,
         &kinds,
+        setup.spread,
         &tta.teacher,
         weights,
     )?;

@@ -277,15 +277,15 @@ impl Common {
         &self,
         kinds: &[datasets::corrupt::Corruption],
     ) -> Result<methods::Calibration, Error> {
-        let (world, drive) = (
+        calib::calibrate(
             datasets::synth::World::Street,
             datasets::synth::DriveSpec::Kitti(self.calib.clone()),
-        );
-        let mut c = calib::calibration_in(world, drive.clone(), &self.data, kinds, self.spread())?;
-        let w = self.weights();
-        let t = &self.tta.teacher;
-        calib::fit_distances(&mut c, world, drive, &self.data, kinds, t, &w)?;
-        Ok(c)
+            &self.data,
+            kinds,
+            self.spread(),
+            &self.tta.teacher,
+            &self.weights(),
+        )
     }
 
     /// `--calib-pairs`, `--calib-stride`.

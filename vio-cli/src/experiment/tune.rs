@@ -3,11 +3,11 @@
 //! dictionary of all the kinds calibrated on another training drive; t_rmse against the
 //! source's on the same frames.
 
-use super::calib::fit_distances;
+use super::calib::{calibrate, Spread};
 use super::methods::{run as run_method, Method};
 use super::score::{csv, markdown, opt, scores};
 use super::stream::Rendered;
-use super::{calib::calibration, command_line, write, TeacherArgs, TtaArgs};
+use super::{command_line, write, TeacherArgs, TtaArgs};
 use crate::weights_arg::Weights;
 use datasets::corrupt::Corruption;
 use datasets::schedule::Schedule;
@@ -63,15 +63,13 @@ pub fn run(a: &TuneArgs) -> Result<(), Error> {
         .iter()
         .map(|k| Corruption::new(k.parse()?, 3, 0, false))
         .collect::<Result<Vec<_>, _>>()?;
-    let drive = DriveSpec::Kitti(a.calib.clone());
-    let mut calib = calibration(drive.clone(), &a.data, &kinds)?;
     let weights = Weights::Embedded;
-    fit_distances(
-        &mut calib,
+    let calib = calibrate(
         World::Street,
-        drive,
+        DriveSpec::Kitti(a.calib.clone()),
         &a.data,
         &kinds,
+        Spread::default(),
         &a.teacher,
         &weights,
     )?;
