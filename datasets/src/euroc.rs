@@ -27,7 +27,8 @@
 //!   of pair i is `inv(T_W_C(i)) T_W_C(i + 1)` as a 6-vector.
 
 use crate::error::{DataError, Result};
-use crate::geometry::{mat_mul, quat_to_rot, relative_targets, transpose, unit_quat, Pose};
+use vio_data::pose::{mat_mul, quat_to_rot, relative_targets, slerp, transpose, unit_quat, Pose};
+use vio_data::ImuSample;
 use crate::image::{read_png, Image};
 use crate::kitti::{
     FrameProvider, KittiSequence, KittiSource, PngFrames, SequenceFiles, SequenceParts,
@@ -83,17 +84,6 @@ const GT_CSV: &str = "state_groundtruth_estimate0/data.csv";
 /// `root/name/mav0`, where a sequence unpacked from EuRoC's zip lives.
 pub fn sequence_dir(root: &Path, name: &str) -> PathBuf {
     root.join(name).join("mav0")
-}
-
-/// One row of `imu0/data.csv`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ImuSample {
-    /// Nanoseconds.
-    pub stamp: i64,
-    /// `w_x, w_y, w_z` in rad/s.
-    pub gyro: [f64; 3],
-    /// `a_x, a_y, a_z` in m/s^2.
-    pub accel: [f64; 3],
 }
 
 /// The pose part of one row of `state_groundtruth_estimate0/data.csv`.
@@ -202,20 +192,19 @@ pub fn parse_cam_csv(text: &str, path: &Path) -> Result<Vec<(i64, String)>> {
     })
 }
 
-/// `imu0/data.csv`: `timestamp, w_x, w_y, w_z, a_x, a_y, a_z`.
-pub fn read_imu_csv(path: &Path) -> Result<Vec<ImuSample>> {
+/// `imu0/data.csv`: `timestamp, w_x, w_y, w_z, a_x, a_y, a_z`, each row as its stamp (ns)
+/// and the sample in the IMU's own frame (time the stamp in seconds).
+pub fn read_imu_csv(path: &Path) -> Result<Vec<(i64, ImuSample)>> {
     parse_imu_csv(&read_text(path)?, path)
 }
 
 /// [`read_imu_csv`] on a file's text; `path` names it in errors.
-pub fn parse_imu_csv(text: &str, path: &Path) -> Result<Vec<ImuSample>> {
+pub fn parse_imu_csv(text: &str, path: &Path) -> Result<Vec<(i64, ImuSample)>> {
     csv_rows(text, path, (7, 7), |line, stamp, f| {
         let v: [f64; 6] = numbers(path, line, f)?;
-        Ok(ImuSample {
-            stamp,
-            gyro: [v[0], v[1], v[2]],
-            accel: [v[3], v[4], v[5]],
-        })
+        let v = v.map(|x| x as f32);
+        let sample = ImuSample::from_parts(stamp as f64 * 1e-9, [v[3], v[4], v[5]], [v[0], v[1], v[2]]);
+        Ok((stamp, sample))
     })
 }
 
@@ -315,29 +304,6 @@ pub fn read_t_bs_or_default(path: &Path) -> Result<(Pose, bool)> {
     }
 }
 
-/// Spherical interpolation from unit quaternion `a` (`s = 0`) to `b` (`s = 1`) along the
-/// shorter arc.
-pub fn slerp(a: [f64; 4], b: [f64; 4], s: f64) -> [f64; 4] {
-    let mut dot: f64 = (0..4).map(|k| a[k] * b[k]).sum();
-    // q and -q are the same rotation: flip to take the short way round.
-    let b = if dot < 0.0 {
-        dot = -dot;
-        b.map(|v| -v)
-    } else {
-        b
-    };
-    let (wa, wb) = if dot > 1.0 - 1e-12 {
-        (1.0 - s, s)
-    } else {
-        let th = dot.acos();
-        let st = th.sin();
-        (((1.0 - s) * th).sin() / st, (s * th).sin() / st)
-    };
-    let q: [f64; 4] = std::array::from_fn(|k| wa * a[k] + wb * b[k]);
-    let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-    q.map(|v| v / n)
-}
-
 /// Where `t` falls in the increasing `times`: `(k0, k1, w)` such that the value at `t` is
 /// `(1 - w) v[k0] + w v[k1]`. Times outside the span clamp to its ends.
 fn bracket(times: &[f64], t: f64) -> (usize, usize, f64) {
@@ -376,15 +342,17 @@ fn subsample_times(f: &[f64]) -> Vec<f64> {
 }
 
 /// The IMU at `times` (ns from `origin`), interpolated linearly, as `[ax, ay, az, wx, wy, wz]`.
-fn imu_at(imu: &[ImuSample], origin: i64, times: &[f64]) -> Vec<[f64; 6]> {
-    let st: Vec<f64> = imu.iter().map(|s| offset_ns(s.stamp, origin)).collect();
+fn imu_at(imu: &[(i64, ImuSample)], origin: i64, times: &[f64]) -> Vec<[f64; 6]> {
+    let st: Vec<f64> = imu.iter().map(|(s, _)| offset_ns(*s, origin)).collect();
     times
         .iter()
         .map(|&t| {
             let (a, b, w) = bracket(&st, t);
-            let acc = lerp3(&imu[a].accel, &imu[b].accel, w);
-            let gyr = lerp3(&imu[a].gyro, &imu[b].gyro, w);
-            [acc[0], acc[1], acc[2], gyr[0], gyr[1], gyr[2]]
+            let (va, vb) = (imu[a].1.values, imu[b].1.values);
+            std::array::from_fn(|k| {
+                let (x, y) = (f64::from(va[k]), f64::from(vb[k]));
+                x + w * (y - x)
+            })
         })
         .collect()
 }
@@ -436,7 +404,7 @@ impl EurocSequence {
         };
         // Frames are kept where both IMU and ground truth can be interpolated; camera stamps
         // increase, so the kept frames are one contiguous run.
-        let (lo, hi) = (i0.stamp.max(g0.stamp), i1.stamp.min(g1.stamp));
+        let (lo, hi) = (i0.0.max(g0.stamp), i1.0.min(g1.stamp));
         let first = cam.partition_point(|(s, _)| *s < lo);
         let end = cam.partition_point(|(s, _)| *s <= hi).max(first);
         if end - first < 2 {
@@ -648,7 +616,7 @@ impl DataSource for EurocSource {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::{mat_vec, rot_x, rot_z};
+    use vio_data::pose::{mat_vec, rot_x, rot_z};
 
     fn close(a: &[f64], b: &[f64], tol: f64) -> bool {
         a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol)

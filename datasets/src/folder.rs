@@ -23,7 +23,7 @@
 //! `inv(P_i) P_(i+1)` as `[rx, ry, rz, tx, ty, tz]`. Blank lines are ignored everywhere.
 
 use crate::error::{DataError, Result};
-use crate::geometry::Pose;
+use vio_data::pose::Pose;
 use crate::image::{write_png, Image};
 use crate::kitti::{
     imu_len, list_pngs, parse_numbers, read_poses, read_times, write_poses, write_times,

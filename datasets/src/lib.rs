@@ -8,7 +8,6 @@ pub mod corrupt;
 pub mod error;
 pub mod euroc;
 pub mod folder;
-pub mod geometry;
 pub mod image;
 pub mod kitti;
 pub mod mat;

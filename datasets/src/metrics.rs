@@ -5,7 +5,7 @@
 //! Inputs that do not fit together (different lengths, nothing to average) give `NaN` from the
 //! functions returning `f64` and `None` from [`kitti_rel_errors`]: never a panic.
 
-use crate::geometry::{mat_vec, quat_to_rot, relative_targets, rot_angle, Mat3, Pose};
+use vio_data::pose::{mat_vec, quat_to_rot, relative_targets, rot_angle, Mat3, Pose};
 
 /// Root mean square over `n` of a sum of squares, `NaN` for `n == 0`.
 fn rms(sum_sq: f64, n: usize) -> f64 {

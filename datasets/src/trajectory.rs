@@ -4,7 +4,7 @@
 //! timestamp (evo's association) when both have times, by line otherwise.
 
 use crate::error::{DataError, Result};
-use crate::geometry::Pose;
+use vio_data::pose::Pose;
 use crate::tum::{associate, read_tum, MAX_TIME_DIFF};
 use std::path::{Path, PathBuf};
 

@@ -4,7 +4,7 @@
 //! timestamp.
 
 use crate::error::{DataError, Result};
-use crate::geometry::{quat_to_rot, rot_to_quat, unit_quat, Pose};
+use vio_data::pose::{quat_to_rot, rot_to_quat, unit_quat, Pose};
 use crate::kitti::parse_numbers;
 use std::path::Path;
 

@@ -11,7 +11,7 @@
 use datasets::euroc::{
     sequence_dir, EurocSequence, EurocSource, EUROC_CAM0_T_BS, EUROC_TEST, EUROC_TRAIN,
 };
-use datasets::geometry::rot_z;
+use vio_data::pose::rot_z;
 use datasets::image::{write_png, Image};
 use std::path::{Path, PathBuf};
 use vio_data::DataSource;

@@ -1,7 +1,7 @@
 //! KITTI loading: the real shared poses, times and released IMU, malformed files, and the
 //! data source end to end on a tiny KITTI-layout folder written here.
 
-use datasets::geometry::{rot_z, Pose};
+use vio_data::pose::{rot_z, Pose};
 use datasets::image::{write_png, Image};
 use datasets::kitti::{
     imu_len, read_calib, write_poses, write_times, FrameProvider, KittiSequence, KittiSource,

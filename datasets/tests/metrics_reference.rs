@@ -6,7 +6,7 @@
 //! `07_est_tum.txt` (TUM) into DIR, byte for byte what the tests read; the commands by each
 //! number below then reproduce it.
 
-use datasets::geometry::{chain, relative_targets, Pose};
+use vio_data::pose::{chain, relative_targets, Pose};
 use datasets::kitti::{read_poses, read_times, write_poses};
 use datasets::metrics::{ape_translation, kitti_rel_errors, odometry_errors, Align};
 use datasets::trajectory::{pair, read_trajectory, PoseFormat};

@@ -1,7 +1,7 @@
 //! Pose files: the TUM round trip, telling KITTI from TUM, pairing, and malformed files whose
 //! errors name the file and the line.
 
-use datasets::geometry::{rot_from_euler, Pose};
+use vio_data::pose::{rot_from_euler, Pose};
 use datasets::kitti::write_poses;
 use datasets::trajectory::{pair, read_trajectory, PoseFormat};
 use datasets::tum::{read_tum, write_tum};

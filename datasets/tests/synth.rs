@@ -3,7 +3,7 @@
 //! corridor check, hand geometry of the ground's depth, determinism, revisits, and the
 //! KITTI-layout round trip.
 
-use datasets::geometry::{mat_mul, rot_angle, rot_from_axis_angle, transpose, Pose};
+use vio_data::pose::{mat_mul, rot_angle, rot_from_axis_angle, transpose, Pose};
 use datasets::image::Image;
 use datasets::synth::street::{ROAD_CLEARANCE, TRAJECTORY_CLEARANCE};
 use datasets::synth::*;
@@ -71,7 +71,7 @@ fn warp(a: &Image, da: &[f32], b: &Image, db: &[f32], k: &Intrinsics, rel: &Pose
                 (q, Some(q[2]))
             } else {
                 let r = transpose(&rel.r);
-                (datasets::geometry::mat_vec(&r, &ray), None)
+                (vio_data::pose::mat_vec(&r, &ray), None)
             };
             let Some([u, v]) = k.project(&q) else {
                 continue;
@@ -205,7 +205,7 @@ fn strapdown(d: &Drive, i0: usize, frames: usize) -> (f64, f64) {
     let b0 = body(i0);
     let (mut r, mut pos, mut vel) = (b0.r, b0.t, v0);
     let acc = |r: &[[f64; 3]; 3], s: &[f64; 6]| -> [f64; 3] {
-        let f = datasets::geometry::mat_vec(r, &[s[0], s[1], s[2]]);
+        let f = vio_data::pose::mat_vec(r, &[s[0], s[1], s[2]]);
         [f[0] + g[0], f[1] + g[1], f[2] + g[2]]
     };
     for j in i0 * IMU_PER_FRAME..(i0 + frames) * IMU_PER_FRAME {

@@ -130,8 +130,9 @@ proptest! {
         let got = parse_imu_csv(&text, Path::new("imu.csv")).unwrap();
         prop_assert_eq!(got.len(), stamps.len());
         for ((g, s), v) in got.iter().zip(&stamps).zip(&vals) {
-            prop_assert_eq!(g.stamp, *s);
-            prop_assert_eq!([g.gyro, g.accel].concat(), v.to_vec());
+            prop_assert_eq!(g.0, *s);
+            let w: Vec<f32> = v.iter().map(|&x| x as f32).collect();
+            prop_assert_eq!([g.1.gyro(), g.1.accel()].concat(), w);
         }
         // The same file with one stamp repeated is an error naming that line.
         if stamps.len() >= 2 {

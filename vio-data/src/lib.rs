@@ -4,8 +4,9 @@
 //! - [`frame`]: [`Frame`], an 8-bit RGB or grey camera image of any size, and how it becomes
 //!   the network's input: resized exactly as Pillow's `Image.resize(..., BILINEAR)` (the
 //!   reference pipeline's), then each value `v / 255 - 0.5`, channel-major.
-//! - [`pose`]: [`RelativePose`], the network's output with named fields, and the transforms
-//!   trajectories are chained from.
+//! - [`pose`]: [`Pose`], the one rigid-motion type (rotation matrices, Euler angles,
+//!   quaternions, slerp), and [`RelativePose`], the network's output with named fields.
+//! - [`imu`]: [`ImuSample`], one timed IMU reading in the network's body frame.
 //! - [`source`]: [`DataSource`], where training reads frame pairs, IMU windows and targets.
 //!
 //! Layouts (spec section 2): an IMU window is [`IMU_LEN`] samples of [`IMU_CH`] values
@@ -17,10 +18,12 @@
 #![warn(missing_docs)]
 
 pub mod frame;
+pub mod imu;
 pub mod pose;
 pub mod source;
 
 pub use frame::{Frame, FrameError, PixelFormat, Resizer};
+pub use imu::ImuSample;
 pub use pose::{Pose, RelativePose};
 pub use source::{check_sample_buffers, DataSource, InMemorySource, SampleError, SourceError};
 

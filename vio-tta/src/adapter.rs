@@ -97,14 +97,13 @@ pub struct Adapter {
     pub opt: Optimizer,
     /// The rotation weight of `L_TTA` (spec: 100).
     pub alpha: f32,
-    /// The translation weight of `L_TTA` (spec: 1). **\[ours\]**: the loss is
-    /// `beta ||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2`, the spec's `beta = 1`. See
-    /// [`crate::Config::beta`] for why it is a parameter.
+    /// The translation weight of `L_TTA`, `beta ||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2`
+    /// (spec: 1; see [`crate::Config::beta`]).
     pub beta: f32,
     /// A loss above this skips the step ([`Update::Skipped`]); `None`: no ceiling. Set per row
     /// by [`crate::Odometry`] from its [`crate::LossGuard`].
     pub loss_ceiling: Option<f32>,
-    /// **\[ours\]** When set, the pseudo-label's translation is rescaled to this length (m),
+    /// When set, the pseudo-label's translation is rescaled to this length (m),
     /// its direction and rotation staying the inertial pose's. Set per pair by
     /// [`crate::Odometry`] from its speed filter ([`crate::speed`]).
     pub label_distance: Option<f32>,

@@ -9,6 +9,7 @@ use vio_model::ModelError;
 /// The input rejections ([`TtaError::FrameSize`] to [`TtaError::Timestamp`]) are found before
 /// anything changes: an [`crate::Odometry`] that returns one is exactly as it was before the call.
 #[derive(Debug)]
+#[non_exhaustive]
 pub enum TtaError {
     /// A frame (or frame pair) buffer with the wrong number of values.
     FrameSize {

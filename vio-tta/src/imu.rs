@@ -4,42 +4,7 @@
 
 use crate::TtaError;
 use vio_model::net::{IMU_CH, IMU_LEN};
-
-/// One IMU reading.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ImuSample {
-    /// Time in seconds, on the same clock as the frame times.
-    pub time: f64,
-    /// `[ax, ay, az, wx, wy, wz]`: specific force with gravity in m/s^2 (`az` about +9.8 at
-    /// rest) and angular rate in rad/s, body frame (x forward, y left, z up).
-    pub values: [f32; IMU_CH],
-}
-
-impl ImuSample {
-    /// A sample at `time` (s) of `[ax, ay, az, wx, wy, wz]`.
-    pub fn new(time: f64, values: [f32; IMU_CH]) -> Self {
-        ImuSample { time, values }
-    }
-
-    /// A sample at `time` (s) from its two sensors, body frame (x forward, y left, z up):
-    /// `accel`, the accelerometer's specific force with gravity in m/s^2 (`[0, 0, 9.81]` at
-    /// rest on level ground), and `gyro`, the angular rate in rad/s.
-    pub fn from_parts(time: f64, accel: [f32; 3], gyro: [f32; 3]) -> Self {
-        let [ax, ay, az] = accel;
-        let [wx, wy, wz] = gyro;
-        ImuSample::new(time, [ax, ay, az, wx, wy, wz])
-    }
-
-    /// The specific force `[ax, ay, az]`, m/s^2.
-    pub fn accel(&self) -> [f32; 3] {
-        [self.values[0], self.values[1], self.values[2]]
-    }
-
-    /// The angular rate `[wx, wy, wz]`, rad/s.
-    pub fn gyro(&self) -> [f32; 3] {
-        [self.values[3], self.values[4], self.values[5]]
-    }
-}
+pub use vio_data::ImuSample;
 
 /// The network's IMU window: `11 x 6`, sample-major, `[ax, ay, az, wx, wy, wz]` each.
 pub type ImuWindow = [[f32; IMU_CH]; IMU_LEN];
@@ -174,27 +139,28 @@ pub fn resample(
     Ok(())
 }
 
-/// The samples a stream keeps between frames: from the last one at or before the latest
-/// frame's time on, so that the next interval can be interpolated from its start.
+/// The samples a stream keeps: from the last one at or before the latest frame's time on, so
+/// that the next interval can be interpolated from its start.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub(crate) struct ImuHistory {
     pub kept: Vec<ImuSample>,
 }
 
 impl ImuHistory {
-    /// Keeps, of the kept samples followed by `new`, those from the last at or before `t` on
-    /// (`t` must be covered). Allocates only when more samples must be kept than ever before.
-    pub(crate) fn advance(&mut self, new: &[ImuSample], t: f64) {
-        let seq = Seq(&self.kept, new);
-        let start = seq.last_at_or_before(t).unwrap_or(0);
-        let nk = self.kept.len();
-        if start < nk {
-            self.kept.drain(..start);
-            self.kept.extend_from_slice(new);
-        } else {
-            self.kept.clear();
-            self.kept.extend_from_slice(&new[start - nk..]);
+    /// Appends `new` (checked to follow the kept samples), dropping the oldest beyond `cap`.
+    pub(crate) fn extend(&mut self, new: &[ImuSample], cap: usize) {
+        self.kept.extend_from_slice(new);
+        if self.kept.len() > cap {
+            let excess = self.kept.len() - cap;
+            self.kept.drain(..excess);
         }
+    }
+
+    /// Drops the samples before the last one at or before `t`, which the next interval, from
+    /// `t` on, does not need.
+    pub(crate) fn advance(&mut self, t: f64) {
+        let start = Seq(&self.kept, &[]).last_at_or_before(t).unwrap_or(0);
+        self.kept.drain(..start);
     }
 
     /// The time of the latest sample kept.

@@ -5,12 +5,11 @@
 //! source row 0. A frame's domain is `k = argmin_k ||ddf - d^k||_2`; calibrated proxies never
 //! move.
 //!
-//! **Whitened matching** (**\[ours\]**, [`Metric::Whitened`]): the distance is instead the
-//! Mahalanobis one under the calibration frames' pooled within-domain covariance (plus a ridge
-//! of [`RIDGE`] times its mean variance), so that a ddf statistic that varies much within a
-//! domain counts less than one that tells domains apart. On training drive 09 (proxies from
-//! 06; blur, rain, snow, contrast cycling) it raises the matching accuracy from 98.1 % to
-//! 99.8 %. Radii are measured in the same metric.
+//! **Whitened matching** ([`Metric::Whitened`], this project's default): the distance is
+//! instead the Mahalanobis one under the calibration frames' pooled within-domain covariance
+//! (plus a ridge of [`RIDGE`] times its mean variance), so that a ddf statistic that varies
+//! much within a domain counts less than one that tells domains apart
+//! (`docs/adaptation.md`). Radii are measured in the same metric.
 //!
 //! **Open set** (beyond the paper; [`OpenSet`]): a proxy also has a *radius* `r_k`, the
 //! largest distance of its calibration frames' ddfs to their mean (at least 1 % of the proxy's
@@ -29,14 +28,14 @@ use crate::TtaError;
 pub enum Metric {
     /// `||a - b||_2`, the spec's.
     Euclidean,
-    /// **\[ours\]** The Mahalanobis distance under the calibration frames' pooled
+    /// The Mahalanobis distance under the calibration frames' pooled
     /// within-domain covariance (see the module documentation); the default.
     #[default]
     Whitened,
 }
 
-/// The ridge added to the pooled covariance, as a share of its mean variance: chosen on
-/// training drive 09 (1e-4..1e-1 tried; 1e-2 the best there).
+/// The ridge added to the pooled covariance, as a share of its mean variance (chosen on a
+/// training drive: `docs/adaptation.md`).
 pub const RIDGE: f64 = 1e-2;
 
 /// `W` with `W^T W = C^-1` for a covariance `C = L L^T`: `W = L^-1`, row-major, computed in
@@ -184,11 +183,22 @@ fn whitening(sets: &[&[Ddf]]) -> Option<Whitening> {
 
 /// Open-set domain creation: off unless given.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct OpenSet {
     /// A frame is novel when its distance to every proxy `k` exceeds `factor x r_k`.
     pub factor: f32,
     /// At most this many rows are created.
     pub max_created: usize,
+}
+
+impl OpenSet {
+    /// Novel beyond `factor x r_k`, at most `max_created` rows.
+    pub fn new(factor: f32, max_created: usize) -> Self {
+        OpenSet {
+            factor,
+            max_created,
+        }
+    }
 }
 
 impl Default for OpenSet {

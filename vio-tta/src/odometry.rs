@@ -12,80 +12,80 @@ use crate::TtaError;
 use std::path::Path;
 use std::time::{Duration, Instant};
 use tensor::Shape;
-use vio_data::pose::{compose, from_relative, Pose, RelativePose, IDENTITY};
+use vio_data::pose::{Pose, RelativePose};
 use vio_data::{Frame, Resizer};
 use vio_model::net::{ALPHA, IMU_CH, IMU_LEN};
 use vio_model::UlVio;
 
-/// The default learning rate of the adaptation (plain SGD; the paper gives none). Tuned with
-/// [`DEFAULT_BETA`] and the speed teacher's defaults on the training drives 06 and 09 (street
-/// world, 10 s clean then blur, rain, snow or contrast at severity 3, 500 frames each; never on
-/// 05/07/10): of SGD 3e-4..3e-3 and beta 1, 0.3, 0.1 the best mean over both drives, -15.2 %
-/// t_rmse on 06 and -9.6 % on 09 (`results/tuning/`).
+/// The default learning rate of the adaptation (plain SGD; the paper gives none), chosen with
+/// [`DEFAULT_BETA`] and the speed teacher's defaults on training drives only
+/// (`docs/adaptation.md`).
 pub const DEFAULT_LR: f32 = 1e-3;
 
-/// The default translation weight `beta` of `L_TTA`: 1, the spec's loss (see [`Config::beta`]
-/// and [`DEFAULT_LR`]).
+/// The default translation weight `beta` of `L_TTA`: 1, the spec's loss (see [`Config::beta`]).
 pub const DEFAULT_BETA: f32 = 1.0;
 
-/// The least spread (standard deviation, m) of the clean distances that
-/// [`Odometry::calibrate_distances`] fits a line to; below it, a ratio.
+/// The least spread (standard deviation, m) of the clean distances that a distance map is
+/// fitted as a line to ([`crate::experimental::DistanceMaps`]); below it, a ratio.
 pub const MIN_SPREAD: f64 = 0.1;
 
-/// How an [`Odometry`] runs.
+/// The most IMU samples an [`Odometry`] buffers (about 5 minutes at 200 Hz, 1.8 MB).
+pub const MAX_IMU_KEPT: usize = 1 << 16;
+
+/// How an [`Odometry`] runs: [`Config::new`] with the defaults, then the `with_*` builders.
 #[derive(Clone, Debug)]
+#[non_exhaustive]
 pub struct Config {
-    /// Frame height in pixels (any from 1; the models were trained at 256).
-    pub height: usize,
     /// Frame width in pixels (any from 1; the models were trained at 512).
     pub width: usize,
+    /// Frame height in pixels (any from 1; the models were trained at 256).
+    pub height: usize,
     /// The optimizer of each dictionary row, as a fresh template: every row gets its own copy,
     /// so that Adam's moments (or SGD momentum) of one domain never mix with another's.
     /// Default plain SGD at [`DEFAULT_LR`], as the paper's Algorithm 1.
     pub optimizer: Optimizer,
     /// The rotation weight of `L_TTA` (default 100).
     pub alpha: f32,
-    /// The translation weight of `L_TTA` (default [`DEFAULT_BETA`]). **\[ours\]**: the spec's loss
-    /// is `||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2`, i.e. `beta = 1`; we write
-    /// `L_TTA = beta ||v_i - v_f||^2 + alpha ||phi_i - phi_f||^2`.
-    ///
-    /// Why a parameter: with the inertial decoder's own translation as the teacher (the spec's,
-    /// `speed: None`) `beta = 1` pulls the fused translation toward a poor estimate (from one
-    /// 0.1 s IMU window the speed is not observable: per-pair error 0.32-0.44 m on the held-out
-    /// drives, against 0.05-0.07 m for the clean fused pose), and a small `beta` (0.01) keeps
-    /// the rotation teacher alone. With the speed teacher ([`Config::speed`]) the label's
-    /// translation is better than the shifted fused pose's, and the spec's `beta = 1` is the
-    /// best of the grid on the training drives. See `results/tuning/`.
+    /// The translation weight of `L_TTA`, `L_TTA = beta ||v_i - v_f||^2 + alpha ||phi_i -
+    /// phi_f||^2` (default [`DEFAULT_BETA`], the spec's loss). A small `beta` keeps the
+    /// rotation teacher alone, for when the label's translation is poor (the inertial
+    /// decoder's own, without [`Config::speed`]).
     pub beta: f32,
-    /// **\[ours\]** The speed of the pseudo-label's translation from the forward specific
-    /// force and the fused distances ([`crate::speed`]), for ground vehicles (a car moves
-    /// along its body x axis); default on. By default it is corrected on shifted pairs by the
-    /// *source* row's distance, a second forward on those pairs
-    /// ([`SpeedTeacher::source_every`]). `None`: the inertial decoder's translation as it is,
-    /// the spec's teacher.
+    /// The speed of the pseudo-label's translation from the forward specific force and the
+    /// fused distances ([`crate::speed`]), for ground vehicles (a car moves along its body x
+    /// axis); default on. `None`: the inertial decoder's translation as it is, the spec's
+    /// teacher.
     pub speed: Option<SpeedTeacher>,
     /// Open-set domain creation ([`OpenSet`]); default `None`, the paper's closed set.
     pub open_set: Option<OpenSet>,
-    /// How a ddf is matched to the proxies: default **\[ours\]** [`Metric::Whitened`] (the
-    /// calibration frames' pooled covariance); [`Metric::Euclidean`] is the spec's.
+    /// How a ddf is matched to the proxies: default [`Metric::Whitened`] (the calibration
+    /// frames' pooled covariance); [`Metric::Euclidean`] is the spec's.
     pub matching: Metric,
     /// Skips a step whose loss jumps far above its row's recent level ([`LossGuard`]);
     /// default on. `None` steps on every finite loss.
     pub loss_guard: Option<LossGuard>,
 }
 
-/// **\[ours\]** A row's step is skipped ([`Update::Skipped`], the row keeps its values) when its
-/// loss exceeds `factor` times the row's recent level, once the row has taken `warmup` steps:
-/// one pair with a broken pseudo-label (an IMU glitch, a mismatched domain) cannot throw a
-/// row far from where its frames had brought it. The level is a running mean of the row's
-/// losses (the last 32 or so), a skipped loss counted at the ceiling, so that a level that
-/// truly rises is followed within a few dozen pairs.
+/// A row's step is skipped ([`Update::Skipped`], the row keeps its values) when its loss
+/// exceeds `factor` times the row's recent level, once the row has taken `warmup` steps: one
+/// pair with a broken pseudo-label (an IMU glitch, a mismatched domain) cannot throw a row far
+/// from where its frames had brought it. The level is a running mean of the row's losses (the
+/// last 32 or so), a skipped loss counted at the ceiling, so that a level that truly rises is
+/// followed within a few dozen pairs.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct LossGuard {
     /// How many times the recent level a loss may reach (default 20).
     pub factor: f32,
     /// Steps a row takes before the guard applies to it (default 8).
     pub warmup: u32,
+}
+
+impl LossGuard {
+    /// A guard at `factor` times the recent level after `warmup` steps.
+    pub fn new(factor: f32, warmup: u32) -> Self {
+        LossGuard { factor, warmup }
+    }
 }
 
 impl Default for LossGuard {
@@ -138,11 +138,12 @@ impl RowState {
 }
 
 impl Config {
-    /// Frames of `height x width` pixels, SGD at [`DEFAULT_LR`], alpha 100, closed set.
-    pub fn new(height: usize, width: usize) -> Self {
+    /// Frames of `width x height` pixels, SGD at [`DEFAULT_LR`], alpha 100, the speed teacher,
+    /// whitened matching, the loss guard, closed set.
+    pub fn new(width: usize, height: usize) -> Self {
         Config {
-            height,
             width,
+            height,
             optimizer: Optimizer::sgd(DEFAULT_LR),
             alpha: ALPHA,
             beta: DEFAULT_BETA,
@@ -151,6 +152,48 @@ impl Config {
             matching: Metric::default(),
             loss_guard: Some(LossGuard::default()),
         }
+    }
+
+    /// [`Config::optimizer`] set to `opt`.
+    pub fn with_optimizer(mut self, opt: Optimizer) -> Self {
+        self.optimizer = opt;
+        self
+    }
+
+    /// [`Config::alpha`] set to `alpha`.
+    pub fn with_alpha(mut self, alpha: f32) -> Self {
+        self.alpha = alpha;
+        self
+    }
+
+    /// [`Config::beta`] set to `beta`.
+    pub fn with_beta(mut self, beta: f32) -> Self {
+        self.beta = beta;
+        self
+    }
+
+    /// [`Config::speed`] set to `speed`.
+    pub fn with_speed(mut self, speed: Option<SpeedTeacher>) -> Self {
+        self.speed = speed;
+        self
+    }
+
+    /// [`Config::open_set`] set to `open_set`.
+    pub fn with_open_set(mut self, open_set: Option<OpenSet>) -> Self {
+        self.open_set = open_set;
+        self
+    }
+
+    /// [`Config::matching`] set to `metric`.
+    pub fn with_matching(mut self, metric: Metric) -> Self {
+        self.matching = metric;
+        self
+    }
+
+    /// [`Config::loss_guard`] set to `guard`.
+    pub fn with_loss_guard(mut self, guard: Option<LossGuard>) -> Self {
+        self.loss_guard = guard;
+        self
     }
 }
 
@@ -196,7 +239,7 @@ pub struct Estimate {
 /// Before the first frame, record the source domain's ddf proxy with
 /// [`Odometry::calibrate_source`] (clean frame pairs) and the known corrupted domains with
 /// [`Odometry::add_domain`] (and, for the speed teacher, each one's distance map with
-/// [`Odometry::calibrate_distances`] where clean twins of its pairs exist), or load a saved
+/// [`crate::experimental::DistanceMaps`] where clean twins of its pairs exist), or load a saved
 /// dictionary ([`Odometry::load_dictionary`]).
 ///
 /// Once warm (every row in use stepped once), a frame allocates nothing, except one that
@@ -297,7 +340,7 @@ impl Odometry {
             next: vec![0.0; n],
             prev_time: None,
             imu: ImuHistory::default(),
-            pose: IDENTITY,
+            pose: Pose::IDENTITY,
             frames: 0,
             speed: SpeedFilter::new(cfg.speed.unwrap_or_default()),
             external: None,
@@ -315,28 +358,43 @@ impl Odometry {
         Shape::from([1, 6, self.cfg.height, self.cfg.width])
     }
 
-    /// Feeds one frame (`3 x H x W`, see [`Odometry`]) taken at `time` (s), with the IMU
-    /// samples that arrived since the previous frame. Returns `None` for the first frame (or
-    /// the first after [`Odometry::reset`]), which only starts the stream, else the pair's
-    /// [`Estimate`].
+    /// Buffers one IMU sample for the frames after it: samples come at any rate, each once,
+    /// in time order, on the frames' clock ([`ImuSample`]: body frame, m/s^2 with gravity,
+    /// rad/s). Rejected, with nothing buffered: a non-finite time or value
+    /// ([`TtaError::NonFiniteImu`]), a time not after the previous sample's
+    /// ([`TtaError::ImuOrder`]).
     ///
-    /// The IMU samples, with those kept from earlier calls, must reach from the previous
+    /// The buffer keeps the samples from the last one at or before the latest frame on, at
+    /// most [`MAX_IMU_KEPT`]; beyond that the oldest go (a frame whose interval they covered is
+    /// then rejected for coverage). It allocates only while it grows past its largest size.
+    pub fn push_imu(&mut self, sample: ImuSample) -> Result<(), TtaError> {
+        self.push_imu_many(std::slice::from_ref(&sample))
+    }
+
+    /// [`Odometry::push_imu`] of several samples at once: all are checked before any is
+    /// buffered.
+    pub fn push_imu_many(&mut self, samples: &[ImuSample]) -> Result<(), TtaError> {
+        check_samples(samples, self.imu.last_time())?;
+        self.imu.extend(samples, MAX_IMU_KEPT);
+        Ok(())
+    }
+
+    /// Feeds one frame (`3 x H x W`, already normalised: see [`Odometry`]) taken at `time`
+    /// (s). Returns `None` for the first frame (or the first after [`Odometry::reset`]),
+    /// which only starts the stream, else the pair's [`Estimate`]. This is the zero-copy path;
+    /// [`Odometry::push_frame`] takes 8-bit camera frames of any size.
+    ///
+    /// The IMU samples buffered by [`Odometry::push_imu`] must reach from the previous
     /// frame's time or earlier to this frame's time or later (on the first frame: to its time
     /// or earlier); they are resampled onto the network's 11 samples over the interval
-    /// ([`crate::imu::resample`]). A frame that comes before the IMU samples after it must wait
-    /// for them.
+    /// ([`crate::imu::resample`]). A frame that comes before the IMU samples after it
+    /// ([`TtaError::ImuCoverage`]) can be pushed again once they are in.
     ///
-    /// Rejected, with the odometry left exactly as it was (so pass the same IMU samples again
-    /// with the next try): a frame of the wrong size ([`TtaError::FrameSize`]), a NaN or
-    /// infinite pixel or IMU value, IMU times that do not increase, too few IMU samples for the
-    /// interval ([`TtaError::ImuCoverage`]), a time that is not after the previous frame's
+    /// Rejected, with the odometry left exactly as it was: a frame of the wrong size
+    /// ([`TtaError::FrameSize`]), a NaN or infinite pixel, too few IMU samples for the interval
+    /// ([`TtaError::ImuCoverage`]), a time that is not after the previous frame's
     /// ([`TtaError::Timestamp`]), and a call before the source proxy is recorded.
-    pub fn push(
-        &mut self,
-        frame: &[f32],
-        time: f64,
-        imu: &[ImuSample],
-    ) -> Result<Option<Estimate>, TtaError> {
+    pub fn push(&mut self, frame: &[f32], time: f64) -> Result<Option<Estimate>, TtaError> {
         let start = Instant::now();
         if !time.is_finite() || self.prev_time.is_some_and(|p| time <= p) {
             return Err(TtaError::Timestamp {
@@ -348,14 +406,13 @@ impl Odometry {
         if self.domains.proxies().is_empty() {
             return Err(TtaError::NotCalibrated);
         }
-        check_samples(imu, self.imu.last_time())?;
-        let seq = Seq(&self.imu.kept, imu);
+        let seq = Seq(&self.imu.kept, &[]);
         let n3 = frame.len();
         let Some(t0) = self.prev_time else {
             // The first frame: the next interval starts here, so a sample at or before it is
             // needed.
             seq.check_reaches_back(time)?;
-            self.imu.advance(imu, time);
+            self.imu.advance(time);
             self.next[..n3].copy_from_slice(frame);
             self.prev_time = Some(time);
             self.frames = 1;
@@ -371,15 +428,16 @@ impl Odometry {
         self.pair[..n3].copy_from_slice(frame);
         let (m, ddf, r) = tensor::flushed(|| tensor::with_team(|| self.adapt(&window, time - t0)))?;
         std::mem::swap(&mut self.pair, &mut self.next);
-        self.imu.advance(imu, time);
+        self.imu.advance(time);
         self.prev_time = Some(time);
         self.frames += 1;
-        if r.pose_fused.iter().all(|v| v.is_finite()) {
-            self.pose = compose(&self.pose, &from_relative(&r.pose_fused));
+        let fused = RelativePose::from(r.pose_fused);
+        if fused.is_finite() {
+            self.pose = self.pose.compose(&fused.transform());
         }
         Ok(Some(Estimate {
             time,
-            fused: r.pose_fused.into(),
+            fused,
             inertial: r.pose_inertial.into(),
             label: r.label.into(),
             pose: self.pose,
@@ -392,20 +450,15 @@ impl Odometry {
     }
 
     /// [`Odometry::push`] of an 8-bit camera frame of any size, RGB or grey: resized to the
-    /// configured `H x W` exactly as the reference pipeline does (Pillow's bilinear,
+    /// configured `W x H` exactly as the reference pipeline does (Pillow's bilinear,
     /// antialiased) and normalised inside. Once a frame size has been seen, this allocates
     /// nothing either.
-    pub fn push_frame(
-        &mut self,
-        frame: &Frame,
-        time: f64,
-        imu: &[ImuSample],
-    ) -> Result<Option<Estimate>, TtaError> {
+    pub fn push_frame(&mut self, frame: &Frame, time: f64) -> Result<Option<Estimate>, TtaError> {
         let mut buf = std::mem::take(&mut self.resized);
         buf.resize(self.frame_len(), 0.0);
         let size = (self.cfg.height, self.cfg.width);
         let r = match self.resizer.to_network(frame, size, &mut buf) {
-            Ok(()) => self.push(&buf, time, imu),
+            Ok(()) => self.push(&buf, time),
             Err(e) => Err(vio_model::ModelError::from(e).into()),
         };
         self.resized = buf;
@@ -458,7 +511,7 @@ impl Odometry {
         Ok((m, ddf, r))
     }
 
-    /// **\[ours\]** Gives the next pair's pseudo-label this translation length (m) instead of
+    /// Gives the next pair's pseudo-label this translation length (m) instead of
     /// the speed filter's: a distance from another sensor (wheel odometry, a GNSS speed) for
     /// the interval up to the next frame. Used by the next [`Odometry::push`] that returns an
     /// estimate; a rejected push keeps it. Not finite or negative: ignored.
@@ -550,8 +603,8 @@ impl Odometry {
         Ok(k)
     }
 
-    /// **\[ours\]** Fits how known domain `k` distorts the source row's distances, for the
-    /// speed teacher ([`SpeedFilter::set_map`]): over `pairs` of `(shifted, clean, imu)` (a
+    /// [`crate::experimental::DistanceMaps::calibrate_distances`]: over `pairs` of
+    /// `(shifted, clean, imu)` (a
     /// pair of domain `k`, `6 x H x W`; the same pair before the corruption; its IMU window,
     /// `11 x 6` values row-major as the network takes it), the least-squares line of the
     /// fused translation's length on the shifted pair against that on the clean one. Clean
@@ -563,7 +616,7 @@ impl Odometry {
     ///
     /// Needs pairs of one scene in both domains, as a recorded drive corrupted on purpose
     /// gives; pairs of a real rain drive have no clean twin.
-    pub fn calibrate_distances<I, P, Q, R>(
+    pub(crate) fn fit_distance_map<I, P, Q, R>(
         &mut self,
         k: usize,
         pairs: I,
@@ -623,9 +676,9 @@ impl Odometry {
         Ok(self.speed.map(k))
     }
 
-    /// Sets known domain `k`'s distance map (see [`Odometry::calibrate_distances`]) to one
+    /// Sets known domain `k`'s distance map (see [`crate::experimental::DistanceMaps`]) to one
     /// fitted elsewhere: [`DistanceMap::is_valid`], `k` a known shifted domain.
-    pub fn set_distance_map(&mut self, k: usize, map: DistanceMap) -> Result<(), TtaError> {
+    pub(crate) fn put_distance_map(&mut self, k: usize, map: DistanceMap) -> Result<(), TtaError> {
         self.check_shifted(k)?;
         if !map.is_valid() {
             return Err(TtaError::Arg(format!(
@@ -637,9 +690,9 @@ impl Odometry {
         Ok(())
     }
 
-    /// Known domain `k`'s distance map ([`Odometry::calibrate_distances`]; the identity for
+    /// Known domain `k`'s distance map ([`crate::experimental::DistanceMaps`]; the identity for
     /// the source and for a domain never fitted).
-    pub fn distance_map(&self, k: usize) -> DistanceMap {
+    pub(crate) fn get_distance_map(&self, k: usize) -> DistanceMap {
         self.speed.map(k)
     }
 
@@ -658,7 +711,7 @@ impl Odometry {
     pub fn reset(&mut self) {
         self.prev_time = None;
         self.imu.kept.clear();
-        self.pose = IDENTITY;
+        self.pose = Pose::IDENTITY;
         self.frames = 0;
         self.speed.reset();
     }

@@ -1,43 +1,27 @@
-//! **\[ours\]** The speed the teacher's translation carries, for ground vehicles.
+//! The speed the teacher's translation carries, for ground vehicles (this project's addition
+//! to the paper's teacher; evidence in `docs/adaptation.md`).
 //!
 //! From one 0.1 s IMU window the speed is not observable, so the inertial decoder's translation
-//! is a poor teacher (per-pair error 0.23-0.44 m on the KITTI drives, against 0.04-0.05 m for the
-//! clean fused pose and about 0.11 m under blur 3). The accelerometer does tell how the speed
-//! *changes*: a two-state Kalman filter, speed `v` along the body x axis (a car moves along its
-//! heading) and an offset `b` of the forward specific force (gravity along a road's grade, the
-//! sensor's bias; it follows the pitch the gyro measures), integrates the forward specific
+//! is a poor teacher. The accelerometer does tell how the speed *changes*: a Kalman filter over
+//! the speed `v` along the body x axis (a car moves along its heading) and an offset `b` of the
+//! forward specific force (a road's grade, the sensor's bias) integrates the forward specific
 //! force between frames and corrects itself with the fused pose's distances: trusted on
 //! in-distribution pairs (`clean_sigma`), and on shifted ones by as much as each domain's
-//! distances have earned (learnt from the innovations, [`SpeedTeacher::learn_sigma`]). Its
-//! distance for a pair is predicted before that pair's fused pose is seen, so a pair's label
-//! never contains its own output.
+//! distances have earned ([`SpeedTeacher::learn_sigma`]), each shifted domain's distance scale
+//! learnt as a third state ([`SpeedTeacher::learn_scale`]). Its distance for a pair is
+//! predicted before that pair's fused pose is seen, so a pair's label never contains its own
+//! output.
 //!
 //! On shifted pairs the distances come from the *source* row ([`SpeedTeacher::source_every`]):
-//! corrected by the adapted row's own, the filter and the row drift together under a strong
-//! pull (07 under blur at `beta = 1`: +63 % t_rmse; on training drive 06, +212 %), because the
-//! row is taught the filter's distances and the filter then hears them back.
-//!
-//! A corruption that hides texture pulls the source row's distances toward a middling one (snow
-//! at severity 3 over training drives 06 and 09: `0.63 d + 0.20` m for a clean distance `d`,
-//! right at 0.6 m per pair, 18 % short at 1.2 m): an error that lasts as long as the domain
-//! does, which no filter averages out, and the labels inherit it. Each known domain's map is
-//! fitted once on calibration pairs, corrupted against clean, with no ground truth
-//! ([`crate::Odometry::calibrate_distances`], **\[ours\]**), and the filter takes that
-//! domain's distances through its inverse ([`SpeedFilter::set_map`]). Opt-in: fitted on one
-//! drive, a map judges another's distortion only roughly (it depends on the scene as well as
-//! the speed). The street continual experiment gained with them on training drives 06 and 09
-//! (each with maps from the other: -20.9 -> -28.1 %, -4.1 -> -32.5 %) and lost on the first
-//! 1,500 frames of 00, 02, 08 (maps from 06; mean -7.3 -> -5.5 %; `results/tuning/README.md`,
-//! session 12).
-//!
-//! Chosen on the training drives 06 and 09 only (street world, real IMU, `results/tuning/`):
-//! over blur, rain, snow and contrast at severity 3 the labels' t_rmse is 0.44-1.01 times the
-//! source's fused pose's.
+//! corrected by the adapted row's own, the filter and the row would drift together, the row
+//! taught the filter's distances and the filter hearing them back.
 
 use crate::imu::ImuWindow;
 
-/// The filter's settings; the defaults were chosen on the training drives 06 and 09.
+/// The filter's settings. The defaults were chosen on training drives only
+/// (`docs/adaptation.md` names them).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct SpeedTeacher {
     /// How fast the speed may wander beyond what the accelerometer says, m/s per sqrt(s).
     pub accel_noise: f64,
@@ -61,29 +45,18 @@ pub struct SpeedTeacher {
     /// `clean_sigma`) instead of taking `shifted_sigma` for every one: a kind whose distances
     /// stay good (rain) is then trusted more than one whose distances go wrong (snow).
     pub learn_sigma: bool,
-    /// Also take the speed a turn shows, `v = a_y / w_z` (the centripetal specific force over
-    /// the yaw rate, both means over the pair; no camera involved), with this error of the
-    /// lateral force (m/s^2: a road's bank, the sensor's lever arm, noise), on pairs turning
-    /// faster than [`TURN_MIN_RATE`]; the lateral force the speed does not explain on the
-    /// other pairs (a road's camber: 0.1-0.3 m/s^2 on the KITTI drives) is learnt and taken
-    /// off first. `None` (the default): distances only. On the training drives 06 and 09
-    /// `Some(0.2)` gained (continual -24 % against -14 %), on the test drives it lost (-11.5 %
-    /// against -13.0 %): see `results/tuning/README.md`, session 11.
-    pub turn_sigma: Option<f64>,
-    /// **\[ours\]** Learn each shifted domain's distance scale online, as a third state of
-    /// the filter (`z = scale d`, extended Kalman): `(prior_sd, walk)`, the prior's error
-    /// around 1 and how fast the scale may wander (per sqrt(s)). Where the speed is known (a
-    /// domain's first pairs after a clean or a learnt one) a shifted domain's distances tell
-    /// their scale; so do the accelerations. `None`: no scale state (session 11's filter, to
-    /// the bit). Default `Some((0.1, 0.002))`, chosen in session 12 on continual runs of the
-    /// training drives, change against the source: 06 -22.0 % and 09 -16.7 % (without it
-    /// -20.9, -4.1 %), the first 1,500 frames of 00, 02, 08 -9.7, -18.9, +1.4 % (without it
-    /// -12.2, -8.7, -1.1 %); `Some((0.2, 0.01))` ran away on 06 (+76 %). See
-    /// `results/tuning/README.md`.
+    /// The lateral-force error of the speed a turn shows (see
+    /// [`crate::experimental::TurnSpeed`]); `None`, distances only.
+    pub(crate) turn_sigma: Option<f64>,
+    /// Learn each shifted domain's distance scale online, as a third state of the filter
+    /// (`z = scale d`, extended Kalman): `(prior_sd, walk)`, the prior's error around 1 and
+    /// how fast the scale may wander (per sqrt(s)). Where the speed is known (a domain's first
+    /// pairs after a clean one) a shifted domain's distances tell their scale; so do the
+    /// accelerations. `None`: no scale state. Default `Some((0.1, 0.002))`.
     pub learn_scale: Option<(f64, f64)>,
 }
 
-/// **\[ours\]** How a shifted domain distorts the source row's distances: a true distance `d`
+/// How a shifted domain distorts the source row's distances: a true distance `d`
 /// (m) comes out as `slope d + offset`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DistanceMap {
@@ -124,7 +97,8 @@ impl DistanceMap {
 /// The least learnt scale ([`SpeedTeacher::learn_scale`]); its inverse the most.
 const MIN_SCALE: f64 = 0.3;
 
-/// The least yaw rate (rad/s) whose turn [`SpeedTeacher::turn_sigma`] reads a speed from.
+/// The least yaw rate (rad/s) whose turn the filter reads a speed from
+/// ([`crate::experimental::TurnSpeed`]).
 pub const TURN_MIN_RATE: f64 = 0.1;
 
 impl Default for SpeedTeacher {
@@ -143,6 +117,24 @@ impl Default for SpeedTeacher {
 }
 
 impl SpeedTeacher {
+    /// [`SpeedTeacher::source_every`] set to `n`.
+    pub fn with_source_every(mut self, n: u32) -> Self {
+        self.source_every = n;
+        self
+    }
+
+    /// [`SpeedTeacher::learn_sigma`] set to `on`.
+    pub fn with_learn_sigma(mut self, on: bool) -> Self {
+        self.learn_sigma = on;
+        self
+    }
+
+    /// [`SpeedTeacher::learn_scale`] set to `scale`.
+    pub fn with_learn_scale(mut self, scale: Option<(f64, f64)>) -> Self {
+        self.learn_scale = scale;
+        self
+    }
+
     /// Whether every setting is finite and positive.
     pub fn is_valid(&self) -> bool {
         [
@@ -356,9 +348,9 @@ impl SpeedFilter {
         }
     }
 
-    /// **\[ours\]** Says that under shifted domain `k` a true distance `d` comes out of the
+    /// Says that under shifted domain `k` a true distance `d` comes out of the
     /// source row as `map.slope d + map.offset` (the odometry fits it on calibration pairs:
-    /// [`crate::Odometry::calibrate_distances`]); the filter then takes domain `k`'s distances
+    /// [`crate::experimental::DistanceMaps`]); the filter then takes domain `k`'s distances
     /// through the inverse. Kept in f32; ignored for `k = 0` or a map that is not
     /// [`DistanceMap::is_valid`].
     pub fn set_map(&mut self, k: usize, map: DistanceMap) {

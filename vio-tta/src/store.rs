@@ -20,7 +20,8 @@
 use crate::ddf::DDF_LEN;
 use crate::dictionary::BnDictionary;
 use crate::matching::{Domains, Origin, Proxy};
-use crate::{DictionaryProblem, DistanceMap, TtaError};
+use crate::speed::DistanceMap;
+use crate::{DictionaryProblem, TtaError};
 use std::path::Path;
 use tensor::Tensor;
 use vio_model::weights::{

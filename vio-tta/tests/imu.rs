@@ -70,13 +70,13 @@ fn resampling_interpolates_linearly_between_the_samples_around_each_time() {
 #[test]
 fn the_stream_interpolates_across_calls_and_keeps_only_what_the_next_interval_needs() {
     Threads::new(2).unwrap().install(|| {
-        let mut o = calibrated(1, Config::new(H, W));
-        // 30 Hz IMU, frames at 0, 0.1, 0.25: samples arrive with the first frame after them.
+        let mut o = calibrated(1, Config::new(W, H));
+        // 30 Hz IMU, frames at 0, 0.1, 0.25: samples are pushed before the first frame after them.
         let s = |t: f64| ImuSample::new(t, [t as f32, 2.0 * t as f32, 9.8, 0.0, 0.0, -(t as f32)]);
         let imu: Vec<ImuSample> = (0..10).map(|i| s(-0.02 + i as f64 / 30.0)).collect();
         let at_or_before = |t: f64| imu.iter().filter(|x| x.time <= t).count();
         let n0 = at_or_before(0.0);
-        o.push(&clean(1), 0.0, &imu[..n0]).unwrap();
+        o.feed(&clean(1), 0.0, &imu[..n0]).unwrap();
         assert_eq!(
             o.imu_kept(),
             &imu[n0 - 1..n0],
@@ -84,13 +84,13 @@ fn the_stream_interpolates_across_calls_and_keeps_only_what_the_next_interval_ne
         );
         // The second frame's call brings the samples up to the first one after 0.1 s.
         let n1 = at_or_before(0.1) + 1;
-        let e = o.push(&clean(2), 0.1, &imu[n0..n1]).unwrap().unwrap();
+        let e = o.feed(&clean(2), 0.1, &imu[n0..n1]).unwrap().unwrap();
         assert!(e.elapsed.as_nanos() > 0);
         assert_eq!(o.imu_kept(), &imu[n1 - 2..n1]);
         // A frame at 0.25 s needs a sample at or after it: the rest arrive, the last at 0.28 s.
-        let r = o.push(&clean(3), 0.25, &imu[n1..n1 + 2]);
+        let r = o.feed(&clean(3), 0.25, &imu[n1..n1 + 2]);
         assert!(matches!(r, Err(TtaError::ImuCoverage { .. })));
-        o.push(&clean(3), 0.25, &imu[n1..]).unwrap().unwrap();
+        o.feed(&clean(3), 0.25, &imu[n1 + 2..]).unwrap().unwrap();
         // The window of [0.1, 0.25] itself: each channel is linear in time (ax = t, ay = 2t,
         // wz = -t), so linear interpolation gives those values exactly at the window's times.
         let mut w: ImuWindow = [[0.0; 6]; 11];
@@ -102,15 +102,38 @@ fn the_stream_interpolates_across_calls_and_keeps_only_what_the_next_interval_ne
         }
         // The same frames with the samples handed over in one go at the start give the same
         // estimate: the split over calls changes nothing.
-        let mut p = calibrated(1, Config::new(H, W));
-        let mut q = calibrated(1, Config::new(H, W));
-        p.push(&clean(1), 0.0, &imu[..n0]).unwrap();
-        p.push(&clean(2), 0.1, &imu[n0..n1]).unwrap();
-        let a = p.push(&clean(3), 0.25, &imu[n1..]).unwrap().unwrap();
-        q.push(&clean(1), 0.0, &imu[..n0]).unwrap();
-        q.push(&clean(2), 0.1, &imu[n0..]).unwrap();
-        let b = q.push(&clean(3), 0.25, &[]).unwrap().unwrap();
+        let mut p = calibrated(1, Config::new(W, H));
+        let mut q = calibrated(1, Config::new(W, H));
+        p.feed(&clean(1), 0.0, &imu[..n0]).unwrap();
+        p.feed(&clean(2), 0.1, &imu[n0..n1]).unwrap();
+        let a = p.feed(&clean(3), 0.25, &imu[n1..]).unwrap().unwrap();
+        q.feed(&clean(1), 0.0, &imu[..n0]).unwrap();
+        q.feed(&clean(2), 0.1, &imu[n0..]).unwrap();
+        let b = q.feed(&clean(3), 0.25, &[]).unwrap().unwrap();
         assert_eq!((a.fused, a.inertial, a.pose), (b.fused, b.inertial, b.pose));
         let _: &Odometry = &q;
+    });
+}
+
+#[test]
+fn the_imu_buffer_is_bounded_and_drops_the_oldest() {
+    Threads::new(1).unwrap().install(|| {
+        let mut o = calibrated(1, Config::new(W, H));
+        let n = vio_tta::MAX_IMU_KEPT + 100;
+        let samples: Vec<ImuSample> = (0..n)
+            .map(|i| ImuSample::new(i as f64 * 1e-3, [0.0, 0.0, 9.8, 0.0, 0.0, 0.0]))
+            .collect();
+        for s in &samples {
+            o.push_imu(*s).unwrap();
+        }
+        assert_eq!(o.imu_kept().len(), vio_tta::MAX_IMU_KEPT);
+        assert_eq!(o.imu_kept()[0], samples[100]);
+        // A frame before the oldest kept sample cannot be placed; one inside the span can.
+        assert!(matches!(
+            o.push(&clean(1), 0.05),
+            Err(TtaError::ImuCoverage { .. })
+        ));
+        assert!(o.push(&clean(1), 1.0).unwrap().is_none());
+        assert_eq!(o.imu_kept()[0].time, 1.0);
     });
 }

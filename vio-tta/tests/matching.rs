@@ -72,10 +72,7 @@ fn open_set_creates_beyond_factor_times_radius_then_follows() {
     let mut ds = Domains::new();
     ds.push(proxy(&[0.0], 1.0));
     ds.push(proxy(&[10.0], 0.5));
-    let open = Some(OpenSet {
-        factor: 2.0,
-        max_created: 2,
-    });
+    let open = Some(OpenSet::new(2.0, 2));
     // Thresholds: 2 x 1 = 2 around 0, 2 x 0.5 = 1 around 10.
     // 1.9 is within 2 of proxy 0: matched, not novel; 8.5 is 1.5 > 1 from proxy 1 and 8.5 > 2
     // from proxy 0: novel.

@@ -6,8 +6,9 @@
 use tensor::{Shape, Threads};
 use vio_model::net::{pose_loss, ALPHA};
 use vio_model::{ForwardOpts, UlVio};
+use vio_tta::experimental::{DistanceMap, DistanceMaps};
 use vio_tta::{
-    Config, DistanceMap, ImuSample, ImuWindow, OpenSet, Optimizer, Origin, SpeedFilter, TtaError,
+    Config, ImuSample, ImuWindow, OpenSet, Optimizer, Origin, SpeedFilter, TtaError,
     Update,
 };
 
@@ -73,7 +74,7 @@ fn tape_gradient(
 fn a_source_frame_changes_no_bit_and_a_domain_frame_takes_exactly_one_sgd_step() {
     let seed = 3;
     let lr = 0.05;
-    let mut cfg = Config::new(H, W);
+    let mut cfg = Config::new(W, H);
     cfg.optimizer = Optimizer::sgd(lr);
     // The tape's gradient below is of the spec's loss (beta = 1), the distance by hand the
     // spec's Euclidean one (the whitened one is checked in tests/matching.rs).
@@ -86,10 +87,10 @@ fn a_source_frame_changes_no_bit_and_a_domain_frame_takes_exactly_one_sgd_step()
         let before = snapshot(&o);
         assert_eq!(before.params, untouched, "calibration changes no parameter");
         assert!(o
-            .push(&clean(100), 0.0, &imu_for_frame(0))
+            .feed(&clean(100), 0.0, &imu_for_frame(0))
             .unwrap()
             .is_none());
-        let e = o.push(&clean(101), DT, &imu_for_frame(1)).unwrap().unwrap();
+        let e = o.feed(&clean(101), DT, &imu_for_frame(1)).unwrap().unwrap();
         assert_eq!(e.domain.k, 0);
         assert_eq!(e.update, Update::Frozen);
         let after = snapshot(&o);
@@ -111,9 +112,9 @@ fn a_source_frame_changes_no_bit_and_a_domain_frame_takes_exactly_one_sgd_step()
 
         // A dark pair, the calibration's own first pair: nearest to proxy 1.
         o.reset();
-        o.push(&dark(200), 0.0, &imu_for_frame(0)).unwrap();
+        o.feed(&dark(200), 0.0, &imu_for_frame(0)).unwrap();
         let row1 = o.dictionary().row(1).to_vec();
-        let e = o.push(&dark(201), DT, &imu_for_frame(1)).unwrap().unwrap();
+        let e = o.feed(&dark(201), DT, &imu_for_frame(1)).unwrap().unwrap();
         assert_eq!(e.domain.k, 1);
         let d1 = o.domains().proxies()[1].ddf;
         let by_hand = e
@@ -184,8 +185,8 @@ fn a_source_frame_changes_no_bit_and_a_domain_frame_takes_exactly_one_sgd_step()
         // Back to the source: the model holds row 0 again, bit for bit the original weights.
         let rows1 = snapshot(&o).rows;
         o.reset();
-        o.push(&clean(102), 0.0, &imu_for_frame(0)).unwrap();
-        let e = o.push(&clean(103), DT, &imu_for_frame(1)).unwrap().unwrap();
+        o.feed(&clean(102), 0.0, &imu_for_frame(0)).unwrap();
+        let e = o.feed(&clean(103), DT, &imu_for_frame(1)).unwrap().unwrap();
         assert_eq!((e.domain.k, e.update), (0, Update::Frozen));
         assert_eq!(snapshot(&o).params, untouched);
         assert_eq!(snapshot(&o).rows, rows1);
@@ -197,14 +198,14 @@ fn a_source_frame_gives_the_poses_of_a_fresh_full_forward_to_the_bit() {
     // Frames matched to row 0 are not stepped: their poses must be those of a full forward of
     // a fresh copy of the model on the tape, to the bit, and the loss its loss.
     let seed = 5;
-    let mut cfg = Config::new(H, W);
+    let mut cfg = Config::new(W, H);
     // The tape's loss below is the spec's: beta 1, the decoder's pose as the label.
     (cfg.beta, cfg.speed) = (1.0, None);
     pooled(|| {
         let mut o = calibrated(seed, cfg);
         let row0 = o.dictionary().row(0).to_vec();
         for (f, j) in [(110, 0), (111, 1), (112, 2)] {
-            let e = o.push(&clean(f), DT * j as f64, &imu_for_frame(j)).unwrap();
+            let e = o.feed(&clean(f), DT * j as f64, &imu_for_frame(j)).unwrap();
             let Some(e) = e else { continue };
             assert_eq!((e.domain.k, e.update), (0, Update::Frozen));
             let (fused, inertial, loss, _) =
@@ -226,38 +227,35 @@ fn a_source_frame_gives_the_poses_of_a_fresh_full_forward_to_the_bit() {
 
 #[test]
 fn rejected_inputs_leave_every_field_unchanged() {
-    let cfg = Config::new(H, W);
+    let cfg = Config::new(W, H);
     pooled(|| {
         let mut o = calibrated(5, cfg.clone());
         let mut twin = calibrated(5, cfg);
         // Start not calibrated: a push is refused.
-        let mut bare = Odometry::new(model(5), Config::new(H, W)).unwrap();
+        let mut bare = Odometry::new(model(5), Config::new(W, H)).unwrap();
         assert!(matches!(
-            bare.push(&clean(1), 0.0, &imu_for_frame(0)),
+            bare.feed(&clean(1), 0.0, &imu_for_frame(0)),
             Err(TtaError::NotCalibrated)
         ));
         assert_eq!(snapshot(&bare).frames, 0);
 
         // First frame: an IMU stream that starts after it cannot cover the next interval.
         let late = [ImuSample::new(0.05, imu_values(0, 5))];
-        let s0 = snapshot(&o);
+        let mut late_o = calibrated(5, Config::new(W, H));
+        late_o.push_imu_many(&late).unwrap();
+        let s0 = snapshot(&late_o);
         assert!(matches!(
-            o.push(&dark(1), 0.0, &late),
+            late_o.push(&dark(1), 0.0),
             Err(TtaError::ImuCoverage { .. })
         ));
-        assert_eq!(snapshot(&o), s0);
+        assert_eq!(snapshot(&late_o), s0);
         // Two good frames (one adapting step), mirrored on the twin.
         for odo in [&mut o, &mut twin] {
-            odo.push(&dark(1), 0.0, &imu_for_frame(0)).unwrap();
-            let e = odo.push(&dark(2), DT, &imu_for_frame(1)).unwrap().unwrap();
+            odo.feed(&dark(1), 0.0, &imu_for_frame(0)).unwrap();
+            let e = odo.feed(&dark(2), DT, &imu_for_frame(1)).unwrap().unwrap();
             assert_eq!(e.update, Update::Applied);
         }
-        let s = snapshot(&o);
         let good = imu_for_frame(2);
-        let mut nan_frame = dark(3);
-        nan_frame[77] = f32::NAN;
-        let mut inf_frame = dark(3);
-        inf_frame[5] = f32::INFINITY;
         let mut nan_imu = good.clone();
         nan_imu[4].values[2] = f32::NAN;
         let mut inf_time = good.clone();
@@ -267,25 +265,54 @@ fn rejected_inputs_leave_every_field_unchanged() {
         let repeated_kept = [ImuSample::new(DT, imu_values(1, 0))]; // the kept sample's time
         let short = good[..9].to_vec(); // ends before the frame's time
         let t = 2.0 * DT;
+        // Bad IMU samples are refused whole, before any is buffered.
+        let s = snapshot(&o);
+        let imu_cases: Vec<(&str, Result<(), TtaError>)> = vec![
+            ("NaN IMU value", o.push_imu_many(&nan_imu)),
+            ("infinite IMU time", o.push_imu_many(&inf_time)),
+            ("IMU out of order", o.push_imu_many(&unordered)),
+            ("IMU time repeated", o.push_imu_many(&repeated_kept)),
+            ("NaN IMU value, alone", o.push_imu(nan_imu[4])),
+        ];
+        for (what, r) in imu_cases {
+            let e = r.expect_err(what);
+            let ok = match what {
+                "NaN IMU value" => matches!(e, TtaError::NonFiniteImu { index: 4 }),
+                "infinite IMU time" => matches!(e, TtaError::NonFiniteImu { index: 3 }),
+                "IMU out of order" => matches!(e, TtaError::ImuOrder { index: 3, .. }),
+                "IMU time repeated" => matches!(e, TtaError::ImuOrder { index: 0, .. }),
+                _ => matches!(e, TtaError::NonFiniteImu { index: 0 }),
+            };
+            assert!(ok, "{what}: {e:?}");
+            assert_eq!(snapshot(&o), s, "{what} changed the odometry");
+        }
+        // Too few samples for the interval: none, then all but the last.
+        for (what, samples) in [("no IMU samples", &[][..]), ("too few IMU samples", &short[..])] {
+            o.push_imu_many(samples).unwrap();
+            let s = snapshot(&o);
+            let e = o.push(&dark(3), t).expect_err(what);
+            assert!(
+                matches!(e, TtaError::ImuCoverage { to, .. } if to == t),
+                "{what}: {e:?}"
+            );
+            assert_eq!(snapshot(&o), s, "{what} changed the odometry");
+        }
+        o.push_imu_many(&good[9..]).unwrap();
+        let s = snapshot(&o);
+        let mut nan_frame = dark(3);
+        nan_frame[77] = f32::NAN;
+        let mut inf_frame = dark(3);
+        inf_frame[5] = f32::INFINITY;
         let cases: Vec<(&str, Result<_, TtaError>)> = vec![
-            ("short frame", o.push(&dark(3)[1..], t, &good)),
-            (
-                "long frame",
-                o.push(&[dark(3), vec![0.0]].concat(), t, &good),
-            ),
-            ("a pair", o.push(&pair(&dark(3), &dark(3)), t, &good)),
-            ("NaN pixel", o.push(&nan_frame, t, &good)),
-            ("infinite pixel", o.push(&inf_frame, t, &good)),
-            ("NaN IMU value", o.push(&dark(3), t, &nan_imu)),
-            ("infinite IMU time", o.push(&dark(3), t, &inf_time)),
-            ("IMU out of order", o.push(&dark(3), t, &unordered)),
-            ("IMU time repeated", o.push(&dark(3), t, &repeated_kept)),
-            ("too few IMU samples", o.push(&dark(3), t, &short)),
-            ("no IMU samples", o.push(&dark(3), t, &[])),
-            ("time repeated", o.push(&dark(3), DT, &good)),
-            ("time backwards", o.push(&dark(3), 0.5 * DT, &good)),
-            ("NaN time", o.push(&dark(3), f64::NAN, &good)),
-            ("infinite time", o.push(&dark(3), f64::INFINITY, &good)),
+            ("short frame", o.push(&dark(3)[1..], t)),
+            ("long frame", o.push(&[dark(3), vec![0.0]].concat(), t)),
+            ("a pair", o.push(&pair(&dark(3), &dark(3)), t)),
+            ("NaN pixel", o.push(&nan_frame, t)),
+            ("infinite pixel", o.push(&inf_frame, t)),
+            ("time repeated", o.push(&dark(3), DT)),
+            ("time backwards", o.push(&dark(3), 0.5 * DT)),
+            ("NaN time", o.push(&dark(3), f64::NAN)),
+            ("infinite time", o.push(&dark(3), f64::INFINITY)),
         ];
         for (what, r) in cases {
             let e = r.expect_err(what);
@@ -295,13 +322,6 @@ fn rejected_inputs_leave_every_field_unchanged() {
                 }
                 "NaN pixel" => matches!(e, TtaError::NonFinitePixel { index: 77 }),
                 "infinite pixel" => matches!(e, TtaError::NonFinitePixel { index: 5 }),
-                "NaN IMU value" => matches!(e, TtaError::NonFiniteImu { index: 4 }),
-                "infinite IMU time" => matches!(e, TtaError::NonFiniteImu { index: 3 }),
-                "IMU out of order" => matches!(e, TtaError::ImuOrder { index: 3, .. }),
-                "IMU time repeated" => matches!(e, TtaError::ImuOrder { index: 0, .. }),
-                "too few IMU samples" | "no IMU samples" => {
-                    matches!(e, TtaError::ImuCoverage { to, .. } if to == t)
-                }
                 _ => matches!(e, TtaError::Timestamp { previous: Some(p), .. } if p == DT),
             };
             assert!(ok, "{what}: {e:?}");
@@ -309,8 +329,8 @@ fn rejected_inputs_leave_every_field_unchanged() {
         }
         // The hidden state too (kept pair, optimizer): the next good frame gives the twin's
         // answer to the bit.
-        let a = o.push(&dark(3), t, &good).unwrap().unwrap();
-        let b = twin.push(&dark(3), t, &good).unwrap().unwrap();
+        let a = o.push(&dark(3), t).unwrap().unwrap();
+        let b = twin.feed(&dark(3), t, &good).unwrap().unwrap();
         assert_eq!(
             (a.fused, a.inertial, a.pose, a.loss),
             (b.fused, b.inertial, b.pose, b.loss)
@@ -322,12 +342,12 @@ fn rejected_inputs_leave_every_field_unchanged() {
 #[test]
 fn the_pose_chains_the_fused_relative_poses_from_the_identity() {
     pooled(|| {
-        let mut o = calibrated(7, Config::new(H, W));
-        o.push(&clean(10), 0.0, &imu_for_frame(0)).unwrap();
-        let mut p = vio_tta::pose::IDENTITY;
+        let mut o = calibrated(7, Config::new(W, H));
+        o.feed(&clean(10), 0.0, &imu_for_frame(0)).unwrap();
+        let mut p = vio_tta::Pose::IDENTITY.to_matrix();
         for i in 1..4 {
             let e = o
-                .push(&clean(10 + i as u64), i as f64 * DT, &imu_for_frame(i))
+                .feed(&clean(10 + i as u64), i as f64 * DT, &imu_for_frame(i))
                 .unwrap()
                 .unwrap();
             // P_(i+1) = P_i [R | t] with R = Rz Ry Rx, multiplied out by hand.
@@ -365,8 +385,8 @@ fn the_pose_chains_the_fused_relative_poses_from_the_identity() {
                 }
                 q[row][3] = (0..3).map(|j| p[row][j] * t[j]).sum::<f64>() + p[row][3];
             }
-            p = q;
-            for (a, b) in e.pose.iter().flatten().zip(p.iter().flatten()) {
+            p = [q[0], q[1], q[2], [0.0, 0.0, 0.0, 1.0]];
+            for (a, b) in e.pose.to_matrix().iter().flatten().zip(p.iter().flatten()) {
                 assert!((a - b).abs() < 1e-12, "{:?} vs {p:?}", e.pose);
             }
             assert_eq!(o.pose(), &e.pose);
@@ -376,12 +396,9 @@ fn the_pose_chains_the_fused_relative_poses_from_the_identity() {
 
 #[test]
 fn open_set_rows_are_created_followed_and_capped() {
-    let mut cfg = Config::new(H, W);
+    let mut cfg = Config::new(W, H);
     cfg.optimizer = Optimizer::sgd(1e-3);
-    cfg.open_set = Some(OpenSet {
-        factor: 3.0,
-        max_created: 1,
-    });
+    cfg.open_set = Some(OpenSet::new(3.0, 1));
     pooled(|| {
         let mut o = calibrated(9, cfg);
         let calibrated_proxies = o.domains().proxies().to_vec();
@@ -394,8 +411,8 @@ fn open_set_rows_are_created_followed_and_capped() {
         };
         let ddf1 = o.pair_ddf(&pair(&bright(1), &bright(2))).unwrap();
         assert!(o.domains().is_novel(&ddf1, 3.0));
-        o.push(&bright(1), 0.0, &imu_for_frame(0)).unwrap();
-        let e = o.push(&bright(2), DT, &imu_for_frame(1)).unwrap().unwrap();
+        o.feed(&bright(1), 0.0, &imu_for_frame(0)).unwrap();
+        let e = o.feed(&bright(2), DT, &imu_for_frame(1)).unwrap().unwrap();
         assert!(e.domain.created);
         assert_eq!(e.domain.k, 2);
         assert_eq!(e.ddf, ddf1);
@@ -411,7 +428,7 @@ fn open_set_rows_are_created_followed_and_capped() {
         // The next bright pair matches it, and the proxy moves to the mean of the two ddfs.
         let ddf2 = o.pair_ddf(&pair(&bright(2), &bright(3))).unwrap();
         let e = o
-            .push(&bright(3), 2.0 * DT, &imu_for_frame(2))
+            .feed(&bright(3), 2.0 * DT, &imu_for_frame(2))
             .unwrap()
             .unwrap();
         assert_eq!((e.domain.k, e.domain.created), (2, false));
@@ -422,9 +439,9 @@ fn open_set_rows_are_created_followed_and_capped() {
             assert!((p.ddf[i] - mean).abs() <= 1e-6 * (1.0 + mean.abs()));
         }
         // Calibrated proxies never moved, though frames matched near them.
-        o.push(&dark(201), 3.0 * DT, &imu_for_frame(3)).unwrap();
+        o.feed(&dark(201), 3.0 * DT, &imu_for_frame(3)).unwrap();
         let e = o
-            .push(&dark(202), 4.0 * DT, &imu_for_frame(4))
+            .feed(&dark(202), 4.0 * DT, &imu_for_frame(4))
             .unwrap()
             .unwrap();
         assert_eq!(e.domain.k, 1);
@@ -442,8 +459,8 @@ fn open_set_rows_are_created_followed_and_capped() {
             "the noise pair should be novel"
         );
         o.reset();
-        o.push(&noise(1), 0.0, &imu_for_frame(0)).unwrap();
-        let e = o.push(&noise(2), DT, &imu_for_frame(1)).unwrap().unwrap();
+        o.feed(&noise(1), 0.0, &imu_for_frame(0)).unwrap();
+        let e = o.feed(&noise(2), DT, &imu_for_frame(1)).unwrap().unwrap();
         assert!(!e.domain.created);
         assert_eq!(e.domain.k, o.domains().nearest(&dn).unwrap().0);
         assert_eq!(o.dictionary().rows(), 3);
@@ -455,14 +472,14 @@ fn the_ddf_ignores_the_adapted_row() {
     // The ddf's i2 uses the source conv1 BatchNorm: adapting a row (with a large rate, so conv1's
     // gamma/beta in it move) leaves a pair's ddf bit for bit as it was, and the ddf equals the
     // tape's own (mean_std of o1 and of the source i2).
-    let mut cfg = Config::new(H, W);
+    let mut cfg = Config::new(W, H);
     cfg.optimizer = Optimizer::sgd(10.0);
     pooled(|| {
         let mut o = calibrated(11, cfg);
         let probe = pair(&dark(5), &clean(6));
         let before = o.pair_ddf(&probe).unwrap();
-        o.push(&dark(200), 0.0, &imu_for_frame(0)).unwrap();
-        let e = o.push(&dark(201), DT, &imu_for_frame(1)).unwrap().unwrap();
+        o.feed(&dark(200), 0.0, &imu_for_frame(0)).unwrap();
+        let e = o.feed(&dark(201), DT, &imu_for_frame(1)).unwrap().unwrap();
         assert_eq!((e.domain.k, e.update), (1, Update::Applied));
         let l1 = o.model().visual.layers[0].bn.gamma;
         assert_ne!(
@@ -507,7 +524,7 @@ fn the_ddf_ignores_the_adapted_row() {
 fn a_non_finite_step_is_skipped_and_the_row_keeps_its_values() {
     pooled(|| {
         // Finite but huge IMU values overflow the pseudo-label: the loss is infinite.
-        let mut o = calibrated(13, Config::new(H, W));
+        let mut o = calibrated(13, Config::new(W, H));
         let huge = |f: usize| {
             imu_for_frame(f)
                 .into_iter()
@@ -518,8 +535,8 @@ fn a_non_finite_step_is_skipped_and_the_row_keeps_its_values() {
                 .collect::<Vec<_>>()
         };
         let rows = snapshot(&o).rows;
-        o.push(&dark(200), 0.0, &huge(0)).unwrap();
-        let e = o.push(&dark(201), DT, &huge(1)).unwrap().unwrap();
+        o.feed(&dark(200), 0.0, &huge(0)).unwrap();
+        let e = o.feed(&dark(201), DT, &huge(1)).unwrap().unwrap();
         assert_eq!(e.domain.k, 1);
         assert!(!e.loss.is_finite(), "loss {}", e.loss);
         assert_eq!(e.update, Update::Skipped);
@@ -532,7 +549,7 @@ fn adam_steps_each_row_with_its_own_moments() {
     // With Adam, the first step of a row moves each value by about lr (bias-corrected m / sqrt v
     // is sign(g)), whatever another row did before: its moments are its own.
     let lr = 1e-3;
-    let mut cfg = Config::new(H, W);
+    let mut cfg = Config::new(W, H);
     cfg.optimizer = Optimizer::adam(lr);
     pooled(|| {
         let mut o = calibrated(17, cfg);
@@ -547,8 +564,8 @@ fn adam_steps_each_row_with_its_own_moments() {
         ] {
             o.reset();
             let before = o.dictionary().row(k).to_vec();
-            o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
-            let e = o.push(&frames[1], DT, &imu_for_frame(1)).unwrap().unwrap();
+            o.feed(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
+            let e = o.feed(&frames[1], DT, &imu_for_frame(1)).unwrap().unwrap();
             assert_eq!((e.domain.k, e.update), (k, Update::Applied));
             let moved: Vec<f32> = o
                 .dictionary()
@@ -571,32 +588,29 @@ fn adam_steps_each_row_with_its_own_moments() {
 #[test]
 fn construction_checks_its_arguments() {
     assert!(matches!(
-        Odometry::new(UlVio::new(1, false), Config::new(H, W)),
+        Odometry::new(UlVio::new(1, false), Config::new(W, H)),
         Err(TtaError::Model(_))
     ));
-    assert!(Odometry::new(model(1), Config::new(0, W)).is_err());
-    assert!(Odometry::new(model(1), Config::new(32, W)).is_ok());
-    let mut c = Config::new(H, W);
+    assert!(Odometry::new(model(1), Config::new(W, 0)).is_err());
+    assert!(Odometry::new(model(1), Config::new(W, 32)).is_ok());
+    let mut c = Config::new(W, H);
     c.optimizer = Optimizer::sgd(f32::NAN);
     assert!(matches!(Odometry::new(model(1), c), Err(TtaError::Arg(_))));
     for beta in [-0.1, f32::NAN, f32::INFINITY] {
-        let mut c = Config::new(H, W);
+        let mut c = Config::new(W, H);
         c.beta = beta;
         assert!(
             matches!(Odometry::new(model(1), c), Err(TtaError::Arg(_))),
             "beta {beta}"
         );
     }
-    let mut c = Config::new(H, W);
+    let mut c = Config::new(W, H);
     c.beta = 0.0;
     assert!(Odometry::new(model(1), c).is_ok());
-    let mut c = Config::new(H, W);
-    c.open_set = Some(OpenSet {
-        factor: 0.0,
-        max_created: 2,
-    });
+    let mut c = Config::new(W, H);
+    c.open_set = Some(OpenSet::new(0.0, 2));
     assert!(matches!(Odometry::new(model(1), c), Err(TtaError::Arg(_))));
-    let mut o = Odometry::new(model(1), Config::new(H, W)).unwrap();
+    let mut o = Odometry::new(model(1), Config::new(W, H)).unwrap();
     assert!(matches!(
         o.add_domain([pair(&dark(1), &dark(2))]),
         Err(TtaError::NotCalibrated)
@@ -629,20 +643,20 @@ fn a_loss_far_above_the_rows_level_is_skipped_unless_the_guard_is_off() {
     };
     for guard in [Some(vio_tta::LossGuard::default()), None] {
         pooled(|| {
-            let mut cfg = Config::new(H, W);
+            let mut cfg = Config::new(W, H);
             cfg.loss_guard = guard;
             let mut o = calibrated(13, cfg);
-            o.push(&dark(300), 0.0, &imu(0, 1.0)).unwrap();
+            o.feed(&dark(300), 0.0, &imu(0, 1.0)).unwrap();
             let mut losses = Vec::new();
             for f in 1..=10 {
-                let e = o.push(&dark(300 + f as u64), f as f64 * DT, &imu(f, 1.0));
+                let e = o.feed(&dark(300 + f as u64), f as f64 * DT, &imu(f, 1.0));
                 let e = e.unwrap().unwrap();
                 assert_eq!((e.domain.k, e.update), (1, Update::Applied), "frame {f}");
                 losses.push(e.loss);
             }
             let rows = snapshot(&o).rows;
             let e = o
-                .push(&dark(311), 11.0 * DT, &imu(11, 300.0))
+                .feed(&dark(311), 11.0 * DT, &imu(11, 300.0))
                 .unwrap()
                 .unwrap();
             let level = losses.iter().sum::<f32>() / losses.len() as f32;
@@ -660,9 +674,9 @@ fn a_loss_far_above_the_rows_level_is_skipped_unless_the_guard_is_off() {
             }
             // The next pair's window still starts on the glitch's last sample; the one after
             // is ordinary again, and steps.
-            o.push(&dark(312), 12.0 * DT, &imu(12, 1.0)).unwrap();
+            o.feed(&dark(312), 12.0 * DT, &imu(12, 1.0)).unwrap();
             let e = o
-                .push(&dark(313), 13.0 * DT, &imu(13, 1.0))
+                .feed(&dark(313), 13.0 * DT, &imu(13, 1.0))
                 .unwrap()
                 .unwrap();
             assert_eq!(e.update, Update::Applied);
@@ -687,14 +701,15 @@ fn clean_rgb8(seed: u64) -> (Vec<u8>, Vec<f32>) {
 #[test]
 fn an_8_bit_frame_is_normalised_and_resized_inside() {
     pooled(|| {
-        let mut a = calibrated(9, Config::new(H, W));
-        let mut b = calibrated(9, Config::new(H, W));
+        let mut a = calibrated(9, Config::new(W, H));
+        let mut b = calibrated(9, Config::new(W, H));
         for i in 0..4 {
             let (bytes, values) = clean_rgb8(40 + i as u64);
             let frame = vio_tta::Frame::rgb8(W, H, &bytes).unwrap();
             let t = i as f64 * DT;
-            let x = a.push_frame(&frame, t, &imu_for_frame(i)).unwrap();
-            let y = b.push(&values, t, &imu_for_frame(i)).unwrap();
+            a.push_imu_many(&imu_for_frame(i)).unwrap();
+            let x = a.push_frame(&frame, t).unwrap();
+            let y = b.feed(&values, t, &imu_for_frame(i)).unwrap();
             assert_eq!(x.map(|e| e.fused), y.map(|e| e.fused), "frame {i}");
         }
         // A grey frame twice the size each way: resized and spread over R, G and B inside. A
@@ -704,8 +719,9 @@ fn an_8_bit_frame_is_normalised_and_resized_inside() {
         let big = vio_tta::Frame::grey8(2 * W, 2 * H, &grey).unwrap();
         let flat = vec![77.0 / 255.0 - 0.5; 3 * H * W];
         let t = 4.0 * DT;
-        let x = a.push_frame(&big, t, &imu_for_frame(4)).unwrap().unwrap();
-        let y = b.push(&flat, t, &imu_for_frame(4)).unwrap().unwrap();
+        a.push_imu_many(&imu_for_frame(4)).unwrap();
+        let x = a.push_frame(&big, t).unwrap().unwrap();
+        let y = b.feed(&flat, t, &imu_for_frame(4)).unwrap().unwrap();
         assert_eq!(x.fused, y.fused);
         assert_eq!(x.pose, y.pose);
     });
@@ -716,7 +732,7 @@ fn the_label_carries_the_speed_filters_distance_and_the_loss_uses_it() {
     // The label of a shifted pair: the inertial pose, its translation rescaled to the distance
     // a separate speed filter predicts from the same IMU windows and the earlier pairs' fused
     // distances (clean ones trusted). The loss is that label's, computed here by hand.
-    let mut cfg = Config::new(H, W);
+    let mut cfg = Config::new(W, H);
     cfg.beta = 0.5;
     let teacher = cfg.speed.expect("the speed teacher is on by default");
     let frames = [clean(10), clean(11), clean(12), dark(201), dark(202)];
@@ -774,7 +790,7 @@ fn with_source_distances_the_labels_do_not_follow_the_adaptation() {
         .chain((201..207).map(dark))
         .collect::<Vec<_>>();
     let labels = |source_every: u32, lr: f32| {
-        let mut cfg = Config::new(H, W);
+        let mut cfg = Config::new(W, H);
         cfg.beta = 1.0;
         cfg.optimizer = vio_tta::Optimizer::sgd(lr);
         cfg.loss_guard = None;
@@ -800,29 +816,27 @@ fn with_source_distances_the_labels_do_not_follow_the_adaptation() {
 #[test]
 fn a_distance_from_another_sensor_sets_the_next_label_only() {
     pooled(|| {
-        let mut o = calibrated(5, Config::new(H, W));
-        o.push(&clean(10), 0.0, &imu_for_frame(0)).unwrap();
-        o.push(&clean(11), DT, &imu_for_frame(1)).unwrap();
+        let mut o = calibrated(5, Config::new(W, H));
+        o.feed(&clean(10), 0.0, &imu_for_frame(0)).unwrap();
+        o.feed(&clean(11), DT, &imu_for_frame(1)).unwrap();
         o.set_label_distance(2.5);
         // A rejected push keeps it for the next.
-        assert!(o.push(&clean(12), DT, &imu_for_frame(2)).is_err());
-        let e = o
-            .push(&clean(12), 2.0 * DT, &imu_for_frame(2))
-            .unwrap()
-            .unwrap();
+        o.push_imu_many(&imu_for_frame(2)).unwrap();
+        assert!(o.push(&clean(12), DT).is_err());
+        let e = o.push(&clean(12), 2.0 * DT).unwrap().unwrap();
         let norm = |p: vio_tta::RelativePose| {
             let a = p.to_array();
             (a[3] * a[3] + a[4] * a[4] + a[5] * a[5]).sqrt()
         };
         assert!((norm(e.label) - 2.5).abs() < 1e-5, "{:?}", e.label);
         let e = o
-            .push(&clean(13), 3.0 * DT, &imu_for_frame(3))
+            .feed(&clean(13), 3.0 * DT, &imu_for_frame(3))
             .unwrap()
             .unwrap();
         assert!((norm(e.label) - 2.5).abs() > 1e-3, "used once only");
         o.set_label_distance(f32::NAN);
         let e = o
-            .push(&clean(14), 4.0 * DT, &imu_for_frame(4))
+            .feed(&clean(14), 4.0 * DT, &imu_for_frame(4))
             .unwrap()
             .unwrap();
         assert!(norm(e.label).is_finite());
@@ -858,7 +872,7 @@ fn a_domains_distance_map_is_the_line_through_the_source_rows_distances() {
     };
     pooled(|| {
         // Trained weights: a fresh initialisation hardly tells dark pairs from clean ones.
-        let mut o = calibrated_on(UlVio::embedded().unwrap(), Config::new(H, W));
+        let mut o = calibrated_on(UlVio::embedded().unwrap(), Config::new(W, H));
         assert_eq!(o.distance_map(1), DistanceMap::IDENTITY);
         let m = UlVio::embedded().unwrap();
         let mut session = vio_model::infer::Session::new();
@@ -936,7 +950,7 @@ fn a_distance_map_changes_the_labels_after_the_first_shifted_pair() {
     // predicted before any shifted distance, are the same.
     let frames: Vec<Vec<f32>> = (10..14).map(clean).chain((201..206).map(dark)).collect();
     let labels = |slope: Option<f64>| {
-        let mut o = calibrated(5, Config::new(H, W));
+        let mut o = calibrated(5, Config::new(W, H));
         if let Some(slope) = slope {
             let offset = 0.0;
             o.set_distance_map(1, DistanceMap { slope, offset })
@@ -962,7 +976,7 @@ fn a_distance_map_checks_its_arguments_and_changes_nothing_on_error() {
     let p = pairs_of(dark, 300, 2);
     let w: Vec<Vec<f32>> = (0..2).map(window).collect();
     pooled(|| {
-        let mut o = calibrated(5, Config::new(H, W));
+        let mut o = calibrated(5, Config::new(W, H));
         let before = snapshot(&o);
         let t = |p: &[Vec<f32>], w: &[Vec<f32>]| {
             p.iter()

@@ -18,10 +18,10 @@ fn warm_frames_allocate_nothing() {
         .collect();
     let imus: Vec<_> = (0..frames.len()).map(imu_for_frame).collect();
     Threads::new(2).unwrap().install(|| {
-        let mut o = calibrated(21, Config::new(H, W));
+        let mut o = calibrated(21, Config::new(W, H));
         let mut seen = Vec::with_capacity(frames.len());
         for (i, (f, imu)) in frames.iter().zip(&imus).enumerate().take(12) {
-            if let Some(e) = o.push(f, i as f64 * DT, imu).unwrap() {
+            if let Some(e) = o.feed(f, i as f64 * DT, imu).unwrap() {
                 seen.push((e.domain.k, e.update));
             }
         }
@@ -35,7 +35,7 @@ fn warm_frames_allocate_nothing() {
             let mut kinds = [false; 2];
             for i in 12 + 4 * round..16 + 4 * round {
                 let e = o
-                    .push(&frames[i], i as f64 * DT, &imus[i])
+                    .feed(&frames[i], i as f64 * DT, &imus[i])
                     .unwrap()
                     .unwrap();
                 kinds[usize::from(e.update == Update::Applied)] = true;
@@ -56,11 +56,13 @@ fn warm_frames_allocate_nothing() {
         let t = |k: usize| (24 + k) as f64 * DT;
         let imus: Vec<_> = (24..32).map(imu_for_frame).collect();
         for (k, imu) in imus.iter().enumerate().take(2) {
-            o.push_frame(&frame(k), t(k), imu).unwrap();
+            o.push_imu_many(imu).unwrap();
+            o.push_frame(&frame(k), t(k)).unwrap();
         }
         let n0 = tensor::alloc::allocations();
         for (k, imu) in imus.iter().enumerate().skip(2) {
-            o.push_frame(&frame(k), t(k), imu).unwrap();
+            o.push_imu_many(imu).unwrap();
+            o.push_frame(&frame(k), t(k)).unwrap();
         }
         let resized = tensor::alloc::allocations() - n0;
         if cfg!(target_arch = "x86_64") {

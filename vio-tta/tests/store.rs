@@ -2,6 +2,7 @@
 //! included) to the bit; a corrupted, truncated, foreign or missing file gives a typed error
 //! naming it and leaves the odometry as it was.
 
+use vio_tta::experimental::DistanceMaps;
 use std::path::PathBuf;
 use tensor::Threads;
 use vio_model::weights::{read_safetensors, write_safetensors, StoreAs, Value};
@@ -18,19 +19,19 @@ fn dir(name: &str) -> PathBuf {
 
 /// An odometry with adapted rows: calibrated source and domain 1, an open-set row 2.
 fn adapted(seed: u64) -> vio_tta::Odometry {
-    let mut cfg = Config::new(H, W);
+    let mut cfg = Config::new(W, H);
     cfg.optimizer = Optimizer::sgd(1e-2);
     cfg.open_set = Some(OpenSet::default());
     let mut o = calibrated(seed, cfg);
     let bright = |s: u64| clean(s).iter().map(|v| 0.5 - 0.5 * v).collect::<Vec<_>>();
     for (i, f) in [dark(200), dark(201)].iter().enumerate() {
-        o.push(f, i as f64 * DT, &imu_for_frame(i)).unwrap();
+        o.feed(f, i as f64 * DT, &imu_for_frame(i)).unwrap();
     }
     o.reset();
     for (i, f) in [bright(1), bright(2), bright(3)].iter().enumerate() {
-        o.push(f, i as f64 * DT, &imu_for_frame(i)).unwrap();
+        o.feed(f, i as f64 * DT, &imu_for_frame(i)).unwrap();
     }
-    let map = vio_tta::DistanceMap {
+    let map = vio_tta::experimental::DistanceMap {
         slope: 0.8,
         offset: 0.1,
     };
@@ -69,21 +70,21 @@ fn a_saved_dictionary_restores_every_row_and_proxy() {
             ["dict.safetensors"],
             "no temporary file left beside it"
         );
-        let mut fresh = vio_tta::Odometry::new(model(4), Config::new(H, W)).unwrap();
+        let mut fresh = vio_tta::Odometry::new(model(4), Config::new(W, H)).unwrap();
         fresh.load_dictionary(&file).unwrap();
         assert_eq!(fresh.dictionary(), o.dictionary());
         assert_eq!(fresh.domains(), o.domains());
         // The distance maps travel too (in f32); the open-set row's is the identity.
-        let f32_map = vio_tta::DistanceMap {
+        let f32_map = vio_tta::experimental::DistanceMap {
             slope: f64::from(0.8f32),
             offset: f64::from(0.1f32),
         };
         assert_eq!(
             (0..3).map(|k| fresh.distance_map(k)).collect::<Vec<_>>(),
             [
-                vio_tta::DistanceMap::IDENTITY,
+                vio_tta::experimental::DistanceMap::IDENTITY,
                 f32_map,
-                vio_tta::DistanceMap::IDENTITY
+                vio_tta::experimental::DistanceMap::IDENTITY
             ]
         );
         // The whitened matching travels with the file (a fresh odometry's is only the default).
@@ -97,9 +98,9 @@ fn a_saved_dictionary_restores_every_row_and_proxy() {
         let (a, b) = (snapshot(&fresh), snapshot(&o));
         assert_eq!((a.rows, a.proxies), (b.rows, b.proxies));
         // The restored dictionary runs: a dark pair matches its row 1 and adapts it.
-        fresh.push(&dark(200), 0.0, &imu_for_frame(0)).unwrap();
+        fresh.feed(&dark(200), 0.0, &imu_for_frame(0)).unwrap();
         let e = fresh
-            .push(&dark(201), DT, &imu_for_frame(1))
+            .feed(&dark(201), DT, &imu_for_frame(1))
             .unwrap()
             .unwrap();
         assert_eq!((e.domain.k, e.update), (1, vio_tta::Update::Applied));
@@ -108,14 +109,14 @@ fn a_saved_dictionary_restores_every_row_and_proxy() {
         ck.tensors.retain(|(n, _)| !n.starts_with("speed."));
         let old = d.join("before-maps.safetensors");
         write_safetensors(&ck, StoreAs::F32, &old).unwrap();
-        let mut before = vio_tta::Odometry::new(model(4), Config::new(H, W)).unwrap();
+        let mut before = vio_tta::Odometry::new(model(4), Config::new(W, H)).unwrap();
         before.load_dictionary(&old).unwrap();
         assert_eq!(before.dictionary(), o.dictionary());
-        assert_eq!(before.distance_map(1), vio_tta::DistanceMap::IDENTITY);
+        assert_eq!(before.distance_map(1), vio_tta::experimental::DistanceMap::IDENTITY);
         std::fs::remove_file(&old).unwrap();
         // Saving over an existing file replaces it.
         fresh.save_dictionary(&file).unwrap();
-        let mut again = vio_tta::Odometry::new(model(4), Config::new(H, W)).unwrap();
+        let mut again = vio_tta::Odometry::new(model(4), Config::new(W, H)).unwrap();
         again.load_dictionary(&file).unwrap();
         assert_eq!(again.dictionary(), fresh.dictionary());
     });
@@ -129,7 +130,7 @@ fn bad_files_give_typed_errors_naming_the_file_and_change_nothing() {
     Threads::new(2).unwrap().install(|| {
         let o = adapted(6);
         o.save_dictionary(&good).unwrap();
-        let mut target = calibrated(6, Config::new(H, W));
+        let mut target = calibrated(6, Config::new(W, H));
         let before = snapshot(&target);
         let bytes = std::fs::read(&good).unwrap();
         let mut check = |name: &str, contents: Option<Vec<u8>>, mismatch: bool| {
@@ -232,7 +233,7 @@ fn bad_files_give_typed_errors_naming_the_file_and_change_nothing() {
         let mut m = model(6);
         let g3 = m.visual.layers[2].bn.gamma;
         m.params_mut().get_mut(g3).value.data_mut()[5] = 0.75;
-        let mut other = vio_tta::Odometry::new(m, Config::new(H, W)).unwrap();
+        let mut other = vio_tta::Odometry::new(m, Config::new(W, H)).unwrap();
         other
             .calibrate_source([pair(&clean(1), &clean(2))])
             .unwrap();
@@ -256,13 +257,13 @@ fn model_checkpoint(d: &std::path::Path) -> PathBuf {
 
 #[test]
 fn saving_needs_the_source_proxy_and_a_writable_folder() {
-    let o = vio_tta::Odometry::new(model(2), Config::new(H, W)).unwrap();
+    let o = vio_tta::Odometry::new(model(2), Config::new(W, H)).unwrap();
     let f = std::env::temp_dir().join("vio-tta-never-written.safetensors");
     assert!(matches!(
         o.save_dictionary(&f),
         Err(TtaError::NotCalibrated)
     ));
-    let o = calibrated(2, Config::new(H, W));
+    let o = calibrated(2, Config::new(W, H));
     let f = PathBuf::from("/nonexistent-folder/dict.safetensors");
     let e = o.save_dictionary(&f).unwrap_err();
     assert!(matches!(problem(e, &f), DictionaryProblem::Io(_)));

@@ -18,7 +18,7 @@ fn drive(o: &mut Odometry, look: u64) -> (Vec<[u32; 6]>, Snapshot) {
         } else {
             dark(400 + f as u64)
         };
-        if let Some(e) = o.push(&frame, f as f64 * DT, &imu_for_frame(f)).unwrap() {
+        if let Some(e) = o.feed(&frame, f as f64 * DT, &imu_for_frame(f)).unwrap() {
             poses.push(e.fused.to_array().map(f32::to_bits));
         }
     }
@@ -31,7 +31,7 @@ fn odometries_on_separate_threads_share_no_state() {
     assert_send::<vio_model::UlVio>();
     assert_send::<vio_tta::Adapter>();
     assert_send::<vio_model::infer::Session>();
-    let cfg = Config::new(H, W);
+    let cfg = Config::new(W, H);
     // Alone, one after the other.
     let alone: Vec<_> = (0..3)
         .map(|k| drive(&mut calibrated(7, cfg.clone()), k))
@@ -53,7 +53,7 @@ fn odometries_on_separate_threads_share_no_state() {
 
 #[test]
 fn odometries_over_copies_of_one_shared_model_share_no_state() {
-    let cfg = Config::new(H, W);
+    let cfg = Config::new(W, H);
     let shared = std::sync::Arc::new(model(7));
     // A copy holds the same bits as the model.
     assert_eq!(params_bits(&shared.clone_weights()), params_bits(&shared));

@@ -7,7 +7,7 @@
 
 use super::imu::{self, ImuNoise};
 use crate::error::{DataError, Result};
-use crate::geometry::{mat_mul, mat_vec, rot_x, rot_y, rot_z, transpose, Mat3, Pose};
+use vio_data::pose::{mat_mul, mat_vec, rot_x, rot_y, rot_z, transpose, Mat3, Pose};
 use std::path::Path;
 use tensor::dropout::SplitMix64;
 

@@ -1,7 +1,7 @@
 //! Inertial measurements from a known motion: specific force (with gravity) and angular rate
 //! in the IMU body frame, plus a seeded sensor-error model.
 
-use crate::geometry::{mat_vec, transpose, Mat3};
+use vio_data::pose::{mat_vec, transpose, Mat3};
 use tensor::dropout::SplitMix64;
 
 /// Gravity's magnitude in m/s^2. Both synthetic worlds have "down" along world +y.
@@ -97,7 +97,7 @@ pub fn add_noise(truth: &[[f64; 6]], noise: &ImuNoise, seed: u64) -> Vec<[f64; 6
 /// The body-frame angular rate `w` with `R(t + h) = R(t - h) exp([w] 2h)`, from two
 /// orientations `2h` apart (the log map of the relative rotation).
 pub fn rate_between(r0: &Mat3, r1: &Mat3, two_h: f64) -> [f64; 3] {
-    let d = crate::geometry::mat_mul(&transpose(r0), r1);
+    let d = vio_data::pose::mat_mul(&transpose(r0), r1);
     let v = [d[2][1] - d[1][2], d[0][2] - d[2][0], d[1][0] - d[0][1]];
     let s = 0.5 * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
     let c = 0.5 * (d[0][0] + d[1][1] + d[2][2] - 1.0);
@@ -109,7 +109,7 @@ pub fn rate_between(r0: &Mat3, r1: &Mat3, two_h: f64) -> [f64; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::{rot_from_axis_angle, rot_z};
+    use vio_data::pose::{rot_from_axis_angle, rot_z};
 
     #[test]
     fn at_rest_level_the_accelerometer_reads_plus_g_up() {
@@ -124,7 +124,7 @@ mod tests {
     fn rate_between_inverts_the_exponential() {
         let w = [0.3, -0.2, 0.5];
         let r0 = rot_z(0.4);
-        let r1 = crate::geometry::mat_mul(
+        let r1 = vio_data::pose::mat_mul(
             &r0,
             &rot_from_axis_angle([w[0] * 0.1, w[1] * 0.1, w[2] * 0.1]),
         );

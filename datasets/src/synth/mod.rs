@@ -27,7 +27,7 @@ pub use room::RoomScene;
 pub use street::StreetScene;
 
 use crate::error::{DataError, Result};
-use crate::geometry::Pose;
+use vio_data::pose::Pose;
 use crate::image::Image;
 use std::path::{Path, PathBuf};
 

@@ -11,7 +11,7 @@ use super::camera::Intrinsics;
 use super::light::Lighting;
 use super::noise::Fp;
 use super::raster::{raster_tris, Bins, Setup};
-use crate::geometry::Pose;
+use vio_data::pose::Pose;
 use crate::image::Image;
 use rayon::prelude::*;
 

@@ -9,7 +9,7 @@ use super::noise::{band, hash2, periodic_band, tnoise, unit, Fp};
 use super::raster::Setup;
 use super::render::Shader;
 use super::street::setup_objects;
-use crate::geometry::Pose;
+use vio_data::pose::Pose;
 use tensor::dropout::SplitMix64;
 
 /// No object comes closer than this (3D, metres) to any camera position of the flight.

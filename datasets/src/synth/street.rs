@@ -17,7 +17,7 @@ use super::noise::{band, hash2, mix, periodic_band, scale, tnoise, unit, Fp};
 use super::raster::Setup;
 use super::render::Shader;
 use crate::error::{DataError, Result};
-use crate::geometry::Pose;
+use vio_data::pose::Pose;
 use std::collections::HashMap;
 use tensor::dropout::SplitMix64;
 
@@ -627,7 +627,7 @@ impl StreetScene {
 
     /// Adds the ground's triangles near the camera to `out`.
     fn setup_ground(&self, cam: &Pose, k: &Intrinsics, out: &mut Setup) {
-        let rt = crate::geometry::transpose(&cam.r);
+        let rt = vio_data::pose::transpose(&cam.r);
         let hg = &self.height;
         let gi =
             |x: f64, o: f64, n: usize| (((x - o) / HSTEP).floor().max(0.0) as usize).min(n - 1);
@@ -1143,7 +1143,7 @@ pub(crate) fn setup_objects(
     view: f64,
     out: &mut Setup,
 ) {
-    let rt = crate::geometry::transpose(&cam.r);
+    let rt = vio_data::pose::transpose(&cam.r);
     let mut ids = Vec::new();
     geo.near(cam.t[0], cam.t[2], view, &mut ids);
     let mut vc: Vec<[f64; 3]> = Vec::new();

@@ -4,7 +4,7 @@
 
 use tensor::dropout::SplitMix64;
 use vio_model::UlVio;
-use vio_tta::{Config, Estimate, ImuSample, Odometry, Proxy};
+use vio_tta::{Config, Estimate, ImuSample, Odometry, Proxy, TtaError};
 
 /// Small frames: the tests run in seconds.
 pub const H: usize = 64;
@@ -90,10 +90,10 @@ pub fn window(i: usize) -> Vec<f32> {
 /// Drives `o` through `frames` (frame i at time i DT with its interval's IMU samples) and
 /// returns the estimates of frames 1.. (the first only starts the stream).
 pub fn drive(o: &mut Odometry, frames: &[Vec<f32>]) -> Vec<Estimate> {
-    o.push(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
+    o.feed(&frames[0], 0.0, &imu_for_frame(0)).unwrap();
     (1..frames.len())
         .map(|i| {
-            o.push(&frames[i], i as f64 * DT, &imu_for_frame(i))
+            o.feed(&frames[i], i as f64 * DT, &imu_for_frame(i))
                 .unwrap()
                 .expect("a frame after the first gives an estimate")
         })
@@ -161,5 +161,24 @@ pub fn snapshot(o: &Odometry) -> Snapshot {
         previous_frame: o.previous_frame().map(bits),
         imu_kept: o.imu_kept().to_vec(),
         frames: o.frames(),
+    }
+}
+
+/// A frame with the IMU samples since the previous one, as the tests build them: the samples
+/// buffered, then the frame pushed.
+pub trait Feed {
+    fn feed(&mut self, frame: &[f32], t: f64, imu: &[ImuSample])
+        -> Result<Option<Estimate>, TtaError>;
+}
+
+impl Feed for Odometry {
+    fn feed(
+        &mut self,
+        frame: &[f32],
+        t: f64,
+        imu: &[ImuSample],
+    ) -> Result<Option<Estimate>, TtaError> {
+        self.push_imu_many(imu)?;
+        self.push(frame, t)
     }
 }
