@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Checks that the workspace runs on CPUs other than this one (issue 13), outside .ci/run:
+# Checks that the workspace runs on CPUs other than this one, outside .ci/run:
 #  1. x86-64 without AVX: the release binary under `qemu-x86_64 -cpu Nehalem` picks the
 #     plain-Rust kernels and writes the same trajectory (4 frames of KITTI 07's street world)
 #     as natively, to 1e-6 (our kernels give the same bits at every level, see

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The drone-world source model of `ulvio experiment euroc` (issue 11; the paper trains a
-# separate model on EuRoC): transfer from the embedded street model to procedural flights in
+# The drone-world source model of `ulvio experiment drone` (the EuRoC-style protocol in the
+# synthetic drone world; the paper trains a separate model on EuRoC): transfer from the embedded street model to procedural flights in
 # the drone world (synthesised IMU, 20 Hz), a short schedule. Stage 1 with the inertial
 # decoder's loss (its decoder must learn the drone's motion too), each epoch kept; the mean of
 # the last two; stage 2 (the inertial decoder alone) on that mean; f16 export.
@@ -11,7 +11,7 @@ cd "$(dirname "$0")/.."
 OUT=${OUT:-target/drone-model}
 BIN=${BIN:-target/release/ulvio}
 THREADS=${THREADS:-2}
-# Ten training flights of 60 s; flight 104 (the test flight of `experiment euroc`) validates.
+# Ten training flights of 60 s; flight 104 (a test flight of `experiment drone`) validates.
 DRIVES=$(seq -s, -f 'procedural:%g' 1 10)
 VAL=procedural:104
 COMMON=(--threads "$THREADS" train --world drone --frames 1200 --drives "$DRIVES" --val "$VAL"

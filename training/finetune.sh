@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The paper's FT baseline (issue 11, `ulvio experiment stationary --ft DIR`): the default weights
+# The paper's FT baseline (`ulvio experiment stationary --ft DIR`): the default weights
 # fine-tuned on each of the seven corruptions (severity 3) of the training drives, a short
 # schedule: stage 1 (with the inertial decoder's loss, as the default weights were trained),
 # 100 steps of batch 16 (1,600 pairs, a twelfth of an epoch) at lr 3e-5, Adam from fresh

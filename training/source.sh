@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduces the default weights (issue 10) from a clean clone, with ../shared beside it:
+# Reproduces the default embedded weights from a clean clone, with ../shared beside it:
 #   stage 1 from the released checkpoint on the synthetic street world along the real KITTI
 #   training drives (with their real IMU) and three procedural drives (synthesised IMU),
 #   validated on 05, 07, 10 each epoch; then stage 2 (the inertial decoder alone); then a
@@ -47,8 +47,8 @@ stage2() {
     --keep-frames-gb 9 --out "$OUT/$name" $(resume "$OUT/$name") | tee -a "training/logs/$name.log"
 }
 
-# The continuation (session 7): from the first stage-2 model in f16 ($1, default
-# $OUT/first.safetensors: the embedded weights of sessions 4-7), 4 more stage-1 epochs at a
+# The continuation: from the first stage-2 model in f16 ($1, default
+# $OUT/first.safetensors: the first model that was embedded), 4 more stage-1 epochs at a
 # constant lr 1e-5 with the inertial loss, each epoch's weights kept, then the mean of the
 # starting weights and epochs 0-2 (stochastic weight averaging; epoch 3 drifted, see
 # training/README.md), in f16 as training/candidates/swa-e012.safetensors. Adam starts afresh:
@@ -63,7 +63,7 @@ swa() {
   "$BIN" convert "$OUT/swa/average.safetensors" training/candidates/swa-e012.safetensors --dtype f16
 }
 
-# The translation scale (session 11): the fused distances came out 2-3 % long on the
+# The translation scale: the fused distances came out 2-3 % long on the
 # training drives as on the held-out ones (path length 06 +2.0 %, 09 +3.0 %, 01 +1.8 %,
 # 04 -1.3 %), so one least-squares scale over every training pair is applied to D_f's last
 # layer (`ulvio train --fit-scale`; it reads no validation number to choose anything).
@@ -103,7 +103,7 @@ export_weights() {
 }
 
 # The whole sequence from the released checkpoint: stage 1, stage 2, their f16 export (the
-# embedded weights of sessions 4-7), the weight-averaged continuation from it, stage 2 again
+# first model that was embedded), the weight-averaged continuation from it, stage 2 again
 # on that average, and the export.
 all() {
   stage1
