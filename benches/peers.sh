@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Interleaved rounds of `ulvio bench` and the peers of ../shared/peers on the same weights, for
 # the speed tables (README.md, docs/performance.md): ONNX Runtime and PyTorch, each as it is
-# and with its denormal remedy. Needs the peers' venv (.peers/, see ../shared/peers/README.md) and a release build.
+# and with its denormal remedy. Needs the peers' venv (.peers/, see ../shared/peers/README.md)
+# and a release build.
 # Usage: benches/peers.sh [ROUNDS] [HxW] [WEIGHTS]; one line per measurement on stdout.
 # Nothing else may run meanwhile (pause a training with kill -STOP, resume with kill -CONT).
 set -euo pipefail
