@@ -64,7 +64,7 @@ fn bench(c: &mut Criterion) {
         ("clean", 1, false),
     ];
     for (name, every, shifted) in cases {
-        let mut cfg = Config::new(h, w);
+        let mut cfg = Config::new(w, h);
         if let Some(t) = cfg.speed.as_mut() {
             t.source_every = every;
         }
@@ -89,7 +89,10 @@ fn bench(c: &mut Criterion) {
                 .collect();
             let f = frames[i % frames.len()].as_slice();
             i += 1;
-            pool.install(|| odo.push(f, t0 + 0.1, &samples).unwrap())
+            pool.install(|| {
+                odo.push_imu_many(&samples).unwrap();
+                odo.push(f, t0 + 0.1).unwrap()
+            })
         };
         push(&mut odo);
         let e = push(&mut odo).expect("a second frame gives a pose");

@@ -21,7 +21,7 @@ fn main() {
     let dark = |p: &[f32]| p.iter().map(|v| 0.5 * v - 0.3).collect::<Vec<_>>();
     let clean: Vec<Vec<f32>> = data.pairs.iter().map(|p| p.to_vec()).collect();
     let shifted: Vec<Vec<f32>> = data.pairs.iter().map(|p| dark(p)).collect();
-    let mut cfg = Config::new(h, w);
+    let mut cfg = Config::new(w, h);
     cfg.speed.as_mut().unwrap().source_every = 0;
     let mut odo = Odometry::new(benches::bench_model(true), cfg.clone()).unwrap();
     pool.install(|| {
@@ -45,7 +45,10 @@ fn main() {
             .collect();
         let frame = &shifted[i % 8][..n3];
         let t = Instant::now();
-        let e = pool.install(|| odo.push(frame, t0 + 0.1, &samples).unwrap());
+        let e = pool.install(|| {
+            odo.push_imu_many(&samples).unwrap();
+            odo.push(frame, t0 + 0.1).unwrap()
+        });
         let push = t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
         pool.install(|| adapter.step(&mut m, &shifted[i % 8], shape, imu).unwrap());

@@ -6,11 +6,11 @@
 //! optional `imus/NN.mat` (variable `imu_data_interp`, `(10 (N-1) + 1) x 6`).
 
 use crate::error::{DataError, Result};
-use vio_data::pose::{relative_targets, Pose};
 use crate::image::{read_png, Image};
 use crate::mat::mat_variable;
 use crate::resize::{resize_bilinear_antialias, to_network_input};
 use std::path::{Path, PathBuf};
+use vio_data::pose::{relative_targets, Pose};
 use vio_data::{check_sample_buffers, DataSource, SourceError};
 
 /// The training sequences of the spec's split.
@@ -354,6 +354,37 @@ impl KittiSequence {
     /// Relative-pose targets `inv(P_i) P_(i+1)` as `[rx, ry, rz, tx, ty, tz]`, one per pair.
     pub fn targets(&self) -> &[[f64; 6]] {
         &self.targets
+    }
+
+    /// Frame `i`'s time (s): from `times.txt`, else `0.1 i` (KITTI's 10 Hz).
+    pub fn time(&self, i: usize) -> f64 {
+        self.times()
+            .and_then(|t| t.get(i).copied())
+            .unwrap_or(0.1 * i as f64)
+    }
+
+    /// The IMU as timed samples for a stream ([`vio_data::ImuSample`]): row `r` lies
+    /// `(r % 10) / 10` of the way from frame `r / 10`'s time to the next frame's, the layout
+    /// of the UL-VIO release's `imus/NN.mat` (10 rows per frame interval, row `10 i` at frame
+    /// `i`). Rows past the last frame are left out. `None` without an IMU.
+    pub fn imu_samples(&self) -> Option<Vec<vio_data::ImuSample>> {
+        let imu = self.imu()?;
+        let last = self.len().saturating_sub(1);
+        let rows = imu.len().min(last * IMU_PER_FRAME + 1);
+        Some(
+            (0..rows)
+                .map(|r| {
+                    let (i, j) = (r / IMU_PER_FRAME, r % IMU_PER_FRAME);
+                    let t = if j == 0 {
+                        self.time(i)
+                    } else {
+                        let (a, b) = (self.time(i), self.time(i + 1));
+                        a + j as f64 / IMU_PER_FRAME as f64 * (b - a)
+                    };
+                    vio_data::ImuSample::new(t, imu[r].map(|v| v as f32))
+                })
+                .collect(),
+        )
     }
 
     /// The IMU window of pair `i`: samples `10 i ..= 10 i + 10`.

@@ -11,9 +11,9 @@
 use datasets::euroc::{
     sequence_dir, EurocSequence, EurocSource, EUROC_CAM0_T_BS, EUROC_TEST, EUROC_TRAIN,
 };
-use vio_data::pose::rot_z;
 use datasets::image::{write_png, Image};
 use std::path::{Path, PathBuf};
+use vio_data::pose::rot_z;
 use vio_data::DataSource;
 
 /// An odd stamp above 2^53: it has no exact f64.
@@ -181,7 +181,8 @@ fn imu_sub_samples_equal_the_analytic_values() {
         };
         let (a, g) = (accel(t), gyro(t));
         let want = [a[0], a[1], a[2], g[0], g[1], g[2]];
-        assert!(close(row, &want, 1e-9), "row {n}: {row:?} vs {want:?}");
+        // The samples are read as f32, the network's precision: within its rounding.
+        assert!(close(row, &want, 1e-6), "row {n}: {row:?} vs {want:?}");
     }
     // Pair i's window is rows 10 i ..= 10 i + 10, its ends shared with the neighbours.
     let w3 = seq.imu_window(3).unwrap();

@@ -3,12 +3,12 @@
 //! corridor check, hand geometry of the ground's depth, determinism, revisits, and the
 //! KITTI-layout round trip.
 
-use vio_data::pose::{mat_mul, rot_angle, rot_from_axis_angle, transpose, Pose};
 use datasets::image::Image;
 use datasets::synth::street::{ROAD_CLEARANCE, TRAJECTORY_CLEARANCE};
 use datasets::synth::*;
 use std::path::PathBuf;
 use std::sync::OnceLock;
+use vio_data::pose::{mat_mul, rot_angle, rot_from_axis_angle, transpose, Pose};
 
 fn kitti_root() -> Option<PathBuf> {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");

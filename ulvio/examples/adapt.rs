@@ -8,8 +8,6 @@ use ulvio::datasets::kitti::{FrameProvider, KittiSequence};
 use ulvio::datasets::resize::as_frame;
 use ulvio::prelude::*;
 
-// Times on one grid of 10 ms (frames at 10 Hz, IMU rows at 100 Hz), so that they agree exactly.
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let seq = KittiSequence::open(
@@ -21,7 +19,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map_or(Ok(seq.len()), |s| s.parse())?
         .min(seq.len());
     let (imu, blur) = (
-        seq.imu().ok_or("no IMU")?,
+        seq.imu_samples().ok_or("no IMU")?,
         Corruption::new(Kind::GaussianBlur, 3, 0, true)?,
     );
     let mut png = seq.png_frames()?;
@@ -32,7 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect::<Result<_, _>>()?;
     let frame = |i: usize| if i < n / 2 { &clean[i] } else { &blurred[i] };
     for with_row in [false, true] {
-        let mut odo = Odometry::new(UlVio::embedded()?, Config::new(256, 512))?;
+        let mut odo = Odometry::new(UlVio::embedded()?, Config::new(512, 256))?;
         odo.calibrate_source_frames(
             &clean[..17]
                 .iter()
@@ -47,15 +45,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     .collect::<Result<Vec<_>, _>>()?,
             )?;
         }
-        let (mut err, mut adapted) = (0.0, 0);
+        let (mut err, mut adapted, mut next) = (0.0, 0, 0);
         for i in 0..n {
-            let rows = 10 * i.max(1) - 9..=10 * i;
-            let samples: Vec<ImuSample> = rows
-                .chain((i == 0).then_some(0))
-                .map(|r| ImuSample::new(r as f64 * 0.01, imu[r].map(|v| v as f32)))
-                .collect();
-            let Some(e) = odo.push_frame(&as_frame(frame(i))?, (10 * i) as f64 * 0.01, &samples)?
-            else {
+            let t = seq.time(i);
+            while let Some(s) = imu.get(next).filter(|s| s.time <= t) {
+                odo.push_imu(*s)?;
+                next += 1;
+            }
+            let Some(e) = odo.push_frame(&as_frame(frame(i))?, t)? else {
                 continue;
             };
             if i > n / 2 {

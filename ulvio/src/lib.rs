@@ -17,7 +17,7 @@
 //! // The default weights, compiled in (or `UlVio::load("weights.safetensors")?`, or `.pth`).
 //! let model = UlVio::embedded()?;
 //! // The network's input size; camera frames of any size are resized to it inside.
-//! let mut odo = Odometry::new(model, Config::new(128, 256))?;
+//! let mut odo = Odometry::new(model, Config::new(256, 128))?;
 //!
 //! // A camera: 8-bit RGB frames of 320 x 160 at 10 Hz (here a scene drifting to the left).
 //! const W: usize = 320;
@@ -42,19 +42,20 @@
 //! odo.calibrate_source_frames(&frames(&clean)?)?;
 //! odo.add_domain_frames(&frames(&dark)?)?;
 //!
-//! // Driving: each frame with its time (s) and the IMU samples since the previous frame,
-//! // at any rate (here 100 Hz, standing still: gravity only, m/s^2 and rad/s).
+//! // Driving: IMU samples as they arrive, at any rate (here 100 Hz, standing still: gravity
+//! // only; m/s^2 and rad/s, body frame x forward, y left, z up), and each frame with its
+//! // time (s) once the samples up to it are in.
 //! let centi = |c: usize| c as f64 * 0.01;
-//! for i in 0..8 {
-//!     let t = centi(10 * i);
-//!     let imu: Vec<ImuSample> = (10 * i.max(1) - 9..=10 * i)
-//!         .chain((i == 0).then_some(0))
-//!         .map(|c| ImuSample::from_parts(centi(c), [0.0, 0.0, 9.81], [0.0; 3]))
-//!         .collect();
+//! for c in 0..=70 {
+//!     odo.push_imu(ImuSample::from_parts(centi(c), [0.0, 0.0, 9.81], [0.0; 3]))?;
+//!     if c % 10 != 0 {
+//!         continue;
+//!     }
+//!     let i = c / 10;
 //!     let px = if i < 4 { scene(i) } else { night(scene(i)) };
-//!     if let Some(e) = odo.push_frame(&Frame::rgb8(W, H, &px)?, t, &imu)? {
+//!     if let Some(e) = odo.push_frame(&Frame::rgb8(W, H, &px)?, centi(c))? {
 //!         // e.fused: this pair's motion (named fields, metres and radians, camera frame);
-//!         // e.pose: where the camera is relative to the first frame.
+//!         // e.pose: where the camera is relative to the first frame (a `Pose`: r, t).
 //!         println!("{:.3} m forward, domain {}, {:?}", e.fused.tz, e.domain.k, e.update);
 //!         if i != 4 {
 //!             // Pairs of clean frames match the source row (frozen), night pairs row 1.
@@ -91,18 +92,16 @@
 pub use datasets;
 pub use tensor::Threads;
 pub use vio_data as data;
-pub use vio_data::{Frame, FrameError, PixelFormat, RelativePose};
+pub use vio_data::{Frame, FrameError, ImuSample, PixelFormat, Pose, RelativePose};
 pub use vio_model as model;
 pub use vio_model::{infer::Session, ModelError, UlVio};
 pub use vio_tta as tta;
-pub use vio_tta::{
-    Config, Estimate, ImuSample, Match, Odometry, Optimizer, Pose, SpeedTeacher, TtaError, Update,
-};
+pub use vio_tta::{Config, Estimate, Match, Odometry, Optimizer, SpeedTeacher, TtaError, Update};
 
 /// The types an application uses: `use ulvio::prelude::*;`.
 pub mod prelude {
     pub use crate::{
-        Config, Estimate, Frame, FrameError, ImuSample, ModelError, Odometry, PixelFormat,
+        Config, Estimate, Frame, FrameError, ImuSample, ModelError, Odometry, PixelFormat, Pose,
         RelativePose, TtaError, UlVio, Update,
     };
 }

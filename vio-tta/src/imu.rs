@@ -3,8 +3,8 @@
 //! frame's), by linear interpolation between the two samples around each time.
 
 use crate::TtaError;
-use vio_model::net::{IMU_CH, IMU_LEN};
 pub use vio_data::ImuSample;
+use vio_model::net::{IMU_CH, IMU_LEN};
 
 /// The network's IMU window: `11 x 6`, sample-major, `[ax, ay, az, wx, wy, wz]` each.
 pub type ImuWindow = [[f32; IMU_CH]; IMU_LEN];

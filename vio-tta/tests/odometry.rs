@@ -8,8 +8,7 @@ use vio_model::net::{pose_loss, ALPHA};
 use vio_model::{ForwardOpts, UlVio};
 use vio_tta::experimental::{DistanceMap, DistanceMaps};
 use vio_tta::{
-    Config, ImuSample, ImuWindow, OpenSet, Optimizer, Origin, SpeedFilter, TtaError,
-    Update,
+    Config, ImuSample, ImuWindow, OpenSet, Optimizer, Origin, SpeedFilter, TtaError, Update,
 };
 
 mod common;
@@ -287,7 +286,10 @@ fn rejected_inputs_leave_every_field_unchanged() {
             assert_eq!(snapshot(&o), s, "{what} changed the odometry");
         }
         // Too few samples for the interval: none, then all but the last.
-        for (what, samples) in [("no IMU samples", &[][..]), ("too few IMU samples", &short[..])] {
+        for (what, samples) in [
+            ("no IMU samples", &[][..]),
+            ("too few IMU samples", &short[..]),
+        ] {
             o.push_imu_many(samples).unwrap();
             let s = snapshot(&o);
             let e = o.push(&dark(3), t).expect_err(what);

@@ -2,10 +2,10 @@
 //! included) to the bit; a corrupted, truncated, foreign or missing file gives a typed error
 //! naming it and leaves the odometry as it was.
 
-use vio_tta::experimental::DistanceMaps;
 use std::path::PathBuf;
 use tensor::Threads;
 use vio_model::weights::{read_safetensors, write_safetensors, StoreAs, Value};
+use vio_tta::experimental::DistanceMaps;
 use vio_tta::{Config, DictionaryProblem, OpenSet, Optimizer, Origin, TtaError};
 
 mod common;
@@ -112,7 +112,10 @@ fn a_saved_dictionary_restores_every_row_and_proxy() {
         let mut before = vio_tta::Odometry::new(model(4), Config::new(W, H)).unwrap();
         before.load_dictionary(&old).unwrap();
         assert_eq!(before.dictionary(), o.dictionary());
-        assert_eq!(before.distance_map(1), vio_tta::experimental::DistanceMap::IDENTITY);
+        assert_eq!(
+            before.distance_map(1),
+            vio_tta::experimental::DistanceMap::IDENTITY
+        );
         std::fs::remove_file(&old).unwrap();
         // Saving over an existing file replaces it.
         fresh.save_dictionary(&file).unwrap();

@@ -7,9 +7,9 @@
 
 use super::imu::{self, ImuNoise};
 use crate::error::{DataError, Result};
-use vio_data::pose::{mat_mul, mat_vec, rot_x, rot_y, rot_z, transpose, Mat3, Pose};
 use std::path::Path;
 use tensor::dropout::SplitMix64;
+use vio_data::pose::{mat_mul, mat_vec, rot_x, rot_y, rot_z, transpose, Mat3, Pose};
 
 /// IMU sub-samples per frame interval (spec section 2).
 pub const IMU_PER_FRAME: usize = 10;

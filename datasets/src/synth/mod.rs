@@ -27,9 +27,9 @@ pub use room::RoomScene;
 pub use street::StreetScene;
 
 use crate::error::{DataError, Result};
-use vio_data::pose::Pose;
 use crate::image::Image;
 use std::path::{Path, PathBuf};
+use vio_data::pose::Pose;
 
 /// Which world to render.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -11,9 +11,9 @@ use super::camera::Intrinsics;
 use super::light::Lighting;
 use super::noise::Fp;
 use super::raster::{raster_tris, Bins, Setup};
-use vio_data::pose::Pose;
 use crate::image::Image;
 use rayon::prelude::*;
+use vio_data::pose::Pose;
 
 /// A world that can be drawn: its triangles for a camera, and the albedo of a surface point.
 pub trait Shader: Sync {

@@ -9,8 +9,8 @@ use super::noise::{band, hash2, periodic_band, tnoise, unit, Fp};
 use super::raster::Setup;
 use super::render::Shader;
 use super::street::setup_objects;
-use vio_data::pose::Pose;
 use tensor::dropout::SplitMix64;
+use vio_data::pose::Pose;
 
 /// No object comes closer than this (3D, metres) to any camera position of the flight.
 pub const ROOM_CLEARANCE: f64 = 0.8;

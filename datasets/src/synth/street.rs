@@ -17,9 +17,9 @@ use super::noise::{band, hash2, mix, periodic_band, scale, tnoise, unit, Fp};
 use super::raster::Setup;
 use super::render::Shader;
 use crate::error::{DataError, Result};
-use vio_data::pose::Pose;
 use std::collections::HashMap;
 use tensor::dropout::SplitMix64;
+use vio_data::pose::Pose;
 
 /// The camera's height above the road, metres (KITTI's colour camera).
 pub const CAMERA_HEIGHT: f64 = 1.65;

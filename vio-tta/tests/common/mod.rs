@@ -167,8 +167,12 @@ pub fn snapshot(o: &Odometry) -> Snapshot {
 /// A frame with the IMU samples since the previous one, as the tests build them: the samples
 /// buffered, then the frame pushed.
 pub trait Feed {
-    fn feed(&mut self, frame: &[f32], t: f64, imu: &[ImuSample])
-        -> Result<Option<Estimate>, TtaError>;
+    fn feed(
+        &mut self,
+        frame: &[f32],
+        t: f64,
+        imu: &[ImuSample],
+    ) -> Result<Option<Estimate>, TtaError>;
 }
 
 impl Feed for Odometry {
