@@ -125,7 +125,7 @@ fn main() -> Result<(), Error> {
     };
     drop(s.pairs);
     let source = vio_model::UlVio::embedded()?;
-    let mut o = Odometry::new(source.clone_weights(), Config::new(h, w))?;
+    let mut o = Odometry::new(source.clone_weights(), Config::new(w, h))?;
     o.calibrate_source((0..16).map(|i| drive.pair(0, i)))?;
     for d in 1..DOMAINS {
         o.add_domain((0..16).map(|i| drive.pair(d, i)))?;
@@ -169,7 +169,7 @@ fn main() -> Result<(), Error> {
         t0 += (BASE as f64 + 2.0) * DT;
     }
     let (at, ar) = clean_pass(&mut o, &drive, t0)?;
-    let mut reference = Odometry::new(source.clone_weights(), Config::new(h, w))?;
+    let mut reference = Odometry::new(source.clone_weights(), Config::new(w, h))?;
     reference.calibrate_source((0..16).map(|i| drive.pair(0, i)))?;
     let (st, sr) = clean_pass(&mut reference, &drive, t0)?;
     let rel = |a: f64, s: f64| 100.0 * (a - s) / s;

@@ -281,9 +281,9 @@ fn plot_demo(dir: &Path, s: &Stream, outs: &[Outcome]) -> Result<(), Error> {
         &series,
         &corrupted_spans(s),
     )?;
-    let trajs: Vec<Vec<datasets::geometry::Pose>> = outs
+    let trajs: Vec<Vec<vio_data::pose::Pose>> = outs
         .iter()
-        .map(|o| datasets::geometry::chain(&o.fused))
+        .map(|o| vio_data::pose::chain(&o.fused))
         .collect();
     let mut series = vec![("ground truth", &s.gt[..])];
     series.extend(names.iter().copied().zip(trajs.iter().map(|t| &t[..])));

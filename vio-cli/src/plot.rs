@@ -2,7 +2,7 @@
 //! them (x (right) across, z (forward) up, metres on both axes at the same scale), and errors
 //! over time.
 
-use datasets::geometry::Pose;
+use vio_data::pose::Pose;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;

@@ -3,7 +3,7 @@
 //! and those of the inertial-only poses printed, and on request a plot of the trajectories
 //! from above.
 
-use datasets::geometry::{chain, Pose};
+use vio_data::pose::{chain, Pose};
 use datasets::kitti::{write_poses, KittiSequence, KittiSource, SequenceWithFrames};
 use datasets::metrics::{odometry_errors, Align};
 use datasets::schedule::{Schedule, ScheduledFrames};

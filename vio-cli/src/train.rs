@@ -2,7 +2,7 @@
 //! street world or the drone world.
 
 use datasets::corrupt::Corruption;
-use datasets::geometry::chain;
+use vio_data::pose::chain;
 use datasets::kitti::{FrameProvider, KittiSource};
 use datasets::metrics::kitti_rel_errors;
 use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};

@@ -158,7 +158,7 @@ fn fit_distances(
         .iter()
         .map(|&i| window_f32(&d.imu[10 * i..=10 * i + 10]))
         .collect();
-    let mut odo = super::methods::calibrated_odometry(model, calib, &vio_tta::Config::new(H, W))?;
+    let mut odo = super::methods::calibrated_odometry(model, calib, &vio_tta::Config::new(W, H))?;
     let mut maps = Vec::new();
     for (k, c) in kinds.iter().enumerate() {
         let c = Corruption::new(c.kind, c.severity, SEED, false)?;

@@ -11,7 +11,7 @@ use super::stream::{Rendered, Stream};
 use super::{command_line, publish, Common, TtaArgs};
 use crate::weights_arg::Weights;
 use datasets::corrupt::{Corruption, Kind};
-use datasets::geometry::chain;
+use vio_data::pose::chain;
 use datasets::schedule::Schedule;
 use datasets::synth::{DriveSpec, World};
 use std::path::Path;
@@ -59,7 +59,7 @@ pub fn plot_drive(
         &series,
         spans,
     )?;
-    let trajs: Vec<(String, Vec<datasets::geometry::Pose>)> = outs
+    let trajs: Vec<(String, Vec<vio_data::pose::Pose>)> = outs
         .iter()
         .map(|o| (o.method.name().to_string(), chain(&o.fused)))
         .collect();

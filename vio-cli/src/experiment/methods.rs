@@ -457,7 +457,7 @@ mod tests {
             Rendered::render(DriveSpec::Procedural(3), std::path::Path::new(""), Some(9)).unwrap();
         let s = r.stream_by(|_, _| Some((1, blur))).unwrap();
         let w = Weights::Embedded;
-        let cfg = Config::new(H, W);
+        let cfg = Config::new(W, H);
         let calib = Calibration {
             clean: Vec::new(),
             domains: Vec::new(),

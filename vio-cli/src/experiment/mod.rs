@@ -154,7 +154,7 @@ impl TtaArgs {
 
     /// The odometry's configuration at the experiments' frame size.
     pub fn config(&self) -> Config {
-        let mut c = Config::new(stream::H, stream::W);
+        let mut c = Config::new(stream::W, stream::H);
         c.optimizer = if self.adam {
             Optimizer::adam(self.lr())
         } else {

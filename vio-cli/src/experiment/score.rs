@@ -2,7 +2,7 @@
 
 use super::methods::Outcome;
 use super::stream::Stream;
-use datasets::geometry::chain;
+use vio_data::pose::chain;
 use datasets::metrics::{ddf_accuracy, kitti_rel_errors, r_rmse, t_rmse};
 use std::ops::Range;
 

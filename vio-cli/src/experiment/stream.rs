@@ -3,7 +3,7 @@
 //! [`Schedule`] says, so that every method sees the same pixels.
 
 use datasets::corrupt::Corruption;
-use datasets::geometry::Pose;
+use vio_data::pose::Pose;
 use datasets::image::Image;
 use datasets::kitti::{KittiSequence, SequenceParts};
 use datasets::resize::to_network_input;
