@@ -5,7 +5,7 @@
 use super::methods::Calibration;
 use super::stream::{drive_renderer, window_f32, H, W};
 use super::TeacherArgs;
-use crate::weights_arg::Weights;
+use crate::Weights;
 use datasets::corrupt::Corruption;
 use datasets::image::Image;
 use datasets::resize::to_network_input;
@@ -19,17 +19,19 @@ type Error = Box<dyn std::error::Error + Send + Sync>;
 /// Frames between two calibration pairs (1 s of a KITTI drive).
 pub const STRIDE: usize = 10;
 
-/// Calibration pairs per domain in the KITTI experiments (`--calib-pairs`; since session 11):
-/// 48, 10 frames apart (47 s of training drive 06). Chosen on the training drives 00, 02, 08
-/// (proxies from 06): ddf accuracy 94.5 % with [`CALIBRATION_FRAMES`] (16) pairs, 97.1 % with
-/// 48 (`results/tuning/calib-pairs-48-*`). `tune` and `demo` keep 16 ([`Spread::default`]).
+/// Calibration pairs per domain in the KITTI experiments (`--calib-pairs`): 48, 10 frames apart
+/// (47 s of training drive 06). More pairs than the library's [`CALIBRATION_FRAMES`] match
+/// more pairs to their true domain on the training drives (docs/experiments.md); `tune` and
+/// `demo` keep [`CALIBRATION_FRAMES`] ([`Spread::default`]).
 pub const PAIRS: usize = 48;
 
 /// How many calibration pairs per domain, and the frames between two of them (from the drive's
 /// start).
 #[derive(Clone, Copy, Debug)]
 pub struct Spread {
+    /// Calibration pairs per domain.
     pub pairs: usize,
+    /// Frames from the first frame of one pair to that of the next.
     pub stride: usize,
 }
 
@@ -115,9 +117,8 @@ fn calibration_in(
 }
 
 /// Pairs per domain the speed teacher's distance maps are fitted on (`--map-distances`,
-/// `--map-pairs`; session 12), spread evenly over the whole calibration drive, so that they
-/// span its speeds: a corruption's distortion depends on the speed (snow's `0.63 d + 0.20`:
-/// right at 0.6 m per pair, 18 % short at 1.2 m).
+/// `--map-pairs`), spread evenly over the whole calibration drive so that they span its
+/// speeds: how a corruption distorts the distances depends on the speed.
 pub const MAP_PAIRS: usize = 200;
 
 /// When `teacher` is the speed teacher with `--map-distances`, fits each of `kinds`' distance

@@ -9,7 +9,8 @@ use super::methods::{run as run_method, Method, Outcome};
 use super::score::{markdown, opt, per_pair_t_err, scores, subset_t_rmse, windowed_mean};
 use super::stream::{Rendered, Stream};
 use super::{command_line, publish, Common, TtaArgs};
-use crate::weights_arg::Weights;
+use crate::plot::Band;
+use crate::Weights;
 use datasets::corrupt::{Corruption, Kind};
 use datasets::geometry::chain;
 use datasets::schedule::Schedule;
@@ -18,7 +19,7 @@ use std::path::Path;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
-/// Frames per segment (20 s at KITTI's 10 Hz). The spec gives no length; ours.
+/// Frames per segment (20 s at KITTI's 10 Hz); the spec gives no length.
 pub const SEGMENT: usize = 200;
 
 /// The cycle, in order (the paper's).
@@ -27,15 +28,15 @@ pub const KINDS: [Kind; 4] = [Kind::GaussianBlur, Kind::Rain, Kind::Snow, Kind::
 /// Window of the smoothed error curves (pairs).
 const SMOOTH: usize = 50;
 
-/// Writes the error-over-time and trajectory plots of one drive into `dir`, the schedule's
-/// corrupted spans shaded.
+/// Writes the error-over-time and trajectory plots of one drive into `dir`, each of `bands`
+/// (the corruption segments, [`corruption_bands`]) shaded in the error plot.
 pub fn plot_drive(
     dir: &Path,
     tag: &str,
     title: &str,
     s: &Stream,
     outs: &[Outcome],
-    spans: &[(f64, f64)],
+    bands: &[Band],
 ) -> Result<(), Error> {
     let t0 = s.times[0];
     let curves: Vec<(String, Vec<(f64, f64)>)> = outs
@@ -57,7 +58,7 @@ pub fn plot_drive(
         &format!("{title}: per-pair translation error, {SMOOTH}-pair moving mean"),
         ("time (s)", "||t - t_gt|| (m)"),
         &series,
-        spans,
+        bands,
     )?;
     let trajs: Vec<(String, Vec<datasets::geometry::Pose>)> = outs
         .iter()
@@ -113,23 +114,31 @@ pub fn plot_ddf(
     )
 }
 
-/// The shaded spans of the segments whose true domain is not 0, in seconds from the start.
-pub fn corrupted_spans(s: &Stream) -> Vec<(f64, f64)> {
+/// The segments of `s` whose true domain is not 0, each a [`Band`] in seconds from the start
+/// (its first corrupted frame to its last), labelled `label(domain)`.
+pub fn corruption_bands(s: &Stream, label: impl Fn(usize) -> String) -> Vec<Band> {
     let t0 = s.times[0];
-    let mut spans: Vec<(f64, f64)> = Vec::new();
-    let mut start = None;
-    for i in 0..=s.domain.len() {
-        let on = s.domain.get(i).is_some_and(|&d| d != 0);
-        match (on, start) {
-            (true, None) => start = Some(i),
-            (false, Some(a)) => {
-                spans.push((s.times[a + 1] - t0, s.times[i] - t0));
-                start = None;
+    let mut bands = Vec::new();
+    let mut start = 0;
+    for i in 1..=s.domain.len() {
+        let d = s.domain[start];
+        if s.domain.get(i) != Some(&d) {
+            if d != 0 {
+                bands.push(Band {
+                    from: s.times[start + 1] - t0,
+                    to: s.times[i] - t0,
+                    label: label(d),
+                });
             }
-            _ => {}
+            start = i;
         }
     }
-    spans
+    bands
+}
+
+/// The label of a corruption's band: `blur 3`.
+pub fn band_label(c: &Corruption) -> String {
+    format!("{} {}", c.kind, c.severity)
 }
 
 /// [`KINDS`] at severity 3, and the schedule that cycles them in segments of [`SEGMENT`].
@@ -160,6 +169,7 @@ pub struct Setup {
     pub segment: usize,
     /// The training drive of the calibration frames, and how they spread over it.
     pub calib: DriveSpec,
+    /// How many calibration pairs per domain, and how far apart.
     pub spread: super::calib::Spread,
     /// The test drives, each with its name in the tables.
     pub drives: Vec<(String, DriveSpec)>,
@@ -300,7 +310,8 @@ pub fn run_setup(
             outs.push(o);
         }
         let tag = seq.replace(' ', "-");
-        plot_drive(out, &tag, &(setup.plot_title)(seq), &s, &outs, &[])?;
+        let bands = corruption_bands(&s, |k| band_label(&kinds[k - 1]));
+        plot_drive(out, &tag, &(setup.plot_title)(seq), &s, &outs, &bands)?;
     }
     let names: Vec<String> = std::iter::once("clean".to_string())
         .chain(setup.kinds.iter().map(|k| k.to_string()))

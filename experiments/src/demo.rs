@@ -1,18 +1,18 @@
-//! `ulvio demo`: the adaptation end to end with nothing but the binary. A procedural street
-//! drive (synthesised IMU), the embedded weights; blur 3 from a third to two thirds of the
-//! drive and rain 3 after it; a dictionary (K = 2) calibrated on another procedural drive. The
-//! source model and the adapting one run on the same frames; a table, plots and CSVs go to
-//! `--out`.
+//! The demo: the adaptation end to end with nothing but the binary (`ulvio demo`; with the
+//! knobs for studying the method, `ulvio experiment demo`). A procedural street drive
+//! (synthesised IMU), the embedded weights; blur 3 from a third to two thirds of the drive and
+//! rain 3 after it; a dictionary (K = 2) calibrated on another procedural drive. The source
+//! model and the adapting one run on the same frames; a table, plots and CSVs go to `--out`.
 
-use crate::experiment::calib::{calibrate, Spread};
-use crate::experiment::continual::corrupted_spans;
-use crate::experiment::methods::{run_with, Method, Outcome};
-use crate::experiment::score::{
+use crate::calib::{calibrate, Spread};
+use crate::continual::{band_label, corruption_bands};
+use crate::methods::{run_with, Method, Outcome};
+use crate::score::{
     csv, opt, per_pair_t_err, scores, subset_t_rmse, subset_teacher_t_rmse, t_errs, Scores,
 };
-use crate::experiment::stream::{Rendered, Stream};
-use crate::experiment::{write, TtaArgs};
-use crate::weights_arg::Weights;
+use crate::stream::{Rendered, Stream};
+use crate::Weights;
+use crate::{write, TtaArgs};
 use datasets::corrupt::{Corruption, Kind};
 use datasets::schedule::Schedule;
 use datasets::synth::{DriveSpec, World};
@@ -20,23 +20,48 @@ use std::path::{Path, PathBuf};
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
-/// The options of `ulvio demo`.
-#[derive(clap::Args)]
+/// The options of `ulvio demo`: the drive, the weights and where the results go; the
+/// adaptation runs with the library's defaults.
+#[derive(clap::Args, Clone, Debug)]
 pub struct DemoArgs {
     /// Where the table, plots and CSVs go.
     #[arg(long, default_value = "ulvio-demo")]
     pub out: PathBuf,
-    /// Frames of the drive.
+    /// Frames of the drive (at least 12).
     #[arg(long, default_value_t = 600)]
     pub frames: usize,
-    /// Seed of the procedural test drive.
+    /// Seed of the procedural test drive (the dictionary is calibrated on drive SEED + 1).
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
-    /// Seed of the procedural drive whose frames calibrate the proxies.
-    #[arg(long, default_value_t = 8)]
-    pub calib_seed: u64,
+    /// The weights (.safetensors or .pth); default: the embedded ones.
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+}
+
+/// The options of `ulvio experiment demo`: the demo's, the calibration drive and the
+/// adaptation's settings.
+#[derive(clap::Args, Clone, Debug)]
+pub struct DemoStudyArgs {
+    /// The demo's own options.
+    #[command(flatten)]
+    pub demo: DemoArgs,
+    /// Seed of the procedural drive whose frames calibrate the proxies (default: the test
+    /// drive's seed + 1).
+    #[arg(long)]
+    pub calib_seed: Option<u64>,
+    /// The adaptation's settings.
     #[command(flatten)]
     pub tta: TtaArgs,
+}
+
+/// Runs the demo with the library's adaptation defaults (`ulvio demo`).
+pub fn run(a: &DemoArgs) -> Result<(), Error> {
+    demo(a, None, &TtaArgs::default(), true)
+}
+
+/// Runs the demo with the settings of `ulvio experiment demo`.
+pub fn run_study(a: &DemoStudyArgs) -> Result<(), Error> {
+    demo(&a.demo, a.calib_seed, &a.tta, false)
 }
 
 /// Blur 3 from a third to two thirds of `n` frames (domain 1), rain 3 after (domain 2).
@@ -64,43 +89,57 @@ struct Row {
     rain: f64,
 }
 
-/// Runs the demo.
-pub fn run(a: &DemoArgs) -> Result<(), Error> {
+/// The demo on `a`'s drive, calibrated on drive `calib_seed` (default: the test drive's seed
+/// + 1), adapting as `tta` says (`defaults`: the library's, and the summary says so).
+fn demo(a: &DemoArgs, calib_seed: Option<u64>, tta: &TtaArgs, defaults: bool) -> Result<(), Error> {
+    let calib_seed = calib_seed.unwrap_or(a.seed.wrapping_add(1));
     if a.frames < 12 {
         return Err(format!("--frames {}: at least 12", a.frames).into());
     }
-    if a.seed == a.calib_seed {
+    if a.seed == calib_seed {
         return Err("the calibration drive must differ from the test drive".into());
     }
     let start = std::time::Instant::now();
     let blur = Corruption::new(Kind::GaussianBlur, 3, 0, false)?;
     let rain = Corruption::new(Kind::Rain, 3, 0, false)?;
     let none = Path::new("");
+    let weights = Weights::from_arg(a.weights.clone());
+    let (b0, r0) = (a.frames.div_ceil(3), (2 * a.frames).div_ceil(3));
     outln!(
-        "ulvio demo: procedural street drive {} ({} frames, synthesised IMU), embedded weights;\n\
-         blur 3 from frame {} to {}, rain 3 after; dictionary K = 2 calibrated on drive {}; {}",
+        "ulvio demo: the source model and the adapting one (test-time adaptation) on the same \
+         frames of one drive.\n\
+         - drive: procedural street drive {}, {} frames rendered by this binary, with synthesised \
+         IMU and its ground truth\n\
+         - weights: {}\n\
+         - corruptions: clean frames 0-{}, blur 3 frames {b0}-{}, rain 3 frames {r0}-{}\n\
+         - adaptation: {}; its dictionary (K = 2: blur, rain) calibrated on procedural drive {}",
         a.seed,
         a.frames,
-        a.frames.div_ceil(3),
-        (2 * a.frames).div_ceil(3),
-        a.calib_seed,
-        a.tta.describe()
+        weights.name(),
+        b0 - 1,
+        r0 - 1,
+        a.frames - 1,
+        if defaults {
+            format!("the library's defaults ({})", tta.describe())
+        } else {
+            tta.describe()
+        },
+        calib_seed,
     )?;
     let calib = calibrate(
         World::Street,
-        DriveSpec::Procedural(a.calib_seed),
+        DriveSpec::Procedural(calib_seed),
         none,
         &[blur, rain],
         Spread::default(),
-        &a.tta.teacher,
-        &Weights::Embedded,
+        &tta.teacher,
+        &weights,
     )?;
     let r = Rendered::render(DriveSpec::Procedural(a.seed), none, Some(a.frames))?;
     let clean = r.stream(&Schedule::Clean)?;
     let corrupted = r.stream_by(schedule(a.frames, blur, rain))?;
     drop(r);
-    let weights = Weights::Embedded;
-    let cfg = a.tta.config();
+    let cfg = tta.config();
     let runs: [(&'static str, Method, &Stream); 3] = [
         ("clean-source", Method::Source, &clean),
         ("corrupted-source", Method::Source, &corrupted),
@@ -189,12 +228,12 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
             r[8]
         )?;
     }
-    let (src, tta) = (&rows[1], &rows[2]);
+    let (src_row, tta_row) = (&rows[1], &rows[2]);
     outln!(
         "TTA against the source on the corrupted frames: t_rmse {:+.1} % (blur {:+.1} %, rain {:+.1} %)",
-        100.0 * (tta.sc.t_rmse / src.sc.t_rmse - 1.0),
-        100.0 * (tta.blur / src.blur - 1.0),
-        100.0 * (tta.rain / src.rain - 1.0),
+        100.0 * (tta_row.sc.t_rmse / src_row.sc.t_rmse - 1.0),
+        100.0 * (tta_row.blur / src_row.blur - 1.0),
+        100.0 * (tta_row.rain / src_row.rain - 1.0),
     )?;
     // What the adaptation was taught: a row learns no better than its labels.
     let teacher = |idx: &[usize]| opt(subset_teacher_t_rmse(&outs[2], &corrupted, idx), 4);
@@ -202,6 +241,11 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
         "The adaptation's pseudo-labels (its teacher): t_rmse blur {}, rain {} (m)",
         teacher(&bi),
         teacher(&ri),
+    )?;
+    outln!(
+        "Errors against the drive's ground truth, per pair (t_rmse, r_rmse) and over 100 m \
+         segments (t_rel, r_rel). One drive: the change varies from drive to drive; \
+         results/demo-seeds/ has its spread over ten."
     )?;
     write(&a.out, "demo.csv", &csv(&header, &table))?;
     // Per pair: time, true domain, matched row, each run's translation error, the label's.
@@ -246,7 +290,7 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
         ),
     )?;
     // Plots: the clean source beside the corrupted runs, on the corrupted stream's clock.
-    plot_demo(&a.out, &corrupted, &outs)?;
+    plot_demo(&a.out, &corrupted, &outs, &[blur, rain])?;
     outln!(
         "wrote {} (demo.csv, per-pair.csv, error.svg, trajectory.svg) in {:.1} s",
         a.out.display(),
@@ -255,14 +299,15 @@ pub fn run(a: &DemoArgs) -> Result<(), Error> {
     Ok(())
 }
 
-/// The error-over-time and trajectory plots, the three runs named as in the table.
-fn plot_demo(dir: &Path, s: &Stream, outs: &[Outcome]) -> Result<(), Error> {
+/// The error-over-time and trajectory plots, the three runs named as in the table, the
+/// segments of `kinds` (domain k is `kinds[k - 1]`) shaded.
+fn plot_demo(dir: &Path, s: &Stream, outs: &[Outcome], kinds: &[Corruption]) -> Result<(), Error> {
     let names = ["clean source", "corrupted source", "corrupted TTA"];
     let t0 = s.times[0];
     let curves: Vec<Vec<(f64, f64)>> = outs
         .iter()
         .map(|o| {
-            let e = crate::experiment::score::windowed_mean(&per_pair_t_err(o, s), 30);
+            let e = crate::score::windowed_mean(&per_pair_t_err(o, s), 30);
             e.iter()
                 .enumerate()
                 .map(|(i, v)| (s.times[i + 1] - t0, *v))
@@ -276,10 +321,10 @@ fn plot_demo(dir: &Path, s: &Stream, outs: &[Outcome]) -> Result<(), Error> {
         .collect();
     crate::plot::over_time(
         &dir.join("error.svg"),
-        "ulvio demo: per-pair translation error (30-pair moving mean); grey: blur then rain",
+        "ulvio demo: per-pair translation error (30-pair moving mean)",
         ("time (s)", "||t - t_gt|| (m)"),
         &series,
-        &corrupted_spans(s),
+        &corruption_bands(s, |k| band_label(&kinds[k - 1])),
     )?;
     let trajs: Vec<Vec<datasets::geometry::Pose>> = outs
         .iter()

@@ -1,43 +1,39 @@
-//! `ulvio experiment euroc`: the paper's Table 5 (continual TTA on EuRoC MH_04) in the drone
-//! world. Blur, brightness and contrast (severity 3) cycle in segments of [`SEGMENT`] frames
-//! along procedural test flights (20 Hz, synthesised IMU) that no training step saw; K = 3,
-//! proxies from a training flight; the drone-world source model of `training/drone.sh`. The
-//! speed teacher follows a ground vehicle's forward speed, so the teacher here is the inertial
-//! decoder's pose (the spec's).
+//! `ulvio experiment drone`: the EuRoC-style protocol of the paper's Table 5 (continual TTA on
+//! EuRoC MH_04) in the synthetic drone world. Blur, brightness and contrast (severity 3) cycle
+//! in segments of [`SEGMENT`] frames along procedural test flights (20 Hz, synthesised IMU) that
+//! no training step saw; K = 3, proxies from a training flight; the drone-world source model of
+//! `training/drone.sh`. The speed teacher follows a ground vehicle's forward speed, so the
+//! teacher here is the inertial decoder's pose (the spec's).
 
 use super::continual::{run_setup, Setup};
 use super::methods::Method;
 use super::TtaArgs;
-use crate::weights_arg::Weights;
+use crate::Weights;
 use datasets::corrupt::Kind;
 use datasets::synth::{DriveSpec, World};
 use std::path::{Path, PathBuf};
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
-/// Frames per segment (10 s at the drone's 20 Hz). The paper gives no length; ours.
+/// Frames per segment (10 s at the drone's 20 Hz); the paper gives no length.
 pub const SEGMENT: usize = 200;
 
 /// The cycle, in order (the paper's EuRoC kinds).
 pub const KINDS: [Kind; 3] = [Kind::GaussianBlur, Kind::Brightness, Kind::Contrast];
 
-/// The adaptation's learning rate here unless `--lr` says otherwise, chosen on training flight
-/// 2 (proxies from flight 1; `results/tuning/euroc-*`), change of t_rmse against the source:
-/// SGD 1e-3 -6.8 %, 3e-3 -7.9 %, 1e-2 -9.3 %, 3e-2 -10.9 % with the proxies 10 frames apart;
-/// 1e-2 -14.5 %, 3e-2 -16.4 %, 1e-1 -18.9 %, 3e-1 -15.6 % 60 frames apart. Far above the
-/// street's 1e-3: the drone's inertial decoder is a better teacher than its fused pose
-/// (validation t_rmse 0.013 against 0.019 m), so the nearer the row gets to it the better.
+/// The adaptation's learning rate here unless `--lr` says otherwise, chosen on a training
+/// flight (docs/experiments.md). Far above the street's: the drone's inertial decoder is a
+/// better teacher than its fused pose, so the nearer the row gets to it the better.
 pub const LR: f32 = 1e-1;
 
-/// Frames between two calibration pairs, chosen on training flight 2: 10 (0.5 s, the KITTI
-/// experiments' 1 s) left two thirds of the blurred pairs taken for clean (ddf 77.5 %); 60 (3 s,
-/// the pairs spread over 45 s of the flight) 99.5 %. The drone's room changes more from place
-/// to place than a blur changes it.
+/// Frames between two calibration pairs (3 s), chosen on a training flight
+/// (docs/experiments.md): the drone's room changes more from place to place than a blur
+/// changes it, so the pairs spread over much of the flight.
 pub const CALIB_STRIDE: usize = 60;
 
-/// The options of `ulvio experiment euroc`.
+/// The options of `ulvio experiment drone`.
 #[derive(clap::Args, Clone, Debug)]
-pub struct EurocArgs {
+pub struct DroneArgs {
     /// The drone-world source model (`training/drone.sh` writes it there).
     #[arg(long, default_value = "training/candidates/drone.safetensors")]
     pub weights: PathBuf,
@@ -56,7 +52,7 @@ pub struct EurocArgs {
     #[arg(long, default_value_t = 2400)]
     pub frames: usize,
     /// Output folder.
-    #[arg(long, default_value = "results/euroc")]
+    #[arg(long, default_value = "results/drone")]
     pub out: PathBuf,
     /// The methods, comma-separated (source, tta, tta-open, tta-oracle, single-row, bn-stats).
     #[arg(
@@ -65,12 +61,13 @@ pub struct EurocArgs {
         default_value = "source,tta,single-row,bn-stats"
     )]
     pub methods: Vec<String>,
+    /// The adaptation's settings (the inertial decoder's teacher).
     #[command(flatten)]
     pub tta: TtaArgs,
 }
 
 /// Runs the experiment.
-pub fn run(a: &EurocArgs) -> Result<(), Error> {
+pub fn run(a: &DroneArgs) -> Result<(), Error> {
     let mut tta = a.tta.for_drone()?;
     tta.lr.get_or_insert(LR);
     let flights: Vec<String> = a.flights.iter().map(|f| format!("flight {f}")).collect();
@@ -92,7 +89,7 @@ pub fn run(a: &EurocArgs) -> Result<(), Error> {
             .collect(),
         frames: Some(a.frames),
         title: format!(
-            "Continual TTA in the drone world (paper Table 5, EuRoC MH_04), {}",
+            "Continual TTA in the drone world (EuRoC-style protocol of the paper's Table 5), {}",
             flights.join(", ")
         ),
         what: format!(

@@ -1,29 +1,41 @@
-//! `ulvio experiment NAME`: the paper's adaptation experiments on the street world rendered
-//! along real KITTI drives with their real IMU (issue 11). Every method runs on the same
-//! frames ([`stream`]); [`methods`] holds the methods, [`score`] the numbers, [`calib`] the
-//! dictionary's calibration frames (from a training drive).
+//! The research harness of UL-VIO: the paper's adaptation experiments in this project's
+//! synthetic worlds (the street world rendered along real KITTI drives with their real IMU, and
+//! the drone world's room), the demo, and the tuning grid. `ulvio experiment NAME` runs each;
+//! their protocols and results are described in `docs/experiments.md`.
+//!
+//! Every method runs on the same frames ([`stream`]); [`methods`] holds the methods, [`score`]
+//! the numbers, [`calib`] the dictionary's calibration frames (from a training drive). The
+//! `ulvio` binary shares [`plot`], [`out`] and [`Weights`] with the experiments.
 
+#![warn(missing_docs)]
+
+#[macro_use]
+pub mod out;
 pub mod calib;
 pub mod continual;
-pub mod euroc;
+pub mod demo;
+pub mod drone;
 pub mod methods;
 pub mod open_set;
+pub mod plot;
 pub mod score;
 pub mod single_shift;
 pub mod stationary;
 pub mod stream;
 pub mod tune;
+pub mod weights;
 
-use crate::weights_arg::Weights;
 use clap::Subcommand;
 use std::path::{Path, PathBuf};
 use vio_tta::{Config, Optimizer, DEFAULT_BETA, DEFAULT_LR};
+pub use weights::Weights;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
 /// The options of `ulvio experiment`.
 #[derive(clap::Args)]
 pub struct ExperimentArgs {
+    /// The experiment to run.
     #[command(subcommand)]
     pub which: Which,
 }
@@ -31,33 +43,41 @@ pub struct ExperimentArgs {
 /// The experiments.
 #[derive(Subcommand)]
 pub enum Which {
-    /// Tune beta, the learning rate and the optimizer of the adaptation on a training drive.
+    /// A grid over beta, the learning rate and the optimizer of the adaptation, on a training
+    /// drive (street world along KITTI 06), each kind stationary.
     Tune(tune::TuneArgs),
-    /// Table 3: blur, rain, snow, contrast cycling within each test drive (K = 4).
+    /// The paper's Table 3 in the street world along KITTI drives: blur, rain, snow, contrast
+    /// cycling within each test drive (K = 4).
     Continual(Common),
-    /// Fig. 6: KITTI 07, blur 3 from 22 s to 88 s.
+    /// The paper's Fig. 6 in the street world along KITTI 07: clean, blur 3 from 22 s to
+    /// 88 s, clean again (K = 1).
     SingleShift(Common),
-    /// Table 2: one kind throughout, for each of the seven kinds.
+    /// The paper's Table 2 in the street world along KITTI drives: one kind throughout, for
+    /// each of the seven kinds (K = 1).
     Stationary(stationary::StationaryArgs),
-    /// The paper's Table 5 in the drone world: blur, brightness, contrast cycling along a
-    /// procedural flight (K = 3), on the drone-world source model.
-    Euroc(euroc::EurocArgs),
+    /// EuRoC-style protocol in the synthetic drone world (the paper's Table 5): blur,
+    /// brightness, contrast cycling along procedural flights (K = 3), on the drone-world source
+    /// model.
+    Drone(drone::DroneArgs),
     /// A kind absent from the dictionary (contrast) cycling with three known ones: the fixed
     /// dictionary against open-set row creation (runs source, tta and tta-open; `--methods`
     /// is not read).
     OpenSet(Common),
+    /// `ulvio demo` with the knobs for studying the method: the calibration drive, the
+    /// teacher, the matching, the learning rate.
+    Demo(demo::DemoStudyArgs),
 }
 
 /// The adaptation's settings.
 #[derive(clap::Args, Clone, Debug)]
 pub struct TtaArgs {
-    /// Learning rate of the adaptation (default 1e-3; `euroc`'s 1e-1, tuned in the drone world).
+    /// Learning rate of the adaptation (default 1e-3; `drone`: 1e-1, chosen in the drone world).
     #[arg(long)]
     pub lr: Option<f32>,
     /// Adam instead of plain SGD.
     #[arg(long)]
     pub adam: bool,
-    /// Translation weight of L_TTA (ours; 1 is the spec's loss).
+    /// Translation weight of L_TTA (1: the spec's loss).
     #[arg(long, default_value_t = DEFAULT_BETA)]
     pub beta: f32,
     /// The teacher and the matching.
@@ -65,12 +85,27 @@ pub struct TtaArgs {
     pub teacher: TeacherArgs,
 }
 
+impl Default for TtaArgs {
+    /// The settings with no flag given: the library's defaults ([`Config::new`]).
+    fn default() -> Self {
+        #[derive(clap::Parser)]
+        struct Defaults {
+            #[command(flatten)]
+            tta: TtaArgs,
+        }
+        <Defaults as clap::Parser>::try_parse_from(["defaults"])
+            .expect("every adaptation flag has a default")
+            .tta
+    }
+}
+
 /// The pseudo-label's teacher and the ddf matching (shared by the experiments and `tune`).
 #[derive(clap::Args, Clone, Debug)]
 pub struct TeacherArgs {
-    /// The pseudo-label's translation: `speed` (ours: its length from the speed filter,
-    /// `vio_tta::speed`) or `decoder` (the inertial decoder's as it is, the spec's). Default:
-    /// speed on the street, decoder for the drone (the speed filter assumes a ground vehicle).
+    /// The pseudo-label's translation: `speed` (its length from the speed filter,
+    /// `vio_tta::speed`; this project's addition) or `decoder` (the inertial decoder's as it
+    /// is, the spec's). Default: speed on the street, decoder for the drone (the speed filter
+    /// assumes a ground vehicle).
     #[arg(long, value_parser = ["speed", "decoder"])]
     pub teacher: Option<String>,
     /// With the speed teacher: correct it on every N-th shifted pair with the source row's
@@ -90,24 +125,25 @@ pub struct TeacherArgs {
     #[arg(long)]
     pub turn_sigma: Option<f64>,
     /// With the speed teacher: take each known domain's distances through a map fitted on the
-    /// calibration drive, corrupted against clean (`vio_tta::Odometry::calibrate_distances`;
-    /// session 12). Off by default: it gained on training drives 06/09 (continual -12.5 ->
-    /// -30.3 %) and lost on 00/02/08 (-7.3 -> -5.5 %): `results/tuning/README.md`.
+    /// calibration drive, corrupted against clean (`vio_tta::Odometry::calibrate_distances`).
+    /// Off by default: it gained on some training drives and lost on others
+    /// (docs/experiments.md).
     #[arg(long)]
     pub map_distances: bool,
     /// With the speed teacher: each shifted domain's distance scale learnt online
-    /// (`SpeedTeacher::learn_scale`), `PRIOR_SD,WALK` (default 0.1,0.002, session 12).
+    /// (`SpeedTeacher::learn_scale`), as `PRIOR_SD,WALK` (default: the library's, 0.1,0.002).
     #[arg(long, value_parser = two_numbers)]
     pub learn_scale: Option<(f64, f64)>,
-    /// With the speed teacher: no distance scale learnt (session 11's filter).
+    /// With the speed teacher: no distance scale learnt (each shifted domain's distances
+    /// taken as they are).
     #[arg(long, conflicts_with = "learn_scale")]
     pub fixed_scale: bool,
     /// With `--map-distances`: the pairs per domain, spread over the calibration drive, that
     /// each domain's distance map is fitted on.
     #[arg(long, default_value_t = calib::MAP_PAIRS)]
     pub map_pairs: usize,
-    /// How a ddf is matched to the proxies: `whitened` (ours: the calibration frames' pooled
-    /// covariance) or `euclidean` (the spec's).
+    /// How a ddf is matched to the proxies: `whitened` (under the calibration frames' pooled
+    /// covariance; this project's addition) or `euclidean` (the spec's).
     #[arg(long, default_value = "whitened", value_parser = ["whitened", "euclidean"])]
     pub matching: String,
 }
@@ -241,7 +277,7 @@ pub struct Common {
     /// The training drive whose frames calibrate the dictionary's proxies.
     #[arg(long, default_value = "06")]
     pub calib: String,
-    /// Calibration pairs per domain from that drive (16 until session 11).
+    /// Calibration pairs per domain from that drive.
     #[arg(long, default_value_t = calib::PAIRS)]
     pub calib_pairs: usize,
     /// Frames between two of its calibration pairs (from its start).
@@ -263,6 +299,7 @@ pub struct Common {
     /// The weights (default: the embedded ones).
     #[arg(long)]
     pub weights: Option<PathBuf>,
+    /// The adaptation's settings.
     #[command(flatten)]
     pub tta: TtaArgs,
 }
@@ -345,6 +382,7 @@ pub fn run(a: &ExperimentArgs) -> Result<(), Error> {
         Which::SingleShift(c) => single_shift::run(c),
         Which::Stationary(s) => stationary::run(s),
         Which::OpenSet(c) => open_set::run(c),
-        Which::Euroc(e) => euroc::run(e),
+        Which::Drone(d) => drone::run(d),
+        Which::Demo(d) => demo::run_study(d),
     }
 }

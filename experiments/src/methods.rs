@@ -18,7 +18,7 @@
 //!   not image statistics); gamma/beta stay the source's.
 
 use super::stream::{Stream, H, W};
-use crate::weights_arg::Weights;
+use crate::Weights;
 use std::time::Instant;
 use tensor::Shape;
 use vio_model::infer::Session;
@@ -32,13 +32,19 @@ type Error = Box<dyn std::error::Error + Send + Sync>;
 /// A method of the comparison.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Method {
+    /// The source model, no adaptation.
     Source,
+    /// The adaptation with the BN dictionary.
     Tta,
+    /// `tta` with open-set row creation.
     TtaOpen,
+    /// `tta` with the ground truth's translation length in each pseudo-label (a bound).
     TtaOracle,
+    /// One shared row stepped on every pair, no dictionary.
     SingleRow,
     /// `single-row`, no steps from this pair on.
     SingleRowFrozen(usize),
+    /// BatchNorm-statistics adaptation.
     BnStats,
 }
 
@@ -87,6 +93,7 @@ impl Method {
 /// The calibration frame pairs of the dictionary: clean ones for the source proxy and, per
 /// known domain `k = 1..`, corrupted ones (from a training drive, never the test drive).
 pub struct Calibration {
+    /// Clean pairs, for the source proxy.
     pub clean: Vec<Vec<f32>>,
     /// Per known domain, the clean pairs corrupted.
     pub domains: Vec<Vec<Vec<f32>>>,
@@ -115,6 +122,7 @@ impl Calibration {
 
 /// What a method gave on a stream.
 pub struct Outcome {
+    /// The method that gave it.
     pub method: Method,
     /// Per pair, the fused relative pose.
     pub fused: Vec<[f64; 6]>,
@@ -446,7 +454,7 @@ fn bn_stats(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::experiment::stream::Rendered;
+    use crate::stream::Rendered;
     use datasets::corrupt::{Corruption, Kind};
     use datasets::synth::DriveSpec;
 

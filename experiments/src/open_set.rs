@@ -7,7 +7,7 @@
 //! t_rmse on the unseen kind's pairs and on the known kinds' pairs, rows created, where the
 //! unseen pairs went.
 
-use super::continual::{cycle, plot_ddf, plot_drive, KINDS, SEGMENT};
+use super::continual::{band_label, corruption_bands, cycle, plot_ddf, plot_drive, KINDS, SEGMENT};
 use super::methods::{run as run_method, Method};
 use super::score::{markdown, scores, subset_t_rmse};
 use super::stream::Rendered;
@@ -92,13 +92,17 @@ pub fn run(c: &Common) -> Result<(), Error> {
             }
             outs.push(o);
         }
+        let bands = corruption_bands(&s, |k| match band_label(&kinds[k - 1]) {
+            l if k == unseen => format!("{l} (unseen)"),
+            l => l,
+        });
         plot_drive(
             &out,
             seq,
             &format!("KITTI {seq} street world, open set (contrast unseen)"),
             &s,
             &outs,
-            &[],
+            &bands,
         )?;
     }
     let names: Vec<String> = std::iter::once("clean".to_string())

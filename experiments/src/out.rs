@@ -1,4 +1,4 @@
-//! The one way the CLI writes to its standard output.
+//! The one way `ulvio` (its commands and the experiments) writes to its standard output.
 //!
 //! Rust ignores SIGPIPE, so `println!` into a pipe whose reader has gone (`ulvio info | head -1`)
 //! panics with exit code 101. Every line goes through [`outln!`] instead, which returns a
@@ -44,6 +44,7 @@ pub fn err_line(args: fmt::Arguments<'_>) {
 }
 
 /// `println!` that returns `Result<(), StdoutError>` instead of panicking.
+#[macro_export]
 macro_rules! outln {
     ($($t:tt)*) => {
         $crate::out::line(format_args!($($t)*))
@@ -51,6 +52,7 @@ macro_rules! outln {
 }
 
 /// `eprintln!` that never panics.
+#[macro_export]
 macro_rules! errln {
     ($($t:tt)*) => {
         $crate::out::err_line(format_args!($($t)*))

@@ -128,14 +128,38 @@ pub fn top_view(path: &Path, title: &str, series: &[(&str, &[Pose])]) -> Result<
     })
 }
 
+/// A stretch of an over-time plot to shade, e.g. where a corruption was active: from `from` to
+/// `to` on the x axis, with `label` written at its top.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Band {
+    /// Where it starts (x).
+    pub from: f64,
+    /// Where it ends (x).
+    pub to: f64,
+    /// What it was, e.g. `blur 3`.
+    pub label: String,
+}
+
+/// Light tints of the bands, one per distinct label in the order they first appear.
+const TINTS: [RGBColor; 7] = [
+    RGBColor(222, 235, 247),
+    RGBColor(253, 224, 221),
+    RGBColor(229, 245, 224),
+    RGBColor(255, 237, 204),
+    RGBColor(239, 229, 245),
+    RGBColor(255, 250, 205),
+    RGBColor(230, 230, 230),
+];
+
 /// Draws named curves `(x, y)` (time or frame across, an error up) into the SVG file `path`,
-/// with grey bands over the `spans` (e.g. where a corruption is active).
+/// each of the `bands` (e.g. a corruption segment) shaded in a light tint of its label, with
+/// the label at its top.
 pub fn over_time(
     path: &Path,
     title: &str,
     axes: (&str, &str),
     series: &[(&str, &[(f64, f64)])],
-    spans: &[(f64, f64)],
+    bands: &[Band],
 ) -> Result<(), Error> {
     svg(path, (1000, 450), title, |area| {
         let pts = || series.iter().flat_map(|(_, p)| p.iter());
@@ -150,11 +174,28 @@ pub fn over_time(
             .fold(f64::MIN, f64::max);
         let y1 = pts().map(|p| p.1).filter(|v| fin(*v)).fold(0.0, f64::max);
         let (x0, x1) = if x0 < x1 { (x0, x1) } else { (0.0, 1.0) };
-        let y1 = if y1 > 0.0 { y1 * 1.05 } else { 1.0 };
+        // Headroom above the curves for the bands' labels.
+        let top = if bands.is_empty() { 1.05 } else { 1.15 };
+        let y1 = if y1 > 0.0 { y1 * top } else { 1.0 };
         let mut chart = chart(area, x0..x1, 0.0..y1, axes)?;
-        chart.draw_series(spans.iter().map(|&(a, b)| {
-            Rectangle::new([(a, 0.0), (b, y1)], RGBColor(220, 220, 220).filled())
+        // One tint per distinct label, in the order the labels first appear.
+        let mut labels: Vec<&str> = Vec::new();
+        for b in bands {
+            if !labels.contains(&b.label.as_str()) {
+                labels.push(&b.label);
+            }
+        }
+        chart.draw_series(bands.iter().map(|b| {
+            let i = labels.iter().position(|l| *l == b.label).unwrap_or(0);
+            Rectangle::new([(b.from, 0.0), (b.to, y1)], TINTS[i % TINTS.len()].mix(0.75).filled())
         }))?;
+        let font = ("sans-serif", 13).into_font().color(&RGBColor(90, 90, 90));
+        let pad = 0.004 * (x1 - x0);
+        chart.draw_series(
+            bands
+                .iter()
+                .map(|b| Text::new(b.label.clone(), (b.from + pad, 0.985 * y1), font.clone())),
+        )?;
         for (&(name, p), colour) in series.iter().zip(COLOURS.iter().skip(1).cycle()) {
             let style = colour.stroke_width(2);
             chart

@@ -5,7 +5,7 @@
 //! With `single-row` also `single-row-frozen`: the one row as the episode left it, not stepped
 //! on the clean frames after (what it forgot, apart from what later steps win back).
 
-use super::continual::{corrupted_spans, plot_drive};
+use super::continual::{band_label, corruption_bands, plot_drive};
 use super::methods::{run as run_method, Method};
 use super::score::{
     markdown, opt, per_pair_t_err, scores, subset_t_rmse, subset_teacher_t_rmse, windowed_mean,
@@ -153,7 +153,7 @@ pub fn run(c: &Common) -> Result<(), Error> {
         &format!("KITTI {seq} street world, blur 3 from {T0} s to {T1} s"),
         &s,
         &outs,
-        &corrupted_spans(&s),
+        &corruption_bands(&s, |_| band_label(&blur)),
     )?;
     let md = format!(
         "# Single shift (paper Fig. 6), street world along KITTI {seq}\n\n\

@@ -8,7 +8,7 @@ use super::methods::{run as run_method, tta_passes, Calibration, Method, Outcome
 use super::score::{markdown, opt, scores};
 use super::stream::{Rendered, Stream};
 use super::{command_line, publish, Common};
-use crate::weights_arg::Weights;
+use crate::Weights;
 use datasets::corrupt::{Corruption, Kind};
 use datasets::schedule::Schedule;
 use datasets::synth::DriveSpec;
@@ -30,6 +30,7 @@ pub const KINDS: [(Kind, f64, f64); 7] = [
 /// The options of `ulvio experiment stationary`.
 #[derive(clap::Args, Clone, Debug)]
 pub struct StationaryArgs {
+    /// What every test experiment takes.
     #[command(flatten)]
     pub common: Common,
     /// The paper's FT baseline: a folder of models fine-tuned on each kind, `KIND.safetensors`

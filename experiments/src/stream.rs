@@ -1,5 +1,5 @@
 //! One drive's frames for the experiments: rendered once (in the street world, or in the drone
-//! world's room for `euroc`), kept as 8-bit images, then corrupted deterministically as a
+//! world's room for `drone`), kept as 8-bit images, then corrupted deterministically as a
 //! [`Schedule`] says, so that every method sees the same pixels.
 
 use datasets::corrupt::Corruption;
@@ -21,7 +21,9 @@ pub const W: usize = 512;
 
 /// A drive rendered in the street world, clean.
 pub struct Rendered {
+    /// The drive as a sequence: poses, frame times, IMU.
     pub seq: KittiSequence,
+    /// Its frames, clean.
     pub frames: Vec<Image>,
 }
 

@@ -8,7 +8,7 @@ use super::methods::{run as run_method, Method};
 use super::score::{csv, markdown, opt, scores};
 use super::stream::Rendered;
 use super::{command_line, write, TeacherArgs, TtaArgs};
-use crate::weights_arg::Weights;
+use crate::Weights;
 use datasets::corrupt::Corruption;
 use datasets::schedule::Schedule;
 use datasets::synth::DriveSpec;

@@ -10,6 +10,7 @@ use vio_model::{InertialDecoderPolicy, ModelError, UlVio};
 pub enum Weights {
     /// The embedded default weights (`UlVio::embedded`).
     Embedded,
+    /// A weights file, `.safetensors` or `.pth`.
     File(PathBuf),
     /// A fresh initialisation, seed 0.
     Fresh,

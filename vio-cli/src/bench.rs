@@ -3,6 +3,7 @@
 
 use autograd_lite::{Adam, Sgd};
 use datasets::synth::DriveSpec;
+use experiments::outln;
 use std::time::Instant;
 use tensor::Shape;
 use vio_model::infer::Session;
@@ -20,7 +21,7 @@ pub struct BenchOpts {
     pub train_steps: usize,
     pub json: bool,
     /// The weights to time.
-    pub weights: crate::weights_arg::Weights,
+    pub weights: experiments::Weights,
 }
 
 /// Samples of a rendered street drive (procedural seed 1) at `h x w`: real frames, synthesised

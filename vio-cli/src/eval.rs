@@ -4,6 +4,7 @@
 
 use datasets::metrics::{odometry_errors, Align, OdometryErrors};
 use datasets::trajectory::{pair, read_trajectory, PoseFormat, Trajectory};
+use experiments::outln;
 use std::path::PathBuf;
 
 /// The options of `ulvio eval`.
@@ -54,7 +55,7 @@ pub fn to_json(e: &OdometryErrors) -> String {
 pub fn print_table(
     align: Align,
     rows: &[(&str, Result<OdometryErrors, &str>)],
-) -> Result<(), crate::out::StdoutError> {
+) -> Result<(), experiments::out::StdoutError> {
     let ate = format!("ATE {align} (m)");
     outln!(
         "{:<15} {:>10} {:>18} {:>11} {:>13} {:>13}",

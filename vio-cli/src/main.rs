@@ -1,17 +1,13 @@
-//! `ulvio`: the UL-VIO command-line tool. Each part of the project adds its subcommands here.
+//! `ulvio`: the UL-VIO command-line tool, the user's commands. The research harness behind
+//! `ulvio demo` and `ulvio experiment` is the `ulvio-experiments` crate.
 
-#[macro_use]
-mod out;
 mod bench;
-mod demo;
 mod eval;
-mod experiment;
-mod plot;
 mod run;
 mod train;
-mod weights_arg;
 
 use clap::{Parser, Subcommand, ValueEnum};
+use experiments::{out, outln};
 
 /// Counts allocations, so `ulvio bench` can report what a warm frame allocates.
 #[global_allocator]
@@ -140,11 +136,12 @@ enum Cmd {
     /// t_rel, r_rel, t_rmse, r_rmse and the ATE.
     Eval(eval::EvalArgs),
     /// The adaptation end to end, nothing needed but this binary: a procedural street drive
-    /// with blur then rain, the source and the adapting model side by side; table, plots, CSV.
-    Demo(demo::DemoArgs),
-    /// The adaptation experiments (street world along KITTI drives): tune, continual,
-    /// single-shift, stationary. Results into results/NAME/.
-    Experiment(experiment::ExperimentArgs),
+    /// with blur then rain, the source and the adapting model side by side; table, plots, CSV
+    /// (`ulvio experiment demo` takes the adaptation's settings).
+    Demo(experiments::demo::DemoArgs),
+    /// The adaptation experiments, in the street world along KITTI drives or in the drone
+    /// world, and the knobs for studying the method. Results into results/NAME/.
+    Experiment(experiments::ExperimentArgs),
 }
 
 /// "key=value" -> (key, value).
@@ -316,7 +313,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             json,
             weights,
         } => {
-            let weights = weights_arg::Weights::from_arg(weights);
+            let weights = experiments::Weights::from_arg(weights);
             let o = bench::BenchOpts {
                 h: size.0,
                 w: size.1,
@@ -333,10 +330,10 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             .map_err(|e| e as Box<dyn std::error::Error>)?,
         Cmd::Eval(args) => eval::run(&args)?,
         Cmd::Demo(args) => pool
-            .install(|| demo::run(&args))
+            .install(|| experiments::demo::run(&args))
             .map_err(|e| e as Box<dyn std::error::Error>)?,
         Cmd::Experiment(args) => pool
-            .install(|| experiment::run(&args))
+            .install(|| experiments::run(&args))
             .map_err(|e| e as Box<dyn std::error::Error>)?,
         Cmd::Env => {
             outln!("threads: {}", pool.count())?;

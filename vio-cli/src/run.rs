@@ -10,6 +10,7 @@ use datasets::schedule::{Schedule, ScheduledFrames};
 use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};
 use datasets::trajectory::PoseFormat;
 use datasets::tum::write_tum;
+use experiments::outln;
 use std::path::PathBuf;
 use tensor::Shape;
 use vio_model::infer::Session;
@@ -118,7 +119,7 @@ fn to_f64(v: &[f32]) -> [f64; 6] {
 /// Runs the sequence and reports, on the current thread pool.
 pub fn run(a: &RunArgs) -> Result<(), Error> {
     // Without a decoder in the weights, none: a freshly initialised one would say nothing.
-    let weights = crate::weights_arg::Weights::from_arg(a.weights.clone());
+    let weights = experiments::Weights::from_arg(a.weights.clone());
     let model = weights.load(InertialDecoderPolicy::Absent)?;
     let range = a.frames.unwrap_or(Frames {
         start: 0,
@@ -163,7 +164,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
     );
     let (mut fused, mut inertial, mut targets) = (Vec::new(), Vec::new(), Vec::new());
     let mut session = Session::new();
-    let bar = crate::out::progress_bar(
+    let bar = experiments::out::progress_bar(
         (end - start - 1) as u64,
         "running [{bar:30}] {pos}/{len} pairs ({eta})",
     );
@@ -233,7 +234,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
         if let Some(p) = &inertial_est {
             series.push(("inertial-only", &p[..]));
         }
-        crate::plot::top_view(path, &title, &series)?;
+        experiments::plot::top_view(path, &title, &series)?;
         if !a.json {
             outln!("wrote {}", path.display())?;
         }
@@ -245,7 +246,7 @@ fn print_errors(
     fused: &datasets::metrics::OdometryErrors,
     inertial: Result<datasets::metrics::OdometryErrors, &str>,
     corr: Option<f64>,
-) -> Result<(), crate::out::StdoutError> {
+) -> Result<(), experiments::out::StdoutError> {
     crate::eval::print_table(
         Align::Se3,
         &[("fused", Ok(*fused)), ("inertial-only", inertial)],

@@ -6,6 +6,7 @@ use datasets::geometry::chain;
 use datasets::kitti::{FrameProvider, KittiSource};
 use datasets::metrics::kitti_rel_errors;
 use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};
+use experiments::{errln, outln};
 use std::path::PathBuf;
 use vio_model::train::{Stage, TrainConfig, Trainer};
 use vio_model::weights::read_checkpoint;
@@ -208,7 +209,8 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
     cfg.checkpoint_dir = Some(a.out.clone());
     let stage = cfg.stage;
     let mut trainer = Trainer::new(cfg, &mut model)?;
-    let bar = crate::out::progress_bar(0, "epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({eta})");
+    let bar =
+        experiments::out::progress_bar(0, "epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({eta})");
     let b = bar.clone();
     trainer.on_step(move |p| {
         if p.done == 1 {
@@ -270,8 +272,10 @@ fn fused_poses(
     what: &str,
 ) -> Result<Vec<[[f32; 6]; 2]>, Error> {
     let n = vio_model::train::DataSource::len(data) as u64;
-    let bar =
-        crate::out::progress_bar(n, &format!("{what} [{{bar:30}}] {{pos}}/{{len}} ({{eta}})"));
+    let bar = experiments::out::progress_bar(
+        n,
+        &format!("{what} [{{bar:30}}] {{pos}}/{{len}} ({{eta}})"),
+    );
     let poses = vio_model::train::evaluate_poses_with(model, data, Stage::One, &mut || bar.inc(1))?;
     bar.finish_and_clear();
     Ok(poses)
