@@ -416,3 +416,37 @@ pub fn run_setup(
         ],
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_band_per_corrupted_segment_from_its_first_corrupted_frame_to_its_last() {
+        // Pair i's domain is that of frame i + 1: frames 3-4 blur, 5-6 rain, 7 clean.
+        let s = |domain: Vec<usize>| Stream {
+            frames: Vec::new(),
+            times: (0..=domain.len()).map(|i| 10.0 + 0.1 * i as f64).collect(),
+            imu: Vec::new(),
+            targets: Vec::new(),
+            gt: Vec::new(),
+            domain,
+        };
+        let names = ["blur 3", "rain 3"];
+        let bands = corruption_bands(&s(vec![0, 0, 1, 1, 2, 2, 0]), |k| names[k - 1].into());
+        let got: Vec<(f64, f64, &str)> = bands
+            .iter()
+            .map(|b| (b.from, b.to, b.label.as_str()))
+            .collect();
+        let near = |a: f64, b: f64| (a - b).abs() < 1e-9;
+        assert_eq!(got.len(), 2, "{got:?}");
+        for (g, w) in got.iter().zip([(0.3, 0.4, "blur 3"), (0.5, 0.6, "rain 3")]) {
+            assert!(near(g.0, w.0) && near(g.1, w.1) && g.2 == w.2, "{got:?}");
+        }
+        // Corrupted to the end, and from the first pair.
+        let bands = corruption_bands(&s(vec![1, 1, 1]), |k| names[k - 1].into());
+        assert_eq!(bands.len(), 1);
+        assert!(near(bands[0].from, 0.1) && near(bands[0].to, 0.3));
+        assert!(corruption_bands(&s(vec![0, 0]), |_| unreachable!()).is_empty());
+    }
+}

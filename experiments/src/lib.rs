@@ -386,3 +386,25 @@ pub fn run(a: &ExperimentArgs) -> Result<(), Error> {
         Which::Demo(d) => demo::run_study(d),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_flag_means_the_library_defaults() {
+        assert_eq!(
+            format!("{:?}", TtaArgs::default().config()),
+            format!("{:?}", Config::new(stream::H, stream::W))
+        );
+        assert!(!TtaArgs::default().teacher.map_distances);
+    }
+
+    #[test]
+    fn two_numbers_takes_two_positive_ones() {
+        assert_eq!(two_numbers("0.1, 0.002"), Ok((0.1, 0.002)));
+        for bad in ["0.1", "0.1,x", "0.1,-1", "0.1,0.2,0.3", "inf,1"] {
+            assert!(two_numbers(bad).is_err(), "{bad}");
+        }
+    }
+}

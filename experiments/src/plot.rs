@@ -187,7 +187,10 @@ pub fn over_time(
         }
         chart.draw_series(bands.iter().map(|b| {
             let i = labels.iter().position(|l| *l == b.label).unwrap_or(0);
-            Rectangle::new([(b.from, 0.0), (b.to, y1)], TINTS[i % TINTS.len()].mix(0.75).filled())
+            Rectangle::new(
+                [(b.from, 0.0), (b.to, y1)],
+                TINTS[i % TINTS.len()].mix(0.75).filled(),
+            )
         }))?;
         let font = ("sans-serif", 13).into_font().color(&RGBColor(90, 90, 90));
         let pad = 0.004 * (x1 - x0);
@@ -319,5 +322,31 @@ mod tests {
             assert!((q.1.abs() - want.abs()).abs() < 1e-5, "{p:?}");
         }
         assert!(project_2d::<Vec<f32>>(&[]).is_empty());
+    }
+
+    #[test]
+    fn an_error_plot_shades_and_labels_each_band() {
+        let path = std::env::temp_dir().join(format!("ulvio-bands-{}.svg", std::process::id()));
+        let curve: Vec<(f64, f64)> = (0..50).map(|i| (0.1 * i as f64, 0.01 * i as f64)).collect();
+        let band = |from, to, label: &str| Band {
+            from,
+            to,
+            label: label.into(),
+        };
+        let bands = [
+            band(1.0, 2.0, "blur 3"),
+            band(2.1, 3.0, "rain 3"),
+            band(3.5, 4.0, "blur 3"),
+        ];
+        over_time(&path, "t", ("x", "y"), &[("err", &curve)], &bands).unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!(svg.matches("blur 3").count(), 2, "{svg}");
+        assert_eq!(svg.matches("rain 3").count(), 1, "{svg}");
+        // One tint per label: the two blur bands share theirs, rain has another.
+        let fill = |c: RGBColor| format!("fill=\"#{:02X}{:02X}{:02X}\"", c.0, c.1, c.2);
+        let tinted = |c: RGBColor| svg.matches(&fill(c)).count();
+        assert_eq!(tinted(TINTS[0]), 2, "{svg}");
+        assert_eq!(tinted(TINTS[1]), 1, "{svg}");
     }
 }

@@ -1,4 +1,5 @@
-//! The `ulvio` binary as a user meets it: help, exit codes, `info`, `convert`, `run` and `eval`.
+//! The `ulvio` binary as a user meets it: help, exit codes, `info`, `convert`, `run`, `eval`,
+//! `demo` and `experiment`'s arguments.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -49,6 +50,66 @@ fn help_and_usage_errors() {
         assert_eq!(code, 2, "--learn-scale {bad}");
         assert!(err.contains("learn-scale"), "{err}");
     }
+}
+
+/// `demo` and `run` list the flags a user needs; the knobs for studying the method are with
+/// `ulvio experiment`, whose help (every subcommand's) says what each does, not how it came.
+#[test]
+fn the_users_commands_hold_the_users_flags_and_the_research_knobs_are_with_experiment() {
+    let knobs = [
+        "--teacher",
+        "--source-every",
+        "--map-distances",
+        "--learn-scale",
+        "--fixed-scale",
+        "--matching",
+        "--calib-seed",
+        "--lr",
+        "--beta",
+    ];
+    let (code, demo, _) = ulvio(&["demo", "--help"]);
+    assert_eq!(code, 0);
+    for flag in ["--out", "--frames", "--seed", "--weights", "--threads"] {
+        assert!(demo.contains(flag), "{flag}: {demo}");
+    }
+    let (_, run, _) = ulvio(&["run", "--help"]);
+    for k in knobs {
+        assert!(!demo.contains(k) && !run.contains(k), "{k}: {demo}\n{run}");
+    }
+    let (code, study, _) = ulvio(&["experiment", "demo", "--help"]);
+    assert_eq!(code, 0);
+    for k in knobs {
+        assert!(study.contains(k), "{k}: {study}");
+    }
+    // A drone experiment, not one named after a dataset it does not read.
+    assert_eq!(ulvio(&["experiment", "euroc", "--help"]).0, 2);
+    let (_, list, _) = ulvio(&["experiment", "--help"]);
+    let subcommands = [
+        "tune",
+        "continual",
+        "single-shift",
+        "stationary",
+        "drone",
+        "open-set",
+        "demo",
+    ];
+    for sub in subcommands {
+        let (code, help, err) = ulvio(&["experiment", sub, "--help"]);
+        assert_eq!(code, 0, "{sub}: {err}");
+        for text in [&help, &list] {
+            let lower = text.to_lowercase();
+            for word in ["session ", "issue "] {
+                let dated = lower.match_indices(word).any(|(i, _)| {
+                    lower[i + word.len()..].starts_with(|c: char| c.is_ascii_digit())
+                });
+                assert!(!dated, "{sub}: {text}");
+            }
+            let mark = format!("[{}]", "ours");
+            assert!(!text.contains(&mark), "{sub}: {text}");
+        }
+    }
+    let (_, drone, _) = ulvio(&["experiment", "drone", "--help"]);
+    assert!(drone.contains("results/drone"), "{drone}");
 }
 
 #[test]
@@ -565,6 +626,20 @@ fn demo_writes_its_table_and_plots() {
     }
     let svg = std::fs::read_to_string(out.join("trajectory.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("ground truth"));
+    // The error plot shades the blur and the rain segment, each with its label.
+    let svg = std::fs::read_to_string(out.join("error.svg")).unwrap();
+    assert!(svg.contains("blur 3") && svg.contains("rain 3"), "{svg}");
+    // The summary says what ran and where the numbers come from.
+    for what in [
+        "procedural street drive 7",
+        "synthesised IMU",
+        "weights: embedded",
+        "blur 3 frames 8-15, rain 3 frames 16-23",
+        "library's defaults",
+        "results/demo-seeds/",
+    ] {
+        assert!(stdout.contains(what), "{what}: {stdout}");
+    }
     let table = std::fs::read_to_string(out.join("demo.csv")).unwrap();
     let rows: Vec<Vec<&str>> = table
         .lines()
@@ -610,6 +685,44 @@ fn demo_writes_its_table_and_plots() {
         let e: f64 = l.split(',').nth(7).unwrap().parse().unwrap();
         assert!(e.is_finite() && (0.0..2.0).contains(&e), "{l}");
     }
+}
+
+/// `ulvio experiment demo`: the demo with the knobs, here another calibration drive and no
+/// distance scale learnt; the summary names them.
+#[test]
+fn the_experiment_demo_takes_the_knobs_the_demo_does_not() {
+    let dir = tmp("demo-study");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("out");
+    let args = [
+        "demo",
+        "--frames",
+        "12",
+        "--calib-seed",
+        "11",
+        "--fixed-scale",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let (code, _, err) = ulvio_in(&dir, &args);
+    assert_eq!(code, 2, "the demo has no research knobs: {err}");
+    let (code, stdout, err) = ulvio_in(
+        &dir,
+        &[&["--threads", "2", "experiment"][..], &args].concat(),
+    );
+    assert_eq!(code, 0, "{stdout}\n{err}");
+    assert!(
+        stdout.contains("procedural drive 11") && stdout.contains("no scale learnt"),
+        "{stdout}"
+    );
+    assert!(!stdout.contains("library's defaults"), "{stdout}");
+    assert!(out.join("error.svg").exists());
+    let (code, _, err) = ulvio_in(
+        &dir,
+        &["experiment", "demo", "--seed", "4", "--calib-seed", "4"],
+    );
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("calibration drive"), "{err}");
 }
 
 #[test]
