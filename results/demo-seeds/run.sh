@@ -7,7 +7,7 @@ out=$(mktemp -d)
 for s in 1 2 3 4 5 6 7 8 9 10; do
   for v in learnt fixed; do
     flag=; [ $v = fixed ] && flag=--fixed-scale
-    line=$("$ulvio" --threads 1 demo --seed $s --calib-seed $((s + 100)) $flag --out "$out/$s-$v" |
+    line=$("$ulvio" --threads 1 experiment demo --seed $s --calib-seed $((s + 100)) $flag --out "$out/$s-$v" |
       grep -E "^(corrupted-source|corrupted-tta|TTA against|The adaptation)" | tr '\n' '|')
     echo "seed $s $v | $line"
   done
