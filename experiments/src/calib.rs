@@ -63,8 +63,8 @@ fn network_pair(c: Option<&Corruption>, two: &[(usize, Image)]) -> Result<Vec<f3
 
 /// The dictionary's calibration as an experiment runs it: pairs from `drive` of `world` for
 /// the source and each of `kinds` (in order: row k is `kinds[k - 1]`), spread as `spread` says
-/// ([`calibration_in`]), and, when `teacher` says `--map-distances`, each kind's distance map
-/// fitted with the source row of `weights` ([`fit_distances`]).
+/// and, when `teacher` says `--map-distances`, each kind's distance map fitted with the source
+/// row of `weights` on [`MAP_PAIRS`] pairs spread over the drive.
 pub fn calibrate(
     world: World,
     drive: DriveSpec,

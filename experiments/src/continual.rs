@@ -77,9 +77,9 @@ pub fn plot_drive(
 /// Points drawn in the ddf plot at most.
 const MAX_DRAWN: usize = 1500;
 
-/// Writes `ddf-2d.svg` into `dir`: every pair's ddf (of drives `seqs`), projected on the two leading principal
-/// axes of them all, coloured by the pair's true domain (`names[k]` for domain `k`); at most
-/// [`MAX_DRAWN`] of them, evenly spaced in time.
+/// Writes `ddf-2d.svg` into `dir`: every pair's ddf (of drives `seqs`), projected on the two
+/// leading principal axes of them all, coloured by the pair's true domain (`names[k]` for
+/// domain `k`); at most 1,500 of them, evenly spaced in time.
 pub fn plot_ddf(
     dir: &Path,
     seqs: &[String],

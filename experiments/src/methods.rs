@@ -97,7 +97,7 @@ pub struct Calibration {
     pub clean: Vec<Vec<f32>>,
     /// Per known domain, the clean pairs corrupted.
     pub domains: Vec<Vec<Vec<f32>>>,
-    /// Per known domain, the speed teacher's distance map ([`super::calib::fit_distances`];
+    /// Per known domain, the speed teacher's distance map ([`crate::calib::calibrate`];
     /// `None`, the default: every domain's distances as they are).
     pub maps: Option<Vec<vio_tta::DistanceMap>>,
 }

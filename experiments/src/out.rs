@@ -1,11 +1,11 @@
 //! The one way `ulvio` (its commands and the experiments) writes to its standard output.
 //!
 //! Rust ignores SIGPIPE, so `println!` into a pipe whose reader has gone (`ulvio info | head -1`)
-//! panics with exit code 101. Every line goes through [`outln!`] instead, which returns a
+//! panics with exit code 101. Every line goes through [`outln!`](crate::outln) instead, which returns a
 //! [`StdoutError`] for the caller to pass up with `?`; [`exit_code`] then turns a broken pipe
 //! into a quiet exit with code 0 (the reader took all it wanted) and any other write error
 //! (a full disk, say) into the usual one-line message and code 1. Diagnostics go to standard
-//! error through [`errln!`], which drops what cannot be written: there is nowhere left to say it.
+//! error through [`errln!`](crate::errln), which drops what cannot be written: there is nowhere left to say it.
 
 use std::error::Error;
 use std::fmt;
