@@ -64,7 +64,7 @@ fn network_pair(c: Option<&Corruption>, two: &[(usize, Image)]) -> Result<Vec<f3
 /// The dictionary's calibration as an experiment runs it: pairs from `drive` of `world` for
 /// the source and each of `kinds` (in order: row k is `kinds[k - 1]`), spread as `spread` says
 /// and, when `teacher` says `--map-distances`, each kind's distance map fitted with the source
-/// row of `weights` on [`MAP_PAIRS`] pairs spread over the drive.
+/// row of `weights` on `--map-pairs` pairs spread over the drive ([`MAP_PAIRS`] by default).
 pub fn calibrate(
     world: World,
     drive: DriveSpec,

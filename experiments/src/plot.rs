@@ -129,7 +129,7 @@ pub fn top_view(path: &Path, title: &str, series: &[(&str, &[Pose])]) -> Result<
 }
 
 /// A stretch of an over-time plot to shade, e.g. where a corruption was active: from `from` to
-/// `to` on the x axis, with `label` written at its top.
+/// `to` on the x axis, with `label` written at its foot.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Band {
     /// Where it starts (x).
@@ -153,7 +153,7 @@ const TINTS: [RGBColor; 7] = [
 
 /// Draws named curves `(x, y)` (time or frame across, an error up) into the SVG file `path`,
 /// each of the `bands` (e.g. a corruption segment) shaded in a light tint of its label, with
-/// the label at its top.
+/// the label at its foot.
 pub fn over_time(
     path: &Path,
     title: &str,
@@ -174,9 +174,7 @@ pub fn over_time(
             .fold(f64::MIN, f64::max);
         let y1 = pts().map(|p| p.1).filter(|v| fin(*v)).fold(0.0, f64::max);
         let (x0, x1) = if x0 < x1 { (x0, x1) } else { (0.0, 1.0) };
-        // Headroom above the curves for the bands' labels.
-        let top = if bands.is_empty() { 1.05 } else { 1.15 };
-        let y1 = if y1 > 0.0 { y1 * top } else { 1.0 };
+        let y1 = if y1 > 0.0 { y1 * 1.05 } else { 1.0 };
         let mut chart = chart(area, x0..x1, 0.0..y1, axes)?;
         // One tint per distinct label, in the order the labels first appear.
         let mut labels: Vec<&str> = Vec::new();
@@ -192,12 +190,17 @@ pub fn over_time(
                 TINTS[i % TINTS.len()].mix(0.75).filled(),
             )
         }))?;
-        let font = ("sans-serif", 13).into_font().color(&RGBColor(90, 90, 90));
+        // Each label at the foot of its band, clear of the legend at the top.
+        use plotters::style::text_anchor::{HPos, Pos, VPos};
+        let font = ("sans-serif", 13)
+            .into_font()
+            .color(&RGBColor(90, 90, 90))
+            .pos(Pos::new(HPos::Left, VPos::Bottom));
         let pad = 0.004 * (x1 - x0);
         chart.draw_series(
             bands
                 .iter()
-                .map(|b| Text::new(b.label.clone(), (b.from + pad, 0.985 * y1), font.clone())),
+                .map(|b| Text::new(b.label.clone(), (b.from + pad, 0.015 * y1), font.clone())),
         )?;
         for (&(name, p), colour) in series.iter().zip(COLOURS.iter().skip(1).cycle()) {
             let style = colour.stroke_width(2);
