@@ -128,14 +128,38 @@ pub fn top_view(path: &Path, title: &str, series: &[(&str, &[Pose])]) -> Result<
     })
 }
 
+/// A stretch of an over-time plot to shade, e.g. where a corruption was active: from `from` to
+/// `to` on the x axis, with `label` written at its foot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Band {
+    /// Where it starts (x).
+    pub from: f64,
+    /// Where it ends (x).
+    pub to: f64,
+    /// What it was, e.g. `blur 3`.
+    pub label: String,
+}
+
+/// Light tints of the bands, one per distinct label in the order they first appear.
+const TINTS: [RGBColor; 7] = [
+    RGBColor(222, 235, 247),
+    RGBColor(253, 224, 221),
+    RGBColor(229, 245, 224),
+    RGBColor(255, 237, 204),
+    RGBColor(239, 229, 245),
+    RGBColor(255, 250, 205),
+    RGBColor(230, 230, 230),
+];
+
 /// Draws named curves `(x, y)` (time or frame across, an error up) into the SVG file `path`,
-/// with grey bands over the `spans` (e.g. where a corruption is active).
+/// each of the `bands` (e.g. a corruption segment) shaded in a light tint of its label, with
+/// the label at its foot.
 pub fn over_time(
     path: &Path,
     title: &str,
     axes: (&str, &str),
     series: &[(&str, &[(f64, f64)])],
-    spans: &[(f64, f64)],
+    bands: &[Band],
 ) -> Result<(), Error> {
     svg(path, (1000, 450), title, |area| {
         let pts = || series.iter().flat_map(|(_, p)| p.iter());
@@ -152,9 +176,32 @@ pub fn over_time(
         let (x0, x1) = if x0 < x1 { (x0, x1) } else { (0.0, 1.0) };
         let y1 = if y1 > 0.0 { y1 * 1.05 } else { 1.0 };
         let mut chart = chart(area, x0..x1, 0.0..y1, axes)?;
-        chart.draw_series(spans.iter().map(|&(a, b)| {
-            Rectangle::new([(a, 0.0), (b, y1)], RGBColor(220, 220, 220).filled())
+        // One tint per distinct label, in the order the labels first appear.
+        let mut labels: Vec<&str> = Vec::new();
+        for b in bands {
+            if !labels.contains(&b.label.as_str()) {
+                labels.push(&b.label);
+            }
+        }
+        chart.draw_series(bands.iter().map(|b| {
+            let i = labels.iter().position(|l| *l == b.label).unwrap_or(0);
+            Rectangle::new(
+                [(b.from, 0.0), (b.to, y1)],
+                TINTS[i % TINTS.len()].mix(0.75).filled(),
+            )
         }))?;
+        // Each label at the foot of its band, clear of the legend at the top.
+        use plotters::style::text_anchor::{HPos, Pos, VPos};
+        let font = ("sans-serif", 13)
+            .into_font()
+            .color(&RGBColor(90, 90, 90))
+            .pos(Pos::new(HPos::Left, VPos::Bottom));
+        let pad = 0.004 * (x1 - x0);
+        chart.draw_series(
+            bands
+                .iter()
+                .map(|b| Text::new(b.label.clone(), (b.from + pad, 0.015 * y1), font.clone())),
+        )?;
         for (&(name, p), colour) in series.iter().zip(COLOURS.iter().skip(1).cycle()) {
             let style = colour.stroke_width(2);
             chart
@@ -278,5 +325,31 @@ mod tests {
             assert!((q.1.abs() - want.abs()).abs() < 1e-5, "{p:?}");
         }
         assert!(project_2d::<Vec<f32>>(&[]).is_empty());
+    }
+
+    #[test]
+    fn an_error_plot_shades_and_labels_each_band() {
+        let path = std::env::temp_dir().join(format!("ulvio-bands-{}.svg", std::process::id()));
+        let curve: Vec<(f64, f64)> = (0..50).map(|i| (0.1 * i as f64, 0.01 * i as f64)).collect();
+        let band = |from, to, label: &str| Band {
+            from,
+            to,
+            label: label.into(),
+        };
+        let bands = [
+            band(1.0, 2.0, "blur 3"),
+            band(2.1, 3.0, "rain 3"),
+            band(3.5, 4.0, "blur 3"),
+        ];
+        over_time(&path, "t", ("x", "y"), &[("err", &curve)], &bands).unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!(svg.matches("blur 3").count(), 2, "{svg}");
+        assert_eq!(svg.matches("rain 3").count(), 1, "{svg}");
+        // One tint per label: the two blur bands share theirs, rain has another.
+        let fill = |c: RGBColor| format!("fill=\"#{:02X}{:02X}{:02X}\"", c.0, c.1, c.2);
+        let tinted = |c: RGBColor| svg.matches(&fill(c)).count();
+        assert_eq!(tinted(TINTS[0]), 2, "{svg}");
+        assert_eq!(tinted(TINTS[1]), 1, "{svg}");
     }
 }
