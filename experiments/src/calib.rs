@@ -2,6 +2,7 @@
 //! start of a training drive (never a test drive), clean for the source proxy and corrupted for
 //! each known kind. Only the pairs' frames are rendered and corrupted.
 
+use vio_tta::experimental::DistanceMaps;
 use super::methods::Calibration;
 use super::stream::{drive_renderer, window_f32, H, W};
 use super::TeacherArgs;

@@ -25,6 +25,7 @@ pub mod stream;
 pub mod tune;
 pub mod weights;
 
+use vio_tta::experimental::TurnSpeed;
 use clap::Subcommand;
 use std::path::{Path, PathBuf};
 use vio_tta::{Config, Optimizer, DEFAULT_BETA, DEFAULT_LR};
@@ -204,11 +205,13 @@ impl TtaArgs {
         if t.matching == "euclidean" {
             c.matching = vio_tta::Metric::Euclidean;
         }
+        if let Some(s) = c.speed {
+            c.speed = Some(s.with_turn_sigma(t.turn_sigma));
+        }
         if let Some(s) = c.speed.as_mut() {
             s.source_every = t.source_every;
             s.learn_sigma = !t.fixed_sigma;
             s.shifted_sigma = t.shifted_sigma;
-            s.turn_sigma = t.turn_sigma;
             s.learn_scale = if t.fixed_scale {
                 None
             } else {

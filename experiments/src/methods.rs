@@ -17,6 +17,7 @@
 //!   statistics. The inertial encoder's statistics are put back after every update (they are
 //!   not image statistics); gamma/beta stay the source's.
 
+use vio_tta::experimental::DistanceMaps;
 use super::stream::{Stream, H, W};
 use crate::Weights;
 use std::time::Instant;
@@ -99,7 +100,7 @@ pub struct Calibration {
     pub domains: Vec<Vec<Vec<f32>>>,
     /// Per known domain, the speed teacher's distance map ([`crate::calib::calibrate`];
     /// `None`, the default: every domain's distances as they are).
-    pub maps: Option<Vec<vio_tta::DistanceMap>>,
+    pub maps: Option<Vec<vio_tta::experimental::DistanceMap>>,
 }
 
 impl Calibration {
@@ -174,10 +175,9 @@ pub fn run_with(
     let (fused, tta_out, secs) = match method {
         Method::Source => plain(source(stream, &model, tick)?),
         Method::Tta | Method::TtaOpen | Method::TtaOracle => {
-            let cfg = Config {
-                open_set: (method == Method::TtaOpen).then(OpenSet::default),
-                ..cfg.clone()
-            };
+            let cfg = cfg
+                .clone()
+                .with_open_set((method == Method::TtaOpen).then(OpenSet::default));
             let mut odo = calibrated_odometry(model, calib, &cfg)?;
             let oracle = method == Method::TtaOracle;
             let r = tta_on(&mut odo, stream, oracle, tick)?;
@@ -340,7 +340,8 @@ fn tta_on(
             odo.set_label_distance((t[3] * t[3] + t[4] * t[4] + t[5] * t[5]).sqrt() as f32);
         }
         let t = Instant::now();
-        let e = odo.push(&frame, stream.times[f], &imu)?;
+        odo.push_imu_many(&imu)?;
+        let e = odo.push(&frame, stream.times[f])?;
         r.secs += t.elapsed().as_secs_f64();
         if let Some(e) = e {
             r.fused.push(to_f64(&e.fused.to_array()));

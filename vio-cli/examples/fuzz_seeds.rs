@@ -189,8 +189,8 @@ fn dictionary(root: &Path, tmp: &Path) -> Result<(), Error> {
     assert_eq!(DDF_LEN, domains.proxies()[0].ddf.len());
     let file = tmp.join("dict.safetensors");
     let maps = [
-        vio_tta::DistanceMap::IDENTITY,
-        vio_tta::DistanceMap {
+        vio_tta::experimental::DistanceMap::IDENTITY,
+        vio_tta::experimental::DistanceMap {
             slope: 0.8,
             offset: 0.1,
         },

@@ -87,7 +87,8 @@ fn clean_pass(o: &mut Odometry, drive: &Drive, t0: f64) -> Result<(f64, f64), Er
     let (mut et, mut er, mut n) = (0.0, 0.0, 0);
     for i in 0..=BASE {
         let t = t0 + i as f64 * DT;
-        if let Some(e) = o.push(&drive.frame(0, i), t, &drive.imu(i, t0))? {
+        o.push_imu_many(&drive.imu(i, t0))?;
+        if let Some(e) = o.push(&drive.frame(0, i), t)? {
             let g = &drive.targets[i - 1];
             let d = |a: usize| {
                 (0..3)
@@ -151,7 +152,8 @@ fn main() -> Result<(), Error> {
                 break 'passes;
             }
             let t = t0 + i as f64 * DT;
-            if let Some(e) = o.push(&drive.frame(d, i), t, &drive.imu(i, t0))? {
+            o.push_imu_many(&drive.imu(i, t0))?;
+            if let Some(e) = o.push(&drive.frame(d, i), t)? {
                 estimates += 1;
                 matched += usize::from(e.domain.k == d);
                 skipped += usize::from(matches!(e.update, vio_tta::Update::Skipped));
