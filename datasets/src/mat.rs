@@ -76,6 +76,10 @@ const HEADER: usize = 128;
 /// 2 MB). Deflate expands at most 1032:1, so an element also may not claim more than that
 /// ratio of its compressed size.
 pub const MAX_INFLATED: u64 = 256 << 20;
+/// Most bytes the arrays of one file may take as f64 values (256 MiB), counted after
+/// widening: a small stored type cannot make the reader allocate eight times its size
+/// unchecked.
+pub const MAX_DECODED: u64 = 256 << 20;
 const MAX_INFLATE_RATIO: u64 = 1032;
 
 /// Which arrays a parse decodes.
@@ -143,10 +147,14 @@ fn parse(bytes: &[u8], path: &Path, want: Want<'_>) -> Result<Vec<MatArray>> {
         )));
     }
     let mut out = Vec::new();
+    // The f64 values of every array read count against one limit, however small their
+    // stored type (an int8 array widens eightfold).
+    let mut budget = MAX_DECODED;
     let mut walker = Elements::new(&bytes[HEADER..], HEADER, big, true);
     while let Some(el) = walker.next_element().map_err(bad)? {
         match el.ty {
-            MI_MATRIX => out.extend(parse_matrix(el.data, el.start + 8, big, want).map_err(bad)?),
+            MI_MATRIX => out
+                .extend(parse_matrix(el.data, el.start + 8, big, want, &mut budget).map_err(bad)?),
             MI_COMPRESSED => {
                 let inner = inflate(el.data, el.start, Bytes { big }).map_err(bad)?;
                 let mut w = Elements::new(&inner, 0, big, false);
@@ -157,12 +165,14 @@ fn parse(bytes: &[u8], path: &Path, want: Want<'_>) -> Result<Vec<MatArray>> {
                     ))
                 })? {
                     if e.ty == MI_MATRIX {
-                        let m = parse_matrix(e.data, e.start + 8, big, want).map_err(|m| {
-                            bad(format!(
-                                "in the compressed element at byte {}: {m}",
-                                el.start
-                            ))
-                        })?;
+                        let m = parse_matrix(e.data, e.start + 8, big, want, &mut budget).map_err(
+                            |m| {
+                                bad(format!(
+                                    "in the compressed element at byte {}: {m}",
+                                    el.start
+                                ))
+                            },
+                        )?;
                         out.extend(m);
                     }
                 }
@@ -346,6 +356,7 @@ fn parse_matrix(
     base: usize,
     big: bool,
     want: Want<'_>,
+    budget: &mut u64,
 ) -> std::result::Result<Option<MatArray>, String> {
     if buf.is_empty() {
         // MATLAB writes empty miMATRIX elements for empty cells.
@@ -407,14 +418,8 @@ fn parse_matrix(
             MI_INT64, MI_UINT64,
         ],
     )?;
-    let data = decode_numeric(real.ty, real.data, order).ok_or_else(|| {
-        format!(
-            "byte {}: {} bytes of type {}",
-            real.start,
-            real.data.len(),
-            real.ty
-        )
-    })?;
+    let data = decode_numeric(real.ty, real.data, order, budget)
+        .map_err(|why| format!("byte {}: `{name}`: {why}", real.start))?;
     if data.len() != count {
         return Err(format!(
             "byte {}: `{name}` has {} values, its dimensions {dims:?} need {count}",
@@ -425,19 +430,41 @@ fn parse_matrix(
     Ok(Some(MatArray { name, dims, data }))
 }
 
-/// Converts numeric element data to f64; `None` when the length is not a whole number of
-/// values or the type is not numeric.
-fn decode_numeric(ty: u32, b: &[u8], o: Bytes) -> Option<Vec<f64>> {
+/// Converts numeric element data to f64, its widened size taken from `budget` (bytes left);
+/// an error when the length is not a whole number of values, the type is not numeric, the
+/// widened values exceed the budget, or their memory cannot be had.
+fn decode_numeric(
+    ty: u32,
+    b: &[u8],
+    o: Bytes,
+    budget: &mut u64,
+) -> std::result::Result<Vec<f64>, String> {
     let size = match ty {
         MI_INT8 | MI_UINT8 => 1,
         MI_INT16 | MI_UINT16 => 2,
         MI_INT32 | MI_UINT32 | MI_SINGLE => 4,
         MI_DOUBLE | MI_INT64 | MI_UINT64 => 8,
-        _ => return None,
+        _ => return Err(format!("{} bytes of non-numeric type {ty}", b.len())),
     };
     if !b.chunks_exact(size).remainder().is_empty() {
-        return None;
+        return Err(format!(
+            "{} bytes of type {ty}, not a whole number of {size}-byte values",
+            b.len()
+        ));
     }
+    let n = b.len() / size;
+    let widened = 8 * n as u64;
+    if widened > *budget {
+        return Err(format!(
+            "{n} values of {size} bytes widen to {widened} bytes as f64, over the {} bytes \
+             left of the reader's limit ({MAX_DECODED})",
+            *budget
+        ));
+    }
+    *budget -= widened;
+    let mut out = Vec::new();
+    out.try_reserve_exact(n)
+        .map_err(|e| format!("{widened} bytes for {n} values: {e}"))?;
     let word = |c: &[u8]| -> u64 {
         let v = c.iter().fold(0u64, |a, &x| (a << 8) | x as u64);
         if o.big {
@@ -446,25 +473,22 @@ fn decode_numeric(ty: u32, b: &[u8], o: Bytes) -> Option<Vec<f64>> {
             v.swap_bytes() >> (64 - 8 * size)
         }
     };
-    Some(
-        b.chunks_exact(size)
-            .map(|c| {
-                let v = word(c);
-                match ty {
-                    MI_INT8 => v as u8 as i8 as f64,
-                    MI_UINT8 => v as u8 as f64,
-                    MI_INT16 => v as u16 as i16 as f64,
-                    MI_UINT16 => v as u16 as f64,
-                    MI_INT32 => v as u32 as i32 as f64,
-                    MI_UINT32 => v as u32 as f64,
-                    MI_SINGLE => f32::from_bits(v as u32) as f64,
-                    MI_DOUBLE => f64::from_bits(v),
-                    MI_INT64 => v as i64 as f64,
-                    _ => v as f64,
-                }
-            })
-            .collect(),
-    )
+    out.extend(b.chunks_exact(size).map(|c| {
+        let v = word(c);
+        match ty {
+            MI_INT8 => v as u8 as i8 as f64,
+            MI_UINT8 => v as u8 as f64,
+            MI_INT16 => v as u16 as i16 as f64,
+            MI_UINT16 => v as u16 as f64,
+            MI_INT32 => v as u32 as i32 as f64,
+            MI_UINT32 => v as u32 as f64,
+            MI_SINGLE => f32::from_bits(v as u32) as f64,
+            MI_DOUBLE => f64::from_bits(v),
+            MI_INT64 => v as i64 as f64,
+            _ => v as f64,
+        }
+    }));
+    Ok(out)
 }
 
 /// Appends an element with an 8-byte tag and its data padded to 8 bytes (little-endian).
@@ -667,5 +691,36 @@ mod tests {
                 .to_string();
             assert!(e.starts_with("be.mat"), "{n}: {e}");
         }
+    }
+
+    #[test]
+    fn an_int8_array_that_would_widen_past_the_limit_is_refused_before_allocating() {
+        // 40 M int8 values (40 MB inflated, within MAX_INFLATED) would be 320 MB as f64.
+        let n: u32 = 40_000_000;
+        let mut m = Vec::new();
+        m.extend_from_slice(&[6, 0, 0, 0, 8, 0, 0, 0, 6, 0, 0, 0, 0, 0, 0, 0]);
+        m.extend_from_slice(&[5, 0, 0, 0, 8, 0, 0, 0, 1, 0, 0, 0]);
+        m.extend_from_slice(&n.to_le_bytes());
+        m.extend_from_slice(&[1, 0, 1, 0, b'v', 0, 0, 0]);
+        m.extend_from_slice(&1u32.to_le_bytes()); // miINT8
+        m.extend_from_slice(&n.to_le_bytes());
+        m.resize(m.len() + n as usize, 1);
+        let mut inner = 14u32.to_le_bytes().to_vec();
+        inner.extend((m.len() as u32).to_le_bytes());
+        inner.extend_from_slice(&m);
+        let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
+        std::io::Write::write_all(&mut z, &inner).unwrap();
+        let z = z.finish().unwrap();
+        let mut f = header(false);
+        f.extend_from_slice(&15u32.to_le_bytes());
+        f.extend_from_slice(&(z.len() as u32).to_le_bytes());
+        f.extend_from_slice(&z);
+        let e = parse_mat(&f, Path::new("widen.mat"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("widen.mat") && e.contains("widen to 320000000 bytes"),
+            "{e}"
+        );
     }
 }
