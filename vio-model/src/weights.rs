@@ -1,6 +1,6 @@
 //! Weights on disk as safetensors, f32 or f16, under the PyTorch state_dict names.
 //!
-//! Reading maps the file (memmap2) and converts each tensor straight into its f32 buffer;
+//! Reading loads the file into memory and converts each tensor into its f32 buffer;
 //! writing goes to a temporary file beside the target and renames it into place, so a crash
 //! never leaves a half-written checkpoint.
 
@@ -67,11 +67,10 @@ fn format_err(path: &Path, msg: impl Into<String>) -> ModelError {
 
 /// Reads a safetensors file (f32, f16, bf16, f64 floats; i64 and i32 integers).
 pub fn read_safetensors(path: &Path) -> Result<Checkpoint, ModelError> {
-    let file = std::fs::File::open(path).map_err(|e| ModelError::io(path, e))?;
-    // SAFETY: the map is read-only and dropped before returning; a file changed underneath
-    // us can only make the parse fail or read odd values, which the parser tolerates.
-    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| ModelError::io(path, e))?;
-    parse_safetensors(&map, path)
+    // Read, not mapped: every tensor is copied out anyway, and a map of a file that another
+    // process changes would be undefined behaviour.
+    let bytes = std::fs::read(path).map_err(|e| ModelError::io(path, e))?;
+    parse_safetensors(&bytes, path)
 }
 
 /// Parses safetensors bytes; `path` names them in errors.

@@ -1,5 +1,5 @@
 //! Frames far below the training size run as in PyTorch: the released weights on pairs of
-//! 47 x 127 (the size issue 13 names), 5 x 9 (a batch of two) and 1 x 1, against the fused
+//! 47 x 127 (both odd), 5 x 9 (a batch of two) and 1 x 1, against the fused
 //! poses PyTorch 2.15 gives for the same inputs (`../shared/peers/torch_ulvio.py`, eval mode,
 //! the script in the test's comment below), through both forward paths.
 
