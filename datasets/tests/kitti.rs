@@ -13,15 +13,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use vio_data::DataSource;
 
-/// The shared KITTI folder, or `None` (with a note) when it is absent.
+/// The shared KITTI folder, or `None` when it is absent ([`test_support::shared`]).
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");
-    if p.join("poses").is_dir() {
-        Some(p)
-    } else {
-        println!("skipping: {} is absent", p.display());
-        None
-    }
+    test_support::shared("data/kitti")
 }
 
 fn tmp(name: &str) -> PathBuf {

@@ -13,15 +13,9 @@ use datasets::trajectory::{pair, read_trajectory, PoseFormat};
 use datasets::tum::write_tum;
 use std::path::{Path, PathBuf};
 
-/// The shared KITTI folder, or `None` (with a note) when it is absent.
+/// The shared KITTI folder, or `None` when it is absent ([`test_support::shared`]).
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");
-    if p.join("poses/07.txt").is_file() {
-        Some(p)
-    } else {
-        println!("skipping: {} is absent", p.display());
-        None
-    }
+    test_support::shared("data/kitti")
 }
 
 /// Where the files go: `$ULVIO_REFERENCE_OUT`, or a fresh temporary folder.

@@ -11,13 +11,12 @@ use std::path::PathBuf;
 use std::sync::OnceLock;
 
 fn kitti_root() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");
-    p.join("poses/07.txt").exists().then_some(p)
+    test_support::shared("data/kitti")
 }
 
 fn kitti_poses(seq: &str) -> Option<Vec<Pose>> {
-    let root = kitti_root()?;
-    Some(datasets::kitti::read_poses(&root.join(format!("poses/{seq}.txt"))).unwrap())
+    let p = test_support::shared(&format!("data/kitti/poses/{seq}.txt"))?;
+    Some(datasets::kitti::read_poses(&p).unwrap())
 }
 
 /// KITTI 07 as a street scene, or a procedural drive when the shared data are absent.
@@ -559,10 +558,7 @@ fn a_sequence_round_trips_through_the_kitti_layout() {
 
 #[test]
 fn the_real_kitti_drive_loads_with_its_imu() {
-    let Some(root) = kitti_root() else {
-        println!("shared KITTI data absent: skipping");
-        return;
-    };
+    let Some(root) = kitti_root() else { return };
     let d = kitti_drive(&root, "07").unwrap();
     assert_eq!(d.poses.len(), 1101);
     assert_eq!(d.imu.len(), 10 * 1100 + 1);

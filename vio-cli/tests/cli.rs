@@ -71,12 +71,9 @@ fn info_counts_modules_with_and_without_the_inertial_decoder() {
 
 #[test]
 fn convert_the_release_pth_without_python() {
-    let pth =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/weights/model_ulvio_v1.pth");
-    if !pth.exists() {
-        println!("skipping: {} absent", pth.display());
+    let Some(pth) = test_support::shared("weights/model_ulvio_v1.pth") else {
         return;
-    }
+    };
     let out = tmp("release.safetensors");
     let (code, _, err) = ulvio(&["convert", pth.to_str().unwrap(), out.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
@@ -409,16 +406,12 @@ fn run_writes_a_trajectory_that_eval_reads_and_malformed_files_name_file_and_lin
 
 #[test]
 fn run_renders_kitti_07_and_eval_pairs_it_with_the_ground_truth() {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");
-    let weights = root.join("../../weights/ulvio_v1.safetensors");
-    if !root.join("poses/07.txt").is_file() || !weights.is_file() {
-        println!(
-            "skipping: {} or {} is absent",
-            root.display(),
-            weights.display()
-        );
+    let (Some(root), Some(_)) = (
+        test_support::shared("data/kitti"),
+        test_support::shared("weights/ulvio_v1.safetensors"),
+    ) else {
         return;
-    }
+    };
     let est = tmp("run07.tum");
     // From the project's root, where the default weights (the release, without an inertial
     // decoder) are ../shared/weights/ulvio_v1.safetensors.
@@ -614,11 +607,9 @@ fn demo_writes_its_table_and_plots() {
 
 #[test]
 fn a_frame_range_past_usize_is_an_error_not_a_panic() {
-    let kitti = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");
-    if !kitti.join("poses/07.txt").exists() {
-        println!("skipping: {} is absent", kitti.display());
+    let Some(kitti) = test_support::shared("data/kitti") else {
         return;
-    }
+    };
     let out = tmp("never.txt");
     for frames in [
         "18446744073709551615..",

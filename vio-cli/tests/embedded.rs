@@ -2,7 +2,6 @@
 //! numbers their metadata records (written by `examples/window_metrics.rs` when they were made).
 
 use datasets::synth::{street_samples, DriveSpec};
-use std::path::PathBuf;
 use vio_model::embedded::embedded_metadata;
 use vio_model::train::{evaluate, Stage};
 use vio_model::UlVio;
@@ -20,11 +19,9 @@ fn embedded_weights_reproduce_their_recorded_check_numbers() {
     for k in ["command", "commit", "epochs"] {
         assert!(meta.contains_key(k), "metadata has no `{k}`: {meta:?}");
     }
-    let kitti = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");
-    if !kitti.join("poses/07.txt").exists() {
-        println!("skipping the check numbers: {} is absent", kitti.display());
+    let Some(kitti) = test_support::shared("data/kitti") else {
         return;
-    }
+    };
     let checks: Vec<(&String, f32)> = meta
         .iter()
         .filter(|(k, _)| k.starts_with("check.kitti_07.64."))

@@ -8,9 +8,7 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
 fn shared_pth() -> Option<PathBuf> {
-    let p =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/weights/model_ulvio_v1.pth");
-    p.exists().then_some(p)
+    test_support::shared("weights/model_ulvio_v1.pth")
 }
 
 /// The commands tried: each prints several lines on standard output.

@@ -4,24 +4,22 @@
 //! relative to each tensor's largest magnitude.
 
 use autograd_lite::{BnMode, Var};
-use std::path::PathBuf;
 use tensor::{Tensor, Threads};
+use test_support::shared;
 use vio_model::net::{pose_loss, ALPHA};
 use vio_model::weights::{read_safetensors, Checkpoint, Value};
 use vio_model::{ForwardOpts, InertialDecoderPolicy, UlVio};
 
 mod common;
-use common::{f32t, shared};
+use common::f32t;
 
 fn golden() -> Option<(Checkpoint, UlVio)> {
-    let g = std::env::var_os("ULVIO_GOLDEN")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| shared().join("golden/ulvio_v1_golden.safetensors"));
-    let w = shared().join("weights/ulvio_v1.safetensors");
-    if !g.exists() || !w.exists() {
-        println!("skipping: {} or {} is absent", g.display(), w.display());
+    let (Some(g), Some(w)) = (
+        test_support::golden(),
+        shared("weights/ulvio_v1.safetensors"),
+    ) else {
         return None;
-    }
+    };
     let gold = read_safetensors(&g).unwrap();
     let (model, report) = UlVio::from_checkpoint(
         &read_safetensors(&w).unwrap(),

@@ -2,24 +2,17 @@
 //! content, checked against the released checkpoint's two files (PyTorch's own `.pth` and its
 //! safetensors twin, written by a different program).
 
+use test_support::shared;
 use vio_model::{ModelError, UlVio};
-
-mod common;
-
-fn weights() -> std::path::PathBuf {
-    common::shared().join("weights")
-}
 
 #[test]
 fn either_format_from_a_path_or_bytes_gives_the_same_model() {
-    let (pth, st) = (
-        weights().join("model_ulvio_v1.pth"),
-        weights().join("ulvio_v1.safetensors"),
-    );
-    if !pth.exists() || !st.exists() {
-        println!("skipping: {} or {} is absent", pth.display(), st.display());
+    let (Some(pth), Some(st)) = (
+        shared("weights/model_ulvio_v1.pth"),
+        shared("weights/ulvio_v1.safetensors"),
+    ) else {
         return;
-    }
+    };
     let a = UlVio::load(&pth).unwrap();
     let b = UlVio::load(&st).unwrap();
     let c = UlVio::from_bytes(&std::fs::read(&pth).unwrap()).unwrap();

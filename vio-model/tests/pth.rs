@@ -12,19 +12,14 @@ mod pth_writer;
 use pth_writer::*;
 
 fn weights() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/weights")
+    test_support::shared_root().join("weights")
 }
 
-/// The real checkpoint's bytes, or `None` (after saying so) when it is not on this machine.
+/// The real checkpoint's bytes, or `None` when it is not on this machine
+/// ([`test_support::shared`]).
 fn real_pth() -> Option<Vec<u8>> {
-    let p = weights().join("model_ulvio_v1.pth");
-    match std::fs::read(&p) {
-        Ok(b) => Some(b),
-        Err(_) => {
-            println!("skipping: {} is absent", p.display());
-            None
-        }
-    }
+    let p = test_support::shared("weights/model_ulvio_v1.pth")?;
+    Some(std::fs::read(&p).unwrap())
 }
 
 // ---------------------------------------------------------------------------------------------

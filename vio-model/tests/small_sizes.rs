@@ -7,8 +7,6 @@ use tensor::{Shape, Tensor};
 use vio_model::infer::Session;
 use vio_model::{ForwardOpts, UlVio};
 
-mod common;
-
 // import sys, torch; sys.path.insert(0, "../shared/peers")
 // from torch_ulvio import ULVIO, load_weights
 // m = ULVIO().eval(); load_weights(m, "../shared/weights/ulvio_v1.safetensors")
@@ -30,11 +28,9 @@ const TORCH: [Case; 3] = [
 
 #[test]
 fn small_frames_match_pytorch() {
-    let w = common::shared().join("weights/ulvio_v1.safetensors");
-    if !w.exists() {
-        println!("skipping: {} is absent", w.display());
+    let Some(w) = test_support::shared("weights/ulvio_v1.safetensors") else {
         return;
-    }
+    };
     let mut m = UlVio::load(&w).unwrap();
     let mut s = Session::new();
     for ((n, h, wd), want) in TORCH {

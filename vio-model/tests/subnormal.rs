@@ -11,18 +11,17 @@ use vio_model::weights::{read_safetensors, Value};
 use vio_model::{InertialDecoderPolicy, UlVio};
 
 mod common;
-use common::{f32t, shared};
+use common::f32t;
+use test_support::shared;
 
 #[test]
 fn subnormal_weights_give_the_flushed_poses_and_leave_the_caller_alone() {
-    let (w, g) = (
-        shared().join("weights/ulvio_v1.safetensors"),
-        shared().join("golden/ulvio_v1_golden.safetensors"),
-    );
-    if !w.exists() || !g.exists() {
-        println!("skipping: {} or {} is absent", w.display(), g.display());
+    let (Some(w), Some(g)) = (
+        shared("weights/ulvio_v1.safetensors"),
+        shared("golden/ulvio_v1_golden.safetensors"),
+    ) else {
         return;
-    }
+    };
     let ck = read_safetensors(&w).unwrap();
     // Counted here, independently of the loader.
     let subnormals: usize = ck

@@ -1,8 +1,9 @@
 //! Loading and saving weights: both file formats give the same network, round trips are exact,
 //! and a missing, unexpected or mis-shaped tensor is an error that names it.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use tensor::Tensor;
+use test_support::shared;
 use vio_model::infer::Session;
 use vio_model::weights::{
     average, parse_safetensors, read_checkpoint, to_safetensors_bytes, write_safetensors,
@@ -10,20 +11,14 @@ use vio_model::weights::{
 };
 use vio_model::{InertialDecoderPolicy, ModelError, UlVio};
 
-fn shared() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared")
-}
-
 #[test]
 fn pth_and_safetensors_give_bit_identical_outputs() {
-    let (pth, st) = (
-        shared().join("weights/model_ulvio_v1.pth"),
-        shared().join("weights/ulvio_v1.safetensors"),
-    );
-    if !pth.exists() || !st.exists() {
-        println!("skipping: shared weights absent");
+    let (Some(pth), Some(st)) = (
+        shared("weights/model_ulvio_v1.pth"),
+        shared("weights/ulvio_v1.safetensors"),
+    ) else {
         return;
-    }
+    };
     let (a, _) = UlVio::from_checkpoint(
         &read_checkpoint(&pth).unwrap(),
         InertialDecoderPolicy::Absent,

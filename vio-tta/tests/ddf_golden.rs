@@ -1,8 +1,7 @@
 //! The ddf against PyTorch: the released weights on the golden file's `input.pair` give its
-//! `eval.ddf` within 1e-4 (or the fixture at `$ULVIO_GOLDEN`). Skips, saying so, when
-//! `../shared` is absent.
+//! `eval.ddf` within 1e-4 (or the fixture at `$ULVIO_GOLDEN`). Needs `../shared`
+//! ([`test_support::shared`]).
 
-use std::path::PathBuf;
 use tensor::Threads;
 use vio_model::weights::{read_safetensors, Value};
 use vio_model::{InertialDecoderPolicy, UlVio};
@@ -11,15 +10,12 @@ use vio_tta::{Adapter, Optimizer};
 
 #[test]
 fn the_ddf_of_the_golden_pair_matches_pytorch() {
-    let shared = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared");
-    let g = std::env::var_os("ULVIO_GOLDEN")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| shared.join("golden/ulvio_v1_golden.safetensors"));
-    let w = shared.join("weights/ulvio_v1.safetensors");
-    if !g.exists() || !w.exists() {
-        println!("skipping: {} or {} is absent", g.display(), w.display());
+    let (Some(g), Some(w)) = (
+        test_support::golden(),
+        test_support::shared("weights/ulvio_v1.safetensors"),
+    ) else {
         return;
-    }
+    };
     let gold = read_safetensors(&g).unwrap();
     let f32t = |name: &str| match gold.get(name) {
         Some(Value::F32(t)) => t.clone(),
