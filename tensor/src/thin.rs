@@ -15,8 +15,8 @@ use crate::scratch::{Scratch, SyncPtr, WeightKey};
 
 /// Whether [`crate::conv::conv2d_forward`] takes this path: for few output channels, where
 /// im2col would write `K` values per 8 multiply-adds, and for strided layers with few input
-/// channels and rows of 64+ outputs (conv3: 16 -> 64, 5x5, stride 2), measured 6 % faster
-/// than im2col + GEMM at 256 x 512 and faster at 376 x 1241 too; and the [`deep`] layers.
+/// channels and rows of 64+ outputs (conv3: 16 -> 64, 5x5, stride 2), where it is faster
+/// than im2col + GEMM at both input sizes (docs/performance.md); and the [`deep`] layers.
 pub(crate) fn takes(g: &Conv2dGeom) -> bool {
     g.cout <= 16 || (g.sw >= 2 && g.ow >= 64 && g.cin <= 16) || deep(g)
 }
@@ -559,8 +559,8 @@ pub(crate) fn thin_chain_forward(
 /// last of a row masked), three such vectors a block whatever rows they fall in, so that the
 /// deep layers' rows of 8-32 outputs still fill the registers; each block runs over channel
 /// blocks `blks`, with the same multiply-adds in the same order as [`band`]'s 8-column blocks.
-/// (Three vectors of 24 accumulators measured 3.4 % faster on the whole network than the
-/// 8 x 32 blocks they replaced, paired frame by frame.)
+/// (Three vectors of 24 accumulators are faster on the whole network than blocks of 8 x 32:
+/// docs/performance.md.)
 ///
 /// # Safety
 /// As [`band`]; the slab is filled and `offs` holds the tap offsets.
