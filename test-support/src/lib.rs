@@ -36,10 +36,14 @@ pub fn golden() -> Option<PathBuf> {
 }
 
 fn require(p: PathBuf) -> Option<PathBuf> {
+    check(p, in_ci())
+}
+
+fn check(p: PathBuf, ci: bool) -> Option<PathBuf> {
     if p.exists() {
         return Some(p);
     }
-    if in_ci() {
+    if ci {
         panic!(
             "{} is absent, and CI is set: CI runs need the shared data folder ../shared beside \
              the repository (weights, golden files, KITTI poses and IMU, recordings)",
@@ -48,4 +52,25 @@ fn require(p: PathBuf) -> Option<PathBuf> {
     }
     println!("skipping: {} is absent", p.display());
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_present_path_is_returned_and_an_absent_one_skips_outside_ci() {
+        let here = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+        assert_eq!(check(here.clone(), true), Some(here.clone()));
+        assert_eq!(check(here.join("no-such-file"), false), None);
+    }
+
+    #[test]
+    #[should_panic(expected = "CI is set")]
+    fn an_absent_path_fails_under_ci() {
+        check(
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("no-such-file"),
+            true,
+        );
+    }
 }
