@@ -398,7 +398,7 @@ mod tests {
     fn no_flag_means_the_library_defaults() {
         assert_eq!(
             format!("{:?}", TtaArgs::default().config()),
-            format!("{:?}", Config::new(stream::H, stream::W))
+            format!("{:?}", Config::new(stream::W, stream::H))
         );
         assert!(!TtaArgs::default().teacher.map_distances);
     }
