@@ -8,6 +8,7 @@ pub mod corrupt;
 pub mod error;
 pub mod euroc;
 pub mod folder;
+pub mod foxglove;
 pub mod image;
 pub mod kitti;
 pub mod mat;
