@@ -7,6 +7,14 @@
 //! - [`pose`]: [`Pose`], the one rigid-motion type (rotation matrices, Euler angles,
 //!   quaternions, slerp), and [`RelativePose`], the network's output with named fields.
 //! - [`imu`]: [`ImuSample`], one timed IMU reading in the network's body frame.
+//! - [`camera`]: [`CameraModel`] (a [`Pinhole`] with radtan or equidistant [`Distortion`],
+//!   as Kalibr and OpenCV model them) and the [`Rectifier`] that remaps a calibrated
+//!   camera's frames into the network's virtual camera.
+//! - [`extrinsics`]: [`Extrinsics`], the IMU's mounting and clock offset relative to the
+//!   camera (Kalibr's `T_cam_imu`, `timeshift_cam_imu`), which rotate its samples into the
+//!   body frame.
+//! - [`rate`]: the frame interval the network was trained on and the [`FrameDecimator`]
+//!   that brings a faster camera to it.
 //! - [`source`]: [`DataSource`], where training reads frame pairs, IMU windows and targets.
 //!
 //! Layouts (spec section 2): an IMU window is [`IMU_LEN`] samples of [`IMU_CH`] values
@@ -17,10 +25,17 @@
 
 #![warn(missing_docs)]
 
+pub mod camera;
+pub mod extrinsics;
 pub mod frame;
 pub mod imu;
 pub mod pose;
+pub mod rate;
 pub mod source;
+
+pub use camera::{CameraError, CameraModel, Distortion, Pinhole, Rectifier};
+pub use extrinsics::{Extrinsics, ExtrinsicsError};
+pub use rate::{FrameDecimator, StampError};
 
 pub use frame::{Frame, FrameError, PixelFormat, Resizer};
 pub use imu::ImuSample;
