@@ -1,7 +1,6 @@
 //! KITTI loading: the real shared poses, times and released IMU, malformed files, and the
 //! data source end to end on a tiny KITTI-layout folder written here.
 
-use vio_data::pose::{rot_z, Pose};
 use datasets::image::{write_png, Image};
 use datasets::kitti::{
     imu_len, read_calib, write_poses, write_times, FrameProvider, KittiSequence, KittiSource,
@@ -11,6 +10,7 @@ use datasets::mat::{parse_mat, write_mat, MatArray};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
+use vio_data::pose::{rot_z, Pose};
 use vio_data::DataSource;
 
 /// The shared KITTI folder, or `None` (with a note) when it is absent.

@@ -3,12 +3,13 @@
 //! corridor check, hand geometry of the ground's depth, determinism, revisits, and the
 //! KITTI-layout round trip.
 
-use vio_data::pose::{mat_mul, rot_angle, rot_from_axis_angle, transpose, Pose};
 use datasets::image::Image;
 use datasets::synth::street::{ROAD_CLEARANCE, TRAJECTORY_CLEARANCE};
 use datasets::synth::*;
 use std::path::PathBuf;
 use std::sync::OnceLock;
+use vio_data::camera::Pinhole;
+use vio_data::pose::{mat_mul, rot_angle, rot_from_axis_angle, transpose, Pose};
 
 fn kitti_root() -> Option<PathBuf> {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");
@@ -58,7 +59,7 @@ struct Warp {
 /// projects into b where b is sampled bilinearly. Pixels that leave the image or whose four
 /// neighbours in b disagree with the predicted depth (occlusion, depth edges) are skipped;
 /// sky pixels (infinite depth) move by the rotation alone.
-fn warp(a: &Image, da: &[f32], b: &Image, db: &[f32], k: &Intrinsics, rel: &Pose) -> Warp {
+fn warp(a: &Image, da: &[f32], b: &Image, db: &[f32], k: &Pinhole, rel: &Pose) -> Warp {
     let inv = rel.inverse();
     let (w, h) = (a.width, a.height);
     let (mut sw, mut sp, mut n) = (0.0, 0.0, 0usize);

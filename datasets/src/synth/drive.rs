@@ -3,20 +3,17 @@
 //!
 //! Synthetic worlds have world `y` pointing down (gravity `+GRAVITY` along y), like the KITTI
 //! camera frame. The IMU body frame is x forward, y left, z up; the camera is mounted with
-//! body x = camera z, body y = -camera x, body z = -camera y.
+//! body x = camera z, body y = -camera x, body z = -camera y ([`R_BODY_CAM`]).
 
 use super::imu::{self, ImuNoise};
 use crate::error::{DataError, Result};
-use vio_data::pose::{mat_mul, mat_vec, rot_x, rot_y, rot_z, transpose, Mat3, Pose};
 use std::path::Path;
 use tensor::dropout::SplitMix64;
+use vio_data::extrinsics::R_BODY_CAM;
+use vio_data::pose::{mat_mul, mat_vec, rot_x, rot_y, rot_z, transpose, Mat3, Pose};
 
 /// IMU sub-samples per frame interval (spec section 2).
 pub const IMU_PER_FRAME: usize = 10;
-
-/// Camera axes in IMU body coordinates: the columns are camera x, y, z as body vectors
-/// (camera x = -body y, camera y = -body z, camera z = body x).
-pub const R_IMU_CAM: Mat3 = [[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]];
 
 /// A camera trajectory with times and inertial data.
 #[derive(Clone, Debug, PartialEq)]
@@ -84,7 +81,7 @@ pub fn kitti_drive(root: &Path, seq: &str) -> Result<Drive> {
         poses,
         imu,
         camera_in_imu: Pose {
-            r: R_IMU_CAM,
+            r: R_BODY_CAM,
             t: [0.0; 3],
         },
     };
@@ -230,8 +227,8 @@ fn integrate_car(c: &CarControls, frames: usize, noise: &ImuNoise, seed: u64) ->
         let w_w: [f64; 3] =
             std::array::from_fn(|i| dpsi * [0.0, 1.0, 0.0][i] + dth_b * ex[i] + dphi * ez[i]);
         let w_c = mat_vec(&transpose(&r), &w_w);
-        let r_wb = mat_mul(&r, &transpose(&R_IMU_CAM));
-        truth.push(imu::sample(&r_wb, &acc, &mat_vec(&R_IMU_CAM, &w_c)));
+        let r_wb = mat_mul(&r, &transpose(&R_BODY_CAM));
+        truth.push(imu::sample(&r_wb, &acc, &mat_vec(&R_BODY_CAM, &w_c)));
         if k % IMU_PER_FRAME == 0 {
             times.push(t);
             poses.push(Pose {
@@ -261,7 +258,7 @@ fn integrate_car(c: &CarControls, frames: usize, noise: &ImuNoise, seed: u64) ->
         poses,
         imu: imu::add_noise(&truth, noise, seed),
         camera_in_imu: Pose {
-            r: R_IMU_CAM,
+            r: R_BODY_CAM,
             t: [0.0; 3],
         },
     }
@@ -425,7 +422,7 @@ pub fn drone_flight(seed: u64, frames: usize, noise: &ImuNoise) -> Drive {
         yaw,
         yaw0: std::f64::consts::TAU * rng.uniform() as f64,
     };
-    let r_ic = R_IMU_CAM;
+    let r_ic = R_BODY_CAM;
     let cam = Pose {
         r: r_ic,
         t: DRONE_CAMERA_OFFSET,

@@ -9,7 +9,6 @@
 //! procedural textures in world coordinates; the depth map is metres along the camera z axis
 //! (`f32::INFINITY` for sky). [`synth_to_folder`] writes a sequence in KITTI layout.
 
-pub mod camera;
 pub mod drive;
 pub mod imu;
 pub mod light;
@@ -20,16 +19,16 @@ pub mod render;
 pub mod room;
 pub mod street;
 
-pub use camera::Intrinsics;
 pub use drive::{drone_flight, kitti_drive, loop_drive, street_drive, Drive, IMU_PER_FRAME};
 pub use imu::ImuNoise;
 pub use room::RoomScene;
 pub use street::StreetScene;
 
 use crate::error::{DataError, Result};
-use vio_data::pose::Pose;
 use crate::image::Image;
 use std::path::{Path, PathBuf};
+use vio_data::camera::Pinhole;
+use vio_data::pose::Pose;
 
 /// Which world to render.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -150,7 +149,7 @@ enum Scene {
 pub struct Renderer {
     scene: Scene,
     poses: Vec<Pose>,
-    intr: Intrinsics,
+    intr: Pinhole,
 }
 
 fn check_size(w: usize, h: usize) -> Result<()> {
@@ -170,7 +169,7 @@ impl Renderer {
         Ok(Renderer {
             scene: Scene::Street(Box::new(scene)),
             poses,
-            intr: Intrinsics::KITTI_P2.scaled(width, height),
+            intr: Pinhole::KITTI_P2.scaled(width, height),
         })
     }
 
@@ -186,12 +185,12 @@ impl Renderer {
         Ok(Renderer {
             scene: Scene::Room(Box::new(scene)),
             poses,
-            intr: Intrinsics::EUROC_CAM0.scaled(width, height),
+            intr: Pinhole::EUROC_CAM0.scaled(width, height),
         })
     }
 
     /// The camera.
-    pub fn intrinsics(&self) -> &Intrinsics {
+    pub fn intrinsics(&self) -> &Pinhole {
         &self.intr
     }
 

@@ -4,7 +4,7 @@
 //! and stored with their three edge functions and the screen-affine `1/z` of their plane, so
 //! the depth of every covered pixel is exact for the planar triangle.
 
-use super::camera::Intrinsics;
+use vio_data::camera::Pinhole;
 
 /// The nearest depth drawn, in metres.
 pub const NEAR: f64 = 0.05;
@@ -53,7 +53,7 @@ impl Setup {
         n_cam: &[f64; 3],
         normal: [f32; 3],
         face: u32,
-        k: &Intrinsics,
+        k: &Pinhole,
     ) {
         let d = n_cam[0] * p[0][0] + n_cam[1] * p[0][1] + n_cam[2] * p[0][2];
         // Facing away (or edge-on): the camera at the origin is not on the front side.
@@ -101,7 +101,7 @@ impl Setup {
         iz: [f64; 3],
         normal: [f32; 3],
         face: u32,
-        k: &Intrinsics,
+        k: &Pinhole,
     ) {
         let area =
             (v[1][0] - v[0][0]) * (v[2][1] - v[0][1]) - (v[1][1] - v[0][1]) * (v[2][0] - v[0][0]);
@@ -254,7 +254,7 @@ mod tests {
 
     #[test]
     fn a_fronto_parallel_square_covers_its_projection_at_its_depth() {
-        let k = Intrinsics {
+        let k = Pinhole {
             fx: 100.0,
             fy: 50.0,
             cx: 50.0,
@@ -291,7 +291,7 @@ mod tests {
 
     #[test]
     fn near_plane_clipping_keeps_the_visible_part_with_exact_depth() {
-        let k = Intrinsics {
+        let k = Pinhole {
             fx: 100.0,
             fy: 100.0,
             cx: 50.0,

@@ -7,18 +7,18 @@
 //! vectorise, the shading proper (one texture evaluation per pixel, branchy), then haze and
 //! tone mapping, vectorised again.
 
-use super::camera::Intrinsics;
 use super::light::Lighting;
 use super::noise::Fp;
 use super::raster::{raster_tris, Bins, Setup};
-use vio_data::pose::Pose;
 use crate::image::Image;
 use rayon::prelude::*;
+use vio_data::camera::Pinhole;
+use vio_data::pose::Pose;
 
 /// A world that can be drawn: its triangles for a camera, and the albedo of a surface point.
 pub trait Shader: Sync {
     /// Adds the triangles that may be visible from `cam` (camera to world).
-    fn setup(&self, cam: &Pose, k: &Intrinsics, out: &mut Setup);
+    fn setup(&self, cam: &Pose, k: &Pinhole, out: &mut Setup);
     /// The albedo at the world point `cam + p` on `face` (`p` is the offset from the camera,
     /// world axes); `fp` is the pixel's footprint in metres across the view ray and `fp_long`
     /// along the surface's slant, with their reciprocals (the renderer gets them for a whole
@@ -44,7 +44,7 @@ const BAND: usize = 4;
 pub fn render<S: Shader + ?Sized>(
     world: &S,
     cam: &Pose,
-    k: &Intrinsics,
+    k: &Pinhole,
     grey: bool,
 ) -> (Image, Vec<f32>) {
     // One copy of the pixel loop per output format, so it has no per-pixel branch on it.
@@ -119,7 +119,7 @@ fn geometry_row(g: &mut RowGeometry, xs: &[f32], yn: f32, inv_f: f32, iz: &[f32]
 fn render_as<S: Shader + ?Sized, const GREY: bool>(
     world: &S,
     cam: &Pose,
-    k: &Intrinsics,
+    k: &Pinhole,
 ) -> (Image, Vec<f32>) {
     let (w, h) = (k.width, k.height);
     let ch = if GREY { 1 } else { 3 };

@@ -1,7 +1,6 @@
 //! The drone world: a textured box room (EuRoC's machine hall in miniature) with crates,
 //! cabinets and pillars, none of them within `ROOM_CLEARANCE` of the flight path.
 
-use super::camera::Intrinsics;
 use super::drive::ROOM_HALF;
 use super::light::Lighting;
 use super::mesh::{Geometry, Material};
@@ -9,8 +8,9 @@ use super::noise::{band, hash2, periodic_band, tnoise, unit, Fp};
 use super::raster::Setup;
 use super::render::Shader;
 use super::street::setup_objects;
-use vio_data::pose::Pose;
 use tensor::dropout::SplitMix64;
+use vio_data::camera::Pinhole;
+use vio_data::pose::Pose;
 
 /// No object comes closer than this (3D, metres) to any camera position of the flight.
 pub const ROOM_CLEARANCE: f64 = 0.8;
@@ -215,7 +215,7 @@ impl RoomScene {
 }
 
 impl Shader for RoomScene {
-    fn setup(&self, cam: &Pose, k: &Intrinsics, out: &mut Setup) {
+    fn setup(&self, cam: &Pose, k: &Pinhole, out: &mut Setup) {
         setup_objects(&self.geo, cam, k, 100.0, out);
     }
 

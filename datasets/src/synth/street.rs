@@ -10,16 +10,16 @@
 //! `ROAD_CLEARANCE` from every centreline sample, `TRAJECTORY_CLEARANCE` from every camera
 //! position, and clear of every object already placed, so revisits see the same scene.
 
-use super::camera::Intrinsics;
 use super::light::Lighting;
 use super::mesh::{dist_to_polygon, polygons_overlap, Geometry, Material};
 use super::noise::{band, hash2, mix, periodic_band, scale, tnoise, unit, Fp};
 use super::raster::Setup;
 use super::render::Shader;
 use crate::error::{DataError, Result};
-use vio_data::pose::Pose;
 use std::collections::HashMap;
 use tensor::dropout::SplitMix64;
+use vio_data::camera::Pinhole;
+use vio_data::pose::Pose;
 
 /// The camera's height above the road, metres (KITTI's colour camera).
 pub const CAMERA_HEIGHT: f64 = 1.65;
@@ -626,7 +626,7 @@ impl StreetScene {
     }
 
     /// Adds the ground's triangles near the camera to `out`.
-    fn setup_ground(&self, cam: &Pose, k: &Intrinsics, out: &mut Setup) {
+    fn setup_ground(&self, cam: &Pose, k: &Pinhole, out: &mut Setup) {
         let rt = vio_data::pose::transpose(&cam.r);
         let hg = &self.height;
         let gi =
@@ -1136,13 +1136,7 @@ fn cam_point(rt: &[[f64; 3]; 3], t: &[f64; 3], p: &[f64; 3]) -> [f64; 3] {
 }
 
 /// Adds every object near the camera (sphere-culled) to `out`.
-pub(crate) fn setup_objects(
-    geo: &Geometry,
-    cam: &Pose,
-    k: &Intrinsics,
-    view: f64,
-    out: &mut Setup,
-) {
+pub(crate) fn setup_objects(geo: &Geometry, cam: &Pose, k: &Pinhole, view: f64, out: &mut Setup) {
     let rt = vio_data::pose::transpose(&cam.r);
     let mut ids = Vec::new();
     geo.near(cam.t[0], cam.t[2], view, &mut ids);
@@ -1175,7 +1169,7 @@ pub(crate) fn setup_objects(
 }
 
 impl Shader for StreetScene {
-    fn setup(&self, cam: &Pose, k: &Intrinsics, out: &mut Setup) {
+    fn setup(&self, cam: &Pose, k: &Pinhole, out: &mut Setup) {
         // The ground and the objects are set up side by side, then concatenated in that
         // order, so the triangle order (and so the frame) does not depend on the threads.
         let mut objects = Setup::default();
