@@ -27,14 +27,14 @@
 //!   of pair i is `inv(T_W_C(i)) T_W_C(i + 1)` as a 6-vector.
 
 use crate::error::{DataError, Result};
+use vio_data::pose::{mat_mul, quat_to_rot, relative_targets, slerp, transpose, unit_quat, Pose};
+use vio_data::ImuSample;
 use crate::image::{read_png, Image};
 use crate::kitti::{
     FrameProvider, KittiSequence, KittiSource, PngFrames, SequenceFiles, SequenceParts,
     IMU_PER_FRAME,
 };
 use std::path::{Path, PathBuf};
-use vio_data::pose::{mat_mul, quat_to_rot, relative_targets, slerp, transpose, unit_quat, Pose};
-use vio_data::ImuSample;
 use vio_data::{DataSource, SourceError};
 
 /// The test sequence of the EuRoC split.
@@ -203,8 +203,7 @@ pub fn parse_imu_csv(text: &str, path: &Path) -> Result<Vec<(i64, ImuSample)>> {
     csv_rows(text, path, (7, 7), |line, stamp, f| {
         let v: [f64; 6] = numbers(path, line, f)?;
         let v = v.map(|x| x as f32);
-        let sample =
-            ImuSample::from_parts(stamp as f64 * 1e-9, [v[3], v[4], v[5]], [v[0], v[1], v[2]]);
+        let sample = ImuSample::from_parts(stamp as f64 * 1e-9, [v[3], v[4], v[5]], [v[0], v[1], v[2]]);
         Ok((stamp, sample))
     })
 }

@@ -23,13 +23,13 @@
 //! `inv(P_i) P_(i+1)` as `[rx, ry, rz, tx, ty, tz]`. Blank lines are ignored everywhere.
 
 use crate::error::{DataError, Result};
+use vio_data::pose::Pose;
 use crate::image::{write_png, Image};
 use crate::kitti::{
     imu_len, list_pngs, parse_numbers, read_poses, read_times, write_poses, write_times,
     KittiSequence, KittiSource, SequenceFiles, SequenceParts,
 };
 use std::path::{Path, PathBuf};
-use vio_data::pose::Pose;
 
 /// The header line of `imu.csv`.
 pub const IMU_HEADER: &str = "ax,ay,az,wx,wy,wz";

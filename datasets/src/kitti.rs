@@ -6,11 +6,11 @@
 //! optional `imus/NN.mat` (variable `imu_data_interp`, `(10 (N-1) + 1) x 6`).
 
 use crate::error::{DataError, Result};
+use vio_data::pose::{relative_targets, Pose};
 use crate::image::{read_png, Image};
 use crate::mat::mat_variable;
 use crate::resize::{resize_bilinear_antialias, to_network_input};
 use std::path::{Path, PathBuf};
-use vio_data::pose::{relative_targets, Pose};
 use vio_data::{check_sample_buffers, DataSource, SourceError};
 
 /// The training sequences of the spec's split.

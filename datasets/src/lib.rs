@@ -1,6 +1,7 @@
 //! UL-VIO data (spec sections 2, 5, 6): loaders for KITTI, EuRoC and a generic folder format,
 //! the synthetic camera world that renders street scenes along real trajectories, the image
-//! corruptions and their schedules, pose files (KITTI, TUM) and the odometry metrics.
+//! corruptions and their schedules, pose files (KITTI, TUM), Kalibr calibration files and the
+//! odometry metrics.
 
 #![warn(missing_docs)]
 
@@ -9,6 +10,7 @@ pub mod error;
 pub mod euroc;
 pub mod folder;
 pub mod image;
+pub mod kalibr;
 pub mod kitti;
 pub mod mat;
 pub mod metrics;

@@ -4,9 +4,9 @@
 //! timestamp (evo's association) when both have times, by line otherwise.
 
 use crate::error::{DataError, Result};
+use vio_data::pose::Pose;
 use crate::tum::{associate, read_tum, MAX_TIME_DIFF};
 use std::path::{Path, PathBuf};
-use vio_data::pose::Pose;
 
 /// The two pose file formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

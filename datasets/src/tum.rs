@@ -4,9 +4,9 @@
 //! timestamp.
 
 use crate::error::{DataError, Result};
+use vio_data::pose::{quat_to_rot, rot_to_quat, unit_quat, Pose};
 use crate::kitti::parse_numbers;
 use std::path::Path;
-use vio_data::pose::{quat_to_rot, rot_to_quat, unit_quat, Pose};
 
 /// evo's default for associating timestamps: at most 0.01 s apart.
 pub const MAX_TIME_DIFF: f64 = 0.01;

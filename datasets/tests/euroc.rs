@@ -11,9 +11,9 @@
 use datasets::euroc::{
     sequence_dir, EurocSequence, EurocSource, EUROC_CAM0_T_BS, EUROC_TEST, EUROC_TRAIN,
 };
+use vio_data::pose::rot_z;
 use datasets::image::{write_png, Image};
 use std::path::{Path, PathBuf};
-use vio_data::pose::rot_z;
 use vio_data::DataSource;
 
 /// An odd stamp above 2^53: it has no exact f64.

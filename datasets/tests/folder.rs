@@ -1,9 +1,9 @@
 //! The generic folder format: write then read back, malformed files, and the data source.
 
 use datasets::folder::{folder_source, write_folder, FolderSequence};
+use vio_data::pose::{rot_from_euler, rot_y, Pose};
 use datasets::image::{read_png, Image};
 use std::path::PathBuf;
-use vio_data::pose::{rot_from_euler, rot_y, Pose};
 use vio_data::DataSource;
 
 fn tmp(name: &str) -> PathBuf {

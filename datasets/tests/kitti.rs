@@ -1,6 +1,7 @@
 //! KITTI loading: the real shared poses, times and released IMU, malformed files, and the
 //! data source end to end on a tiny KITTI-layout folder written here.
 
+use vio_data::pose::{rot_z, Pose};
 use datasets::image::{write_png, Image};
 use datasets::kitti::{
     imu_len, read_calib, write_poses, write_times, FrameProvider, KittiSequence, KittiSource,
@@ -10,7 +11,6 @@ use datasets::mat::{parse_mat, write_mat, MatArray};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
-use vio_data::pose::{rot_z, Pose};
 use vio_data::DataSource;
 
 /// The shared KITTI folder, or `None` (with a note) when it is absent.

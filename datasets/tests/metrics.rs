@@ -1,9 +1,9 @@
 //! The metrics of spec section 6 on cases whose answers are worked out by hand.
 
+use vio_data::pose::{chain, rot_from_euler, rot_z, Pose};
 use datasets::metrics::{
     ape_translation, ddf_accuracy, kitti_rel_errors, r_rel, r_rmse, t_rel, t_rmse, umeyama, Align,
 };
-use vio_data::pose::{chain, rot_from_euler, rot_z, Pose};
 
 fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol

@@ -6,12 +6,12 @@
 //! `07_est_tum.txt` (TUM) into DIR, byte for byte what the tests read; the commands by each
 //! number below then reproduce it.
 
+use vio_data::pose::{chain, relative_targets, Pose};
 use datasets::kitti::{read_poses, read_times, write_poses};
 use datasets::metrics::{ape_translation, kitti_rel_errors, odometry_errors, Align};
 use datasets::trajectory::{pair, read_trajectory, PoseFormat};
 use datasets::tum::write_tum;
 use std::path::{Path, PathBuf};
-use vio_data::pose::{chain, relative_targets, Pose};
 
 /// The shared KITTI folder, or `None` (with a note) when it is absent.
 fn shared() -> Option<PathBuf> {

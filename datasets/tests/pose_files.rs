@@ -1,11 +1,11 @@
 //! Pose files: the TUM round trip, telling KITTI from TUM, pairing, and malformed files whose
 //! errors name the file and the line.
 
+use vio_data::pose::{rot_from_euler, Pose};
 use datasets::kitti::write_poses;
 use datasets::trajectory::{pair, read_trajectory, PoseFormat};
 use datasets::tum::{read_tum, write_tum};
 use std::path::PathBuf;
-use vio_data::pose::{rot_from_euler, Pose};
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("ulvio-pose-files-{}", std::process::id()));

@@ -481,7 +481,7 @@ impl CameraModel {
         match self.distortion {
             Distortion::None => Some(xy),
             Distortion::Radtan { k1, k2, p1, p2 } => {
-                if !(r < self.limit) {
+                if r.is_nan() || r >= self.limit {
                     return None;
                 }
                 let j = Distortion::radtan_jacobian(k1, k2, p1, p2, xy);
@@ -512,7 +512,7 @@ impl CameraModel {
                     }
                     let j = Distortion::radtan_jacobian(k1, k2, p1, p2, p);
                     let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
-                    if !(det.abs() > 1e-300) {
+                    if det.is_nan() || det.abs() <= 1e-300 {
                         return None;
                     }
                     let dx = (j[1][1] * ex - j[0][1] * ey) / det;
@@ -562,7 +562,7 @@ impl CameraModel {
                         break;
                     }
                 }
-                if !(th < std::f64::consts::FRAC_PI_2) {
+                if th.is_nan() || th >= std::f64::consts::FRAC_PI_2 {
                     return None;
                 }
                 let s = th.tan() / td;
@@ -723,15 +723,19 @@ impl Rectifier {
             });
         }
         let (src, sw) = (frame.data(), self.source.width());
-        out.par_chunks_mut(tw * ch)
-            .zip(self.map.par_chunks(tw))
-            .for_each(|(o, taps)| {
-                for (px, tap) in o.chunks_exact_mut(ch).zip(taps) {
-                    for (c, v) in px.iter_mut().enumerate() {
-                        *v = sample(src, sw, ch, c, tap, self.fill);
-                    }
+        let rows = out.par_chunks_mut(tw * ch).zip(self.map.par_chunks(tw));
+        match ch {
+            1 => rows.for_each(|(o, taps)| {
+                for (v, tap) in o.iter_mut().zip(taps) {
+                    [*v] = sample::<1>(src, sw, tap, self.fill);
                 }
-            });
+            }),
+            _ => rows.for_each(|(o, taps)| {
+                for (px, tap) in o.chunks_exact_mut(3).zip(taps) {
+                    px.copy_from_slice(&sample::<3>(src, sw, tap, self.fill));
+                }
+            }),
+        }
         Ok(())
     }
 
@@ -766,17 +770,31 @@ impl Rectifier {
                 got: out.len(),
             });
         }
-        let ch = frame.format().channels();
         let (src, sw) = (frame.data(), self.source.width());
         let lut = lut();
-        out.par_chunks_mut(tw).enumerate().for_each(|(r, o)| {
-            let (c, y) = (r / th, r % th);
-            let b = if ch == 3 { c } else { 0 };
-            let taps = &self.map[y * tw..(y + 1) * tw];
-            for (v, tap) in o.iter_mut().zip(taps) {
-                *v = lut[sample(src, sw, ch, b, tap, self.fill) as usize];
-            }
-        });
+        let plane = tw * th;
+        let (r, gb) = out.split_at_mut(plane);
+        let (g, b) = gb.split_at_mut(plane);
+        let rows = r
+            .par_chunks_mut(tw)
+            .zip(g.par_chunks_mut(tw))
+            .zip(b.par_chunks_mut(tw))
+            .zip(self.map.par_chunks(tw));
+        match frame.format().channels() {
+            1 => rows.for_each(|(((r, g), b), taps)| {
+                for (i, tap) in taps.iter().enumerate() {
+                    let [v] = sample::<1>(src, sw, tap, self.fill);
+                    let v = lut[v as usize];
+                    (r[i], g[i], b[i]) = (v, v, v);
+                }
+            }),
+            _ => rows.for_each(|(((r, g), b), taps)| {
+                for (i, tap) in taps.iter().enumerate() {
+                    let [x, y, z] = sample::<3>(src, sw, tap, self.fill);
+                    (r[i], g[i], b[i]) = (lut[x as usize], lut[y as usize], lut[z as usize]);
+                }
+            }),
+        }
         Ok(())
     }
 }
@@ -797,18 +815,22 @@ fn split(u: f64, n: usize) -> (usize, u16) {
     (i, f.min(ONE) as u16)
 }
 
-/// Channel `c` of the bilinear sample at `tap` in `src` (`sw` pixels a row, `ch` channels).
+/// The bilinear sample at `tap` of `src` (`sw` pixels a row, `CH` channels interleaved).
 #[inline]
-fn sample(src: &[u8], sw: usize, ch: usize, c: usize, tap: &Tap, fill: u8) -> u8 {
+fn sample<const CH: usize>(src: &[u8], sw: usize, tap: &Tap, fill: u8) -> [u8; CH] {
     if tap.offset == UNSEEN {
-        return fill;
+        return [fill; CH];
     }
-    let i = tap.offset as usize * ch + c;
+    let i = tap.offset as usize * CH;
+    let row = sw * CH;
     let (wx, wy) = (tap.wx as u32, tap.wy as u32);
-    let row = sw * ch;
-    let top = src[i] as u32 * (ONE - wx) + src[i + ch] as u32 * wx;
-    let bottom = src[i + row] as u32 * (ONE - wx) + src[i + row + ch] as u32 * wx;
-    ((top * (ONE - wy) + bottom * wy + (1 << (2 * WEIGHT_BITS - 1))) >> (2 * WEIGHT_BITS)) as u8
+    let (ax, ay) = (ONE - wx, ONE - wy);
+    let (top, bottom) = (&src[i..i + 2 * CH], &src[i + row..i + row + 2 * CH]);
+    std::array::from_fn(|c| {
+        let t = top[c] as u32 * ax + top[c + CH] as u32 * wx;
+        let b = bottom[c] as u32 * ax + bottom[c + CH] as u32 * wx;
+        ((t * ay + b * wy + (1 << (2 * WEIGHT_BITS - 1))) >> (2 * WEIGHT_BITS)) as u8
+    })
 }
 
 #[cfg(test)]

@@ -293,10 +293,7 @@ impl Pose {
 
     /// The pose of unit quaternion `q = [w, x, y, z]` and translation `t`.
     pub fn from_quaternion(q: [f64; 4], t: [f64; 3]) -> Pose {
-        Pose {
-            r: quat_to_rot(q),
-            t,
-        }
+        Pose { r: quat_to_rot(q), t }
     }
 
     /// Applies the motion to a point.

@@ -1,8 +1,8 @@
 //! Inertial measurements from a known motion: specific force (with gravity) and angular rate
 //! in the IMU body frame, plus a seeded sensor-error model.
 
-use tensor::dropout::SplitMix64;
 use vio_data::pose::{mat_vec, transpose, Mat3};
+use tensor::dropout::SplitMix64;
 
 /// Gravity's magnitude in m/s^2. Both synthetic worlds have "down" along world +y.
 pub const GRAVITY: f64 = 9.81;
