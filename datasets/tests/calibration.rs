@@ -7,26 +7,11 @@
 use datasets::kalibr::{CamChain, KalibrCamera, KalibrImu, MAX_FILE_BYTES};
 use datasets::DataError;
 use std::path::{Path, PathBuf};
+use test_support::shared;
 use vio_data::camera::{CameraModel, Distortion, Pinhole, Rectifier};
 use vio_data::extrinsics::{Extrinsics, R_BODY_CAM};
 use vio_data::pose::{mat_mul, rot_from_euler, Pose};
 use vio_data::{Frame, ImuSample};
-
-/// A folder of the shared data, or `None` (with a note) when it is absent; absent under CI
-/// (env `CI` set) is a failure, so that CI never passes by skipping.
-fn shared(rel: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared")
-        .join(rel);
-    if p.exists() {
-        return Some(p);
-    }
-    if std::env::var_os("CI").is_some() {
-        panic!("{} is absent under CI", p.display());
-    }
-    println!("skipping: {} is absent", p.display());
-    None
-}
 
 fn data(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

@@ -6,22 +6,16 @@
 //! `07_est_tum.txt` (TUM) into DIR, byte for byte what the tests read; the commands by each
 //! number below then reproduce it.
 
-use vio_data::pose::{chain, relative_targets, Pose};
 use datasets::kitti::{read_poses, read_times, write_poses};
 use datasets::metrics::{ape_translation, kitti_rel_errors, odometry_errors, Align};
 use datasets::trajectory::{pair, read_trajectory, PoseFormat};
 use datasets::tum::write_tum;
 use std::path::{Path, PathBuf};
+use vio_data::pose::{chain, relative_targets, Pose};
 
-/// The shared KITTI folder, or `None` (with a note) when it is absent.
+/// The shared KITTI folder, or `None` when it is absent ([`test_support::shared`]).
 fn shared() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/kitti");
-    if p.join("poses/07.txt").is_file() {
-        Some(p)
-    } else {
-        println!("skipping: {} is absent", p.display());
-        None
-    }
+    test_support::shared("data/kitti")
 }
 
 /// Where the files go: `$ULVIO_REFERENCE_OUT`, or a fresh temporary folder.

@@ -87,7 +87,8 @@ fn clean_pass(o: &mut Odometry, drive: &Drive, t0: f64) -> Result<(f64, f64), Er
     let (mut et, mut er, mut n) = (0.0, 0.0, 0);
     for i in 0..=BASE {
         let t = t0 + i as f64 * DT;
-        if let Some(e) = o.push(&drive.frame(0, i), t, &drive.imu(i, t0))? {
+        o.push_imu_many(&drive.imu(i, t0))?;
+        if let Some(e) = o.push(&drive.frame(0, i), t)? {
             let g = &drive.targets[i - 1];
             let d = |a: usize| {
                 (0..3)
@@ -125,7 +126,7 @@ fn main() -> Result<(), Error> {
     };
     drop(s.pairs);
     let source = vio_model::UlVio::embedded()?;
-    let mut o = Odometry::new(source.clone_weights(), Config::new(h, w))?;
+    let mut o = Odometry::new(source.clone_weights(), Config::new(w, h))?;
     o.calibrate_source((0..16).map(|i| drive.pair(0, i)))?;
     for d in 1..DOMAINS {
         o.add_domain((0..16).map(|i| drive.pair(d, i)))?;
@@ -151,7 +152,8 @@ fn main() -> Result<(), Error> {
                 break 'passes;
             }
             let t = t0 + i as f64 * DT;
-            if let Some(e) = o.push(&drive.frame(d, i), t, &drive.imu(i, t0))? {
+            o.push_imu_many(&drive.imu(i, t0))?;
+            if let Some(e) = o.push(&drive.frame(d, i), t)? {
                 estimates += 1;
                 matched += usize::from(e.domain.k == d);
                 skipped += usize::from(matches!(e.update, vio_tta::Update::Skipped));
@@ -169,7 +171,7 @@ fn main() -> Result<(), Error> {
         t0 += (BASE as f64 + 2.0) * DT;
     }
     let (at, ar) = clean_pass(&mut o, &drive, t0)?;
-    let mut reference = Odometry::new(source.clone_weights(), Config::new(h, w))?;
+    let mut reference = Odometry::new(source.clone_weights(), Config::new(w, h))?;
     reference.calibrate_source((0..16).map(|i| drive.pair(0, i)))?;
     let (st, sr) = clean_pass(&mut reference, &drive, t0)?;
     let rel = |a: f64, s: f64| 100.0 * (a - s) / s;
