@@ -485,6 +485,13 @@ impl CamChain {
                     format!("unexpected key `{key}` (a camera chain holds cam0, cam1, ...)"),
                 ));
             };
+            if cams.iter().any(|(j, _)| *j == i) {
+                return Err(DataError::parse(
+                    path,
+                    None,
+                    format!("`{key}`: a second camera {i}"),
+                ));
+            }
             if cams.len() >= MAX_CAMERAS {
                 return Err(DataError::parse(
                     path,

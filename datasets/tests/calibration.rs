@@ -168,7 +168,11 @@ fn malformed_camchains_name_the_file_and_key() {
     let p = Path::new("c.yaml");
     let c = CamChain::parse(GOOD, p).unwrap();
     assert!(c.cameras[0].extrinsics.is_none());
-    let cases: [(String, &str); 17] = [
+    let cases: [(String, &str); 18] = [
+        (
+            format!("{GOOD}{}", GOOD.replace("cam0", "cam00")),
+            "`cam00`: a second camera 0",
+        ),
         (
             GOOD.replace("  intrinsics: [300.0, 300.0, 320.0, 240.0]\n", ""),
             "cam0.intrinsics: missing",
