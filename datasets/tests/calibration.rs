@@ -101,7 +101,7 @@ fn kalibr_files_round_trip() {
     chain.cameras[0].cam_overlaps = vec![1];
     chain.cameras.push(KalibrCamera {
         name: "cam1".into(),
-        model: CameraModel::pinhole(Pinhole::KITTI_P2).unwrap(),
+        model: CameraModel::undistorted(Pinhole::KITTI_P2).unwrap(),
         extrinsics: None,
         t_cn_cnm1: Some(Pose {
             r: rot_from_euler([0.001, 0.002, -0.003]),
@@ -503,7 +503,7 @@ fn a_distorted_board_rectifies_to_the_board_seen_by_the_network() {
     assert_eq!(inner, 0.0);
     assert!(all < 0.2, "{all}");
     // Ignoring the lens gives a clearly different picture: the test sees the distortion.
-    let no_lens = CameraModel::pinhole(*src.intrinsics()).unwrap();
+    let no_lens = CameraModel::undistorted(*src.intrinsics()).unwrap();
     let wrong = Rectifier::new(&no_lens, &net).unwrap();
     let out = wrong.rectify(&f, &mut buf).unwrap();
     let (_, wrong_inner) = mismatch(out.data(), &net, 3);

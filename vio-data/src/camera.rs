@@ -421,8 +421,8 @@ impl CameraModel {
         })
     }
 
-    /// An undistorted camera of `pinhole`.
-    pub fn pinhole(pinhole: Pinhole) -> Result<CameraModel, CameraError> {
+    /// The camera of `pinhole` without lens distortion.
+    pub fn undistorted(pinhole: Pinhole) -> Result<CameraModel, CameraError> {
         CameraModel::new(pinhole, Distortion::None)
     }
 
@@ -430,7 +430,7 @@ impl CameraModel {
     /// camera (KITTI's P2, [`Pinhole::KITTI_P2`]) scaled to that size, undistorted. A frame
     /// in this geometry goes into the network as it is.
     pub fn network(width: usize, height: usize) -> Result<CameraModel, CameraError> {
-        CameraModel::pinhole(Pinhole::KITTI_P2.scaled(width, height))
+        CameraModel::undistorted(Pinhole::KITTI_P2.scaled(width, height))
     }
 
     /// The pinhole part.
@@ -859,15 +859,15 @@ mod tests {
         let mut p = Pinhole::KITTI_P2;
         p.fx = 0.0;
         assert!(matches!(
-            CameraModel::pinhole(p),
+            CameraModel::undistorted(p),
             Err(CameraError::Pinhole { .. })
         ));
         p = Pinhole::KITTI_P2;
         p.cy = f64::NAN;
-        assert!(CameraModel::pinhole(p).is_err());
+        assert!(CameraModel::undistorted(p).is_err());
         p = Pinhole::KITTI_P2;
         p.width = 0;
-        assert!(CameraModel::pinhole(p).is_err());
+        assert!(CameraModel::undistorted(p).is_err());
         let d = Distortion::Radtan {
             k1: f64::INFINITY,
             k2: 0.0,
@@ -879,7 +879,7 @@ mod tests {
             Err(CameraError::Distortion(_))
         ));
         assert!(CameraModel::network(0, 0).is_err());
-        let small = CameraModel::pinhole(Pinhole::KITTI_P2.scaled(1, 5)).unwrap();
+        let small = CameraModel::undistorted(Pinhole::KITTI_P2.scaled(1, 5)).unwrap();
         let net = CameraModel::network(64, 32).unwrap();
         assert!(matches!(
             Rectifier::new(&small, &net),
@@ -1038,7 +1038,7 @@ mod tests {
         // Half the network's field of view across and down: about a quarter is seen.
         let net = CameraModel::network(128, 64).unwrap();
         let k = net.intrinsics();
-        let narrow = CameraModel::pinhole(Pinhole {
+        let narrow = CameraModel::undistorted(Pinhole {
             fx: k.fx * 2.0,
             fy: k.fy * 2.0,
             ..*k
