@@ -155,6 +155,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
         .map(|p| seq.poses()[start].relative_to(p))
         .collect();
     let times = seq.times().map(|t| t[start..end].to_vec());
+    let imu_file = seq.files().imu.clone();
     let (h, w) = a.size;
     let mut src = KittiSource::new(vec![seq_frames], h, w)?;
     let (mut pair, mut imu, mut target) = (
@@ -170,6 +171,16 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
     );
     for i in start..end - 1 {
         src.fill(i, &mut pair, &mut imu, &mut target)?;
+        if let Some(k) = imu.iter().position(|v| !v.is_finite()) {
+            let row = 10 * i + k / 6;
+            return Err(format!(
+                "{}: IMU row {row} (pair {i}, frames {i} to {}) holds a non-finite value: the \
+                 network cannot take it",
+                imu_file.display(),
+                i + 1
+            )
+            .into());
+        }
         let y = session.run(&model, &pair, Shape::from([1, 6, h, w]), &imu)?;
         fused.push(to_f64(y.fused));
         targets.push(to_f64(&target));
