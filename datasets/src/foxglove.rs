@@ -15,7 +15,7 @@
 use crate::error::{DataError, Result};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::io::{BufWriter, Seek, Write};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use vio_data::Pose;
 
