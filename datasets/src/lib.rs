@@ -4,6 +4,7 @@
 
 #![warn(missing_docs)]
 
+pub mod bag;
 pub mod corrupt;
 pub mod error;
 pub mod euroc;
