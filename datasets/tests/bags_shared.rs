@@ -8,8 +8,8 @@ use datasets::image::Image;
 use std::path::PathBuf;
 
 fn recording() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/data/recordings/street07-40");
+    let p =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/recordings/street07-40");
     if p.join("ros1.bag").is_file() && p.join("ros2/ros2.mcap").is_file() {
         return Some(p);
     }
@@ -78,7 +78,10 @@ fn topics_and_counts_of_both_bags() {
         assert_eq!(rec.format(), want, "{}", path.display());
         let t = rec.topics();
         assert_eq!(t.len(), 2, "{t:?}");
-        let cam = t.iter().find(|t| t.topic == "/cam0/image_raw/compressed").unwrap();
+        let cam = t
+            .iter()
+            .find(|t| t.topic == "/cam0/image_raw/compressed")
+            .unwrap();
         assert_eq!(cam.kind, MessageKind::CompressedImage);
         assert_eq!(cam.msg_type, "sensor_msgs/msg/CompressedImage");
         assert_eq!(cam.encoding, "cdr");
@@ -119,9 +122,17 @@ fn both_bags_give_the_same_stamps_and_samples() {
             assert_eq!((f.width, f.height, f.channels), (512, 256, 3));
         }
         // The IMU runs 5 ms late (timeshift_cam_imu), at about 200 Hz.
-        let Event::Imu(first) = r.imu[0] else { unreachable!() };
-        assert!((first.time - (gt[0] + 0.005)).abs() < 1e-6, "{}", first.time);
-        let Event::Imu(last) = r.imu[780] else { unreachable!() };
+        let Event::Imu(first) = r.imu[0] else {
+            unreachable!()
+        };
+        assert!(
+            (first.time - (gt[0] + 0.005)).abs() < 1e-6,
+            "{}",
+            first.time
+        );
+        let Event::Imu(last) = r.imu[780] else {
+            unreachable!()
+        };
         let rate = 780.0 / (last.time - first.time);
         assert!((180.0..=210.0).contains(&rate), "IMU at {rate} Hz");
         // At rest-ish in a car: gravity along some axis of the tilted IMU.
@@ -129,7 +140,9 @@ fn both_bags_give_the_same_stamps_and_samples() {
         assert!((g - 9.81).abs() < 1.5, "|a| = {g}");
     }
     for (a, b) in r1.imu.iter().zip(&r2.imu) {
-        let (Event::Imu(a), Event::Imu(b)) = (a, b) else { unreachable!() };
+        let (Event::Imu(a), Event::Imu(b)) = (a, b) else {
+            unreachable!()
+        };
         assert!((a.time - b.time).abs() < 1e-9);
         assert_eq!(a.values, b.values);
     }
@@ -178,7 +191,11 @@ fn the_shared_bags_cut_short_read_to_the_cut() {
         let n = (&mut events).map(|e| e.unwrap()).count();
         let s = events.summary();
         assert!(s.truncation.is_some());
-        assert!(s.frames > 5 && s.frames < 40, "{format:?}: {} frames", s.frames);
+        assert!(
+            s.frames > 5 && s.frames < 40,
+            "{format:?}: {} frames",
+            s.frames
+        );
         assert!(n as u64 == s.frames + s.imu);
     }
 }

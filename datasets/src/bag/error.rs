@@ -147,7 +147,11 @@ impl BagError {
         }
     }
 
-    pub(crate) fn format(path: impl Into<PathBuf>, offset: Option<u64>, msg: impl Into<String>) -> Self {
+    pub(crate) fn format(
+        path: impl Into<PathBuf>,
+        offset: Option<u64>,
+        msg: impl Into<String>,
+    ) -> Self {
         BagError::Format {
             path: path.into(),
             offset,

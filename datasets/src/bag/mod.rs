@@ -150,7 +150,12 @@ pub struct TopicInfo {
 }
 
 impl TopicInfo {
-    pub(crate) fn new(topic: String, msg_type: String, encoding: String, count: Option<u64>) -> Self {
+    pub(crate) fn new(
+        topic: String,
+        msg_type: String,
+        encoding: String,
+        count: Option<u64>,
+    ) -> Self {
         TopicInfo {
             kind: MessageKind::from_type(&msg_type),
             topic,
@@ -583,10 +588,7 @@ impl Recording {
                 return Err(self.topics_error(format!("no topic {name}")));
             };
             if !fits(t.kind) {
-                return Err(self.topics_error(format!(
-                    "{name} is a {}, not {what}",
-                    t.msg_type
-                )));
+                return Err(self.topics_error(format!("{name} is a {}, not {what}", t.msg_type)));
             }
             return Ok(Some(name.to_string()));
         }
@@ -599,7 +601,10 @@ impl Recording {
             many => Err(self.topics_error(format!(
                 "{} {what} topics ({}): choose one ({flag})",
                 many.len(),
-                many.iter().map(|t| t.topic.as_str()).collect::<Vec<_>>().join(", ")
+                many.iter()
+                    .map(|t| t.topic.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ))),
         }
     }
@@ -688,7 +693,12 @@ impl Recording {
             });
         }
         let want = slots.iter().map(|s| s.topic.clone()).collect();
-        let stream = Self::stream(self.format, &self.input, Some(want), self.opts.max_record_bytes)?;
+        let stream = Self::stream(
+            self.format,
+            &self.input,
+            Some(want),
+            self.opts.max_record_bytes,
+        )?;
         Ok(Events {
             path: self.path.clone(),
             stream,
@@ -984,7 +994,9 @@ fn decode(
         msg,
     };
     let Some(wire) = raw.wire else {
-        return Err(msg_err("a message encoding this reader does not decode".into()));
+        return Err(msg_err(
+            "a message encoding this reader does not decode".into(),
+        ));
     };
     let bad = |e: msg::ImageError, time: f64| match e {
         msg::ImageError::Encoding(encoding) => BagError::Encoding {
@@ -1012,10 +1024,7 @@ fn decode(
             let t = stamp.to_secs();
             let a = m.linear_acceleration;
             let w = m.angular_velocity;
-            let s = ImuSample::new(
-                t,
-                [a[0], a[1], a[2], w[0], w[1], w[2]].map(|v| v as f32),
-            );
+            let s = ImuSample::new(t, [a[0], a[1], a[2], w[0], w[1], w[2]].map(|v| v as f32));
             if !s.is_finite() {
                 summary.nan_imu += 1;
                 return Ok(None);
@@ -1048,8 +1057,8 @@ fn decode(
                 return Ok(None);
             }
             let t = stamp.to_secs();
-            let frame =
-                msg::decode_compressed(&m.format, m.data, opts.max_pixels).map_err(|e| bad(e, t))?;
+            let frame = msg::decode_compressed(&m.format, m.data, opts.max_pixels)
+                .map_err(|e| bad(e, t))?;
             Ok(Some((t, Event::Frame { time: t, frame })))
         }
         MessageKind::PoseStamped | MessageKind::Odometry => {

@@ -246,10 +246,7 @@ pub fn encode_image(m: &RawImage<'_>, wire: Wire) -> Vec<u8> {
 }
 
 /// Decodes a `sensor_msgs/CompressedImage`.
-pub fn decode_compressed_image(
-    data: &[u8],
-    wire: Wire,
-) -> Result<CompressedImage<'_>, WireError> {
+pub fn decode_compressed_image(data: &[u8], wire: Wire) -> Result<CompressedImage<'_>, WireError> {
     let mut r = Reader::new(data, wire)?;
     Ok(CompressedImage {
         header: header(&mut r)?,
@@ -302,7 +299,10 @@ pub fn encode_imu(m: &Imu, wire: Wire) -> Vec<u8> {
 }
 
 fn pose_fields(r: &mut Reader<'_>) -> Result<([f64; 3], [f64; 4]), WireError> {
-    Ok((r.f64s::<3>("pose.position")?, r.f64s::<4>("pose.orientation")?))
+    Ok((
+        r.f64s::<3>("pose.position")?,
+        r.f64s::<4>("pose.orientation")?,
+    ))
 }
 
 /// Decodes a `geometry_msgs/PoseStamped`.

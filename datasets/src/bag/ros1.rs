@@ -176,7 +176,11 @@ impl Ros1Stream {
         s.read_exact_at(0, &mut magic)
             .map_err(|_| BagError::format(&s.path, Some(0), "shorter than a ROS 1 bag's magic"))?;
         if &magic != MAGIC {
-            return Err(BagError::format(&s.path, Some(0), "not a ROS 1 bag of format 2.0"));
+            return Err(BagError::format(
+                &s.path,
+                Some(0),
+                "not a ROS 1 bag of format 2.0",
+            ));
         }
         s.pos = 13;
         let header = match s.next_record()? {
@@ -208,9 +212,17 @@ impl Ros1Stream {
             let mut at = index_pos;
             while at < len {
                 let rec = match s.record_at(at)? {
-                    Next::Record(r) => r,
+                    Next::Record(r) if r.data_pos + r.data_len <= len => r,
                     Next::End => break,
-                    Next::Cut(o, m) => return Err(BagError::format(&s.path, Some(o), m)),
+                    // An index cut short (a partial copy): read the bag as one without.
+                    Next::Record(_) | Next::Cut(..) => {
+                        s.indexed = false;
+                        s.end = len;
+                        s.conns.clear();
+                        s.table.clear();
+                        s.by_name.clear();
+                        break;
+                    }
                 };
                 at = rec.data_pos + rec.data_len;
                 if rec.fields.op == Some(op::CONNECTION) {
@@ -303,13 +315,14 @@ impl Ros1Stream {
         let n = rec.data_len.min(self.len - rec.data_pos);
         self.check_len(rec.pos, "record", rec.data_len)?;
         let mut v = Vec::new();
-        v.try_reserve_exact(n as usize).map_err(|_| BagError::TooLarge {
-            path: self.path.clone(),
-            offset: rec.pos,
-            what: "record (allocation failed)",
-            len: n,
-            limit: self.limit as u64,
-        })?;
+        v.try_reserve_exact(n as usize)
+            .map_err(|_| BagError::TooLarge {
+                path: self.path.clone(),
+                offset: rec.pos,
+                what: "record (allocation failed)",
+                len: n,
+                limit: self.limit as u64,
+            })?;
         self.file
             .seek(SeekFrom::Start(rec.data_pos))
             .map_err(|e| self.io(e))?;
@@ -349,7 +362,11 @@ impl Ros1Stream {
             return Ok(());
         }
         let inner = parse_fields(data).map_err(|m| {
-            BagError::format(&self.path, Some(self.pos), format!("connection {conn}: {m}"))
+            BagError::format(
+                &self.path,
+                Some(self.pos),
+                format!("connection {conn}: {m}"),
+            )
         })?;
         let topic = rec.topic.clone().or(inner.topic).unwrap_or_default();
         let msg_type = inner.msg_type.unwrap_or_default();
@@ -413,7 +430,10 @@ impl Ros1Stream {
                 .read_to_end(&mut self.chunk)
         };
         if let Err(e) = res {
-            return Err(bad(self, format!("{compression} chunk does not decompress: {e}")));
+            return Err(bad(
+                self,
+                format!("{compression} chunk does not decompress: {e}"),
+            ));
         }
         if self.chunk.len() as u64 != size {
             return Err(bad(
@@ -499,7 +519,7 @@ impl RawStream for Ros1Stream {
                                     wire: t.wire,
                                     log_time: time_nanos(fields.time.unwrap_or(0)),
                                     data: &self.chunk[s..e],
-                                }))
+                                }));
                             }
                             Some(None) => {}
                             None => {
@@ -631,7 +651,10 @@ pub(crate) fn put_record(out: &mut Vec<u8>, header: &[u8], data: &[u8]) {
 
 /// The topics of an indexed bag from its index (connections and chunk infos), `Ok(None)` for
 /// a bag without a valid index.
-pub(crate) fn index_topics(input: &Input, limit: usize) -> Result<Option<Vec<TopicInfo>>, BagError> {
+pub(crate) fn index_topics(
+    input: &Input,
+    limit: usize,
+) -> Result<Option<Vec<TopicInfo>>, BagError> {
     let mut s = Ros1Stream::open(input, None, limit)?;
     if !s.indexed {
         return Ok(None);
@@ -640,9 +663,9 @@ pub(crate) fn index_topics(input: &Input, limit: usize) -> Result<Option<Vec<Top
     let mut at = s.end;
     while at < s.len {
         let rec = match s.record_at(at)? {
-            Next::Record(r) => r,
+            Next::Record(r) if r.data_pos + r.data_len <= s.len => r,
             Next::End => break,
-            Next::Cut(o, m) => return Err(BagError::format(&s.path, Some(o), m)),
+            Next::Record(_) | Next::Cut(..) => return Ok(None),
         };
         at = rec.data_pos + rec.data_len;
         if rec.fields.op == Some(op::CHUNK_INFO) {
@@ -672,7 +695,130 @@ pub(crate) fn index_topics(input: &Input, limit: usize) -> Result<Option<Vec<Top
         s.table
             .iter()
             .zip(per_topic)
-            .map(|(t, c)| TopicInfo::new(t.topic.clone(), t.msg_type.clone(), "ros1".into(), Some(c)))
+            .map(|(t, c)| {
+                TopicInfo::new(t.topic.clone(), t.msg_type.clone(), "ros1".into(), Some(c))
+            })
             .collect(),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bag::msg::{encode_imu, Header, Imu, Stamp};
+    use crate::bag::{BagFormat, Event, ReadOptions, Recording, Selection};
+
+    fn imu_msg(k: u32) -> Vec<u8> {
+        encode_imu(
+            &Imu {
+                header: Header {
+                    stamp: Stamp {
+                        sec: 100,
+                        nanosec: k * 1000,
+                    },
+                    frame_id: "imu".into(),
+                },
+                orientation: [0.0; 4],
+                angular_velocity: [0.0; 3],
+                linear_acceleration: [0.0, 0.0, 9.81],
+            },
+            Wire::Ros1,
+        )
+    }
+
+    fn conn_record(out: &mut Vec<u8>) {
+        let mut h = Vec::new();
+        put_field(&mut h, "op", &[op::CONNECTION]);
+        put_field(&mut h, "conn", &0u32.to_le_bytes());
+        put_field(&mut h, "topic", b"/imu");
+        let mut d = Vec::new();
+        put_field(&mut d, "topic", b"/imu");
+        put_field(&mut d, "type", b"sensor_msgs/Imu");
+        put_record(out, &h, &d);
+    }
+
+    fn msg_record(out: &mut Vec<u8>, k: u32) {
+        let mut h = Vec::new();
+        put_field(&mut h, "op", &[op::MSG_DATA]);
+        put_field(&mut h, "conn", &0u32.to_le_bytes());
+        put_field(
+            &mut h,
+            "time",
+            &(100u64 | ((k as u64 * 1000) << 32)).to_le_bytes(),
+        );
+        put_record(out, &h, &imu_msg(k));
+    }
+
+    /// A bag as `rosbag record` leaves it when the power goes: the header's `index_pos` still
+    /// 0, the last chunk's header still saying 0 bytes, its records after it in the file.
+    fn unclosed_bag(messages: u32) -> Vec<u8> {
+        let mut b = MAGIC.to_vec();
+        let mut h = Vec::new();
+        put_field(&mut h, "op", &[op::BAG_HEADER]);
+        put_field(&mut h, "index_pos", &0u64.to_le_bytes());
+        put_field(&mut h, "conn_count", &0u32.to_le_bytes());
+        put_field(&mut h, "chunk_count", &0u32.to_le_bytes());
+        put_record(&mut b, &h, &vec![b' '; 4096 - 8 - h.len()]);
+        let mut h = Vec::new();
+        put_field(&mut h, "op", &[op::CHUNK]);
+        put_field(&mut h, "compression", b"none");
+        put_field(&mut h, "size", &0u32.to_le_bytes());
+        put_record(&mut b, &h, &[]);
+        conn_record(&mut b);
+        for k in 0..messages {
+            msg_record(&mut b, k);
+        }
+        b
+    }
+
+    fn read(b: Vec<u8>) -> (usize, Option<String>) {
+        let rec =
+            Recording::from_bytes(BagFormat::Ros1, "u.bag", b, ReadOptions::default()).unwrap();
+        let sel = Selection {
+            imu: Some("/imu".into()),
+            ..Default::default()
+        };
+        let mut ev = rec.events(&sel).unwrap();
+        let n = (&mut ev)
+            .map(|e| match e.unwrap() {
+                Event::Imu(s) => assert_eq!(s.values[2], 9.81),
+                e => panic!("{e:?}"),
+            })
+            .count();
+        (n, ev.summary().truncation.map(|t| t.reason))
+    }
+
+    #[test]
+    fn an_unclosed_rosbag_is_read_through_its_open_chunk() {
+        let b = unclosed_bag(5);
+        let (n, cut) = read(b.clone());
+        assert_eq!(n, 5);
+        assert!(cut.unwrap().contains("no index"));
+        // Cut in the middle of the last message too.
+        let (n, cut) = read(b[..b.len() - 10].to_vec());
+        assert_eq!(n, 4);
+        assert!(cut.unwrap().contains("past the end"));
+    }
+
+    #[test]
+    fn header_lengths_are_bounded_before_allocation() {
+        let mut b = unclosed_bag(2);
+        // The bag header claims a 3 GB header: past the end of the file, so a cut bag.
+        b[13..17].copy_from_slice(&(3u32 << 30).to_le_bytes());
+        let rec =
+            Recording::from_bytes(BagFormat::Ros1, "u.bag", b.clone(), ReadOptions::default())
+                .unwrap();
+        assert!(rec.truncation().is_some() && rec.topics().is_empty());
+        // Within the file but over the header limit: an error.
+        let mut big = unclosed_bag(1);
+        big[13..17].copy_from_slice(&((MAX_HEADER + 1) as u32).to_le_bytes());
+        big.resize(big.len() + MAX_HEADER as usize + 16, 0);
+        let e = Recording::from_bytes(BagFormat::Ros1, "u.bag", big, ReadOptions::default())
+            .unwrap_err();
+        assert!(matches!(e, BagError::TooLarge { .. }), "{e}");
+        // Fields whose lengths run past the header.
+        assert!(parse_fields(&[200, 0, 0, 0, b'o', b'p']).is_err());
+        assert!(parse_fields(&[2, 0, 0, 0, b'o', b'p']).is_err());
+        assert!(parse_fields(&[1, 0]).is_err());
+    }
 }

@@ -69,8 +69,6 @@ struct Part {
     reader: LinearReader,
     /// Bytes handed to the reader so far.
     read: u64,
-    /// The file's length.
-    len: u64,
     /// Schema id -> (name, encoding).
     schemas: HashMap<u16, String>,
     /// Channel id -> index in the stream's table, `None` for channels not read.
@@ -79,10 +77,9 @@ struct Part {
 
 impl Part {
     fn open(input: &Input, i: usize, limit: usize) -> Result<Part, BagError> {
-        let (r, path, len) = input.open(i)?;
+        let (r, path, _) = input.open(i)?;
         Ok(Part {
             path,
-            len,
             file: std::io::BufReader::with_capacity(READ_BLOCK, r),
             reader: LinearReader::new_with_options(
                 LinearReaderOptions::default()
@@ -245,11 +242,6 @@ impl RawStream for McapStream {
                             }
                         }
                     }
-                    // The data section is over: the summary after it holds no messages.
-                    op::DATA_END => {
-                        self.done += part.len.max(part.read);
-                        self.part = None;
-                    }
                     _ => {}
                 },
             }
@@ -333,8 +325,10 @@ pub(crate) fn summary_topics(
             }
             LinearReadEvent::Record { opcode, data } => {
                 let rec = match opcode {
-                    op::SCHEMA | op::CHANNEL | op::STATISTICS => mcap::parse_record(opcode, data)
-                        .map_err(|e| mcap_error(&path, read, e, limit))?,
+                    op::SCHEMA | op::CHANNEL | op::STATISTICS => {
+                        mcap::parse_record(opcode, data)
+                            .map_err(|e| mcap_error(&path, read, e, limit))?
+                    }
                     op::FOOTER => break,
                     _ => continue,
                 };
@@ -343,9 +337,7 @@ pub(crate) fn summary_topics(
                         schemas.insert(header.id, header.name);
                     }
                     mcap::records::Record::Channel(c) => channels.push(c),
-                    mcap::records::Record::Statistics(s) => {
-                        counts = Some(s.channel_message_counts)
-                    }
+                    mcap::records::Record::Statistics(s) => counts = Some(s.channel_message_counts),
                     _ => {}
                 }
             }
@@ -353,9 +345,7 @@ pub(crate) fn summary_topics(
     }
     let mut topics: Vec<TopicInfo> = Vec::new();
     for c in channels {
-        let count = counts
-            .as_ref()
-            .map(|m| m.get(&c.id).copied().unwrap_or(0));
+        let count = counts.as_ref().map(|m| m.get(&c.id).copied().unwrap_or(0));
         if let Some(t) = topics.iter_mut().find(|t| t.topic == c.topic) {
             t.count = t.count.zip(count).map(|(a, b)| a + b);
             continue;

@@ -42,8 +42,12 @@ pub trait BagWrite {
         frame_id: &str,
     ) -> Result<(), BagError>;
     /// Writes an IMU sample on `topic` (its time is the stamp).
-    fn write_imu(&mut self, topic: &str, sample: &ImuSample, frame_id: &str)
-        -> Result<(), BagError>;
+    fn write_imu(
+        &mut self,
+        topic: &str,
+        sample: &ImuSample,
+        frame_id: &str,
+    ) -> Result<(), BagError>;
     /// Writes a `geometry_msgs/PoseStamped` on `topic` at `time`.
     fn write_pose(
         &mut self,
@@ -281,19 +285,19 @@ impl McapWriter {
             .writer
             .add_channel(schema, topic, "cdr", &meta)
             .map_err(|e| self.err(e))?;
-        self.channels.insert(
-            topic.into(),
-            Channel {
-                id,
-                kind,
-                count: 0,
-            },
-        );
+        self.channels
+            .insert(topic.into(), Channel { id, kind, count: 0 });
         self.order.push(topic.into());
         Ok(id)
     }
 
-    fn write(&mut self, topic: &str, kind: MessageKind, time: f64, data: &[u8]) -> Result<(), BagError> {
+    fn write(
+        &mut self,
+        topic: &str,
+        kind: MessageKind,
+        time: f64,
+        data: &[u8],
+    ) -> Result<(), BagError> {
         check_time(&self.path, topic, time)?;
         let id = self.channel(topic, kind)?;
         let t = Stamp::from_secs(time).to_nanos();
@@ -333,7 +337,9 @@ impl McapWriter {
             "  duration:\n    nanoseconds: {}\n  starting_time:\n    nanoseconds_since_epoch: {start}\n",
             end - start
         ));
-        y.push_str(&format!("  message_count: {total}\n  topics_with_message_count:\n"));
+        y.push_str(&format!(
+            "  message_count: {total}\n  topics_with_message_count:\n"
+        ));
         for t in &self.order {
             let c = &self.channels[t];
             y.push_str(&format!(
@@ -370,7 +376,12 @@ impl BagWrite for McapWriter {
     }
 
     fn write_imu(&mut self, topic: &str, s: &ImuSample, frame_id: &str) -> Result<(), BagError> {
-        self.write(topic, MessageKind::Imu, s.time, &imu_msg(s, frame_id, Wire::Cdr))
+        self.write(
+            topic,
+            MessageKind::Imu,
+            s.time,
+            &imu_msg(s, frame_id, Wire::Cdr),
+        )
     }
 
     fn write_pose(
@@ -485,7 +496,9 @@ impl Ros1Writer {
     }
 
     fn put(&mut self, b: &[u8]) -> Result<(), BagError> {
-        self.out.write_all(b).map_err(|e| BagError::io(&self.path, e))
+        self.out
+            .write_all(b)
+            .map_err(|e| BagError::io(&self.path, e))
     }
 
     fn pos(&mut self) -> Result<u64, BagError> {
@@ -560,7 +573,13 @@ impl Ros1Writer {
         Ok(i)
     }
 
-    fn write(&mut self, topic: &str, kind: MessageKind, time: f64, data: &[u8]) -> Result<(), BagError> {
+    fn write(
+        &mut self,
+        topic: &str,
+        kind: MessageKind,
+        time: f64,
+        data: &[u8],
+    ) -> Result<(), BagError> {
         check_time(&self.path, topic, time)?;
         let i = self.conn(topic, kind)?;
         if !self.written[i] {
@@ -604,9 +623,9 @@ impl Ros1Writer {
             Ros1Compression::Lz4 => {
                 let mut e = lz4_flex::frame::FrameEncoder::new(Vec::new());
                 e.write_all(&self.chunk).map_err(|e| self.io(e))?;
-                let out = e.finish().map_err(|e| {
-                    BagError::format(&self.path, None, format!("lz4 chunk: {e}"))
-                })?;
+                let out = e
+                    .finish()
+                    .map_err(|e| BagError::format(&self.path, None, format!("lz4 chunk: {e}")))?;
                 ("lz4", out)
             }
         };
@@ -661,7 +680,12 @@ impl BagWrite for Ros1Writer {
     }
 
     fn write_imu(&mut self, topic: &str, s: &ImuSample, frame_id: &str) -> Result<(), BagError> {
-        self.write(topic, MessageKind::Imu, s.time, &imu_msg(s, frame_id, Wire::Ros1))
+        self.write(
+            topic,
+            MessageKind::Imu,
+            s.time,
+            &imu_msg(s, frame_id, Wire::Ros1),
+        )
     }
 
     fn write_pose(
@@ -688,8 +712,16 @@ impl BagWrite for Ros1Writer {
             put_field(&mut h, "op", &[0x06]);
             put_field(&mut h, "ver", &1u32.to_le_bytes());
             put_field(&mut h, "chunk_pos", &pos.to_le_bytes());
-            put_field(&mut h, "start_time", &ros1_time(Stamp::from_nanos(a)).to_le_bytes());
-            put_field(&mut h, "end_time", &ros1_time(Stamp::from_nanos(b)).to_le_bytes());
+            put_field(
+                &mut h,
+                "start_time",
+                &ros1_time(Stamp::from_nanos(a)).to_le_bytes(),
+            );
+            put_field(
+                &mut h,
+                "end_time",
+                &ros1_time(Stamp::from_nanos(b)).to_le_bytes(),
+            );
             put_field(&mut h, "count", &(counts.len() as u32).to_le_bytes());
             let mut d = Vec::new();
             for (conn, n) in counts {
