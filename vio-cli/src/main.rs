@@ -3,6 +3,7 @@
 
 mod bench;
 mod eval;
+mod replay;
 mod run;
 mod train;
 

@@ -3,7 +3,6 @@
 //! and those of the inertial-only poses printed, and on request a plot of the trajectories
 //! from above.
 
-use vio_data::pose::{chain, Pose};
 use datasets::kitti::{write_poses, KittiSequence, KittiSource, SequenceWithFrames};
 use datasets::metrics::{odometry_errors, Align};
 use datasets::schedule::{Schedule, ScheduledFrames};
@@ -13,6 +12,7 @@ use datasets::tum::write_tum;
 use experiments::outln;
 use std::path::PathBuf;
 use tensor::Shape;
+use vio_data::pose::{chain, Pose};
 use vio_model::infer::Session;
 use vio_model::train::{DataSource, IMU_VALUES, POSE_VALUES};
 use vio_model::InertialDecoderPolicy;
@@ -23,13 +23,33 @@ pub struct RunArgs {
     /// The weights (.safetensors or .pth); default: the embedded ones.
     #[arg(long)]
     pub weights: Option<PathBuf>,
-    /// KITTI root: poses/NN.txt, sequences/NN/times.txt, imus/NN.mat and, without --world,
-    /// the images sequences/NN/image_2/*.png.
-    #[arg(long)]
+    /// What to run: a robot's recording (a ROS 2 bag: `.mcap` or a rosbag2 directory; a ROS 1
+    /// `.bag`), or with --seq a KITTI root (poses/NN.txt, sequences/NN/times.txt, imus/NN.mat
+    /// and, without --world, the images sequences/NN/image_2/*.png).
+    #[arg(long, alias = "bag")]
     pub data: PathBuf,
-    /// The sequence, e.g. 07.
+    /// The KITTI sequence, e.g. 07.
     #[arg(long)]
-    pub seq: String,
+    pub seq: Option<String>,
+    /// Kalibr's camchain-imucam.yaml for a recording: each frame undistorted into the
+    /// network's camera, the IMU rotated into its body frame and put on the camera's clock.
+    #[arg(long)]
+    pub calib: Option<PathBuf>,
+    /// The recording's image topic (needed when it has more than one).
+    #[arg(long)]
+    pub image_topic: Option<String>,
+    /// The recording's IMU topic (needed when it has more than one).
+    #[arg(long)]
+    pub imu_topic: Option<String>,
+    /// The recording's ground-truth topic (PoseStamped or Odometry, of the camera).
+    #[arg(long)]
+    pub gt_topic: Option<String>,
+    /// A ground-truth file of the camera's poses (TUM, or KITTI) for a recording.
+    #[arg(long)]
+    pub gt: Option<PathBuf>,
+    /// Also write the result as an MCAP file for Foxglove.
+    #[arg(long)]
+    pub mcap: Option<PathBuf>,
     /// Render this synthetic world (street) along the sequence's poses, with its IMU, instead
     /// of reading its images.
     #[arg(long, value_parser = parse_world)]
@@ -95,17 +115,21 @@ pub(crate) fn parse_world(s: &str) -> Result<World, String> {
 type Error = Box<dyn std::error::Error + Send + Sync>;
 
 /// The sequence and where its frames come from: rendered in `world`, or its PNG files.
-fn open_sequence(a: &RunArgs, frames: Option<usize>) -> Result<SequenceWithFrames, Error> {
+fn open_sequence(
+    a: &RunArgs,
+    seq: &str,
+    frames: Option<usize>,
+) -> Result<SequenceWithFrames, Error> {
     Ok(match a.world {
         Some(world) => {
-            let mut o = SynthOptions::new(world, DriveSpec::Kitti(a.seq.clone()), "unused");
+            let mut o = SynthOptions::new(world, DriveSpec::Kitti(seq.to_string()), "unused");
             o.kitti_root = Some(a.data.clone());
             (o.height, o.width) = (Some(a.size.0), Some(a.size.1));
             o.frames = frames;
             rendered_sequence(&o)?
         }
         None => {
-            let s = KittiSequence::open(&a.data, &a.seq)?;
+            let s = KittiSequence::open(&a.data, seq)?;
             let f = s.png_frames()?;
             (s, Box::new(f))
         }
@@ -116,8 +140,37 @@ fn to_f64(v: &[f32]) -> [f64; 6] {
     std::array::from_fn(|k| f64::from(v[k]))
 }
 
-/// Runs the sequence and reports, on the current thread pool.
+/// Runs the sequence or recording and reports, on the current thread pool.
 pub fn run(a: &RunArgs) -> Result<(), Error> {
+    let Some(seq) = a.seq.as_deref() else {
+        if !crate::replay::is_recording(&a.data) {
+            return Err(format!(
+                "{}: not a recording (.mcap, rosbag2 directory, .bag); a KITTI root needs --seq",
+                a.data.display()
+            )
+            .into());
+        }
+        return crate::replay::run(&crate::replay::ReplayArgs {
+            path: &a.data,
+            calib: a.calib.as_deref(),
+            image_topic: a.image_topic.as_deref(),
+            imu_topic: a.imu_topic.as_deref(),
+            gt_topic: a.gt_topic.as_deref(),
+            gt: a.gt.as_deref(),
+            weights: experiments::Weights::from_arg(a.weights.clone()),
+            size: a.size,
+            out: &a.out,
+            format: a.format,
+            mcap: a.mcap.as_deref(),
+            plot: a.plot.as_deref(),
+            json: a.json,
+        });
+    };
+    run_kitti(a, seq)
+}
+
+/// Runs a KITTI sequence (its images, or rendered along its poses).
+fn run_kitti(a: &RunArgs, seq_name: &str) -> Result<(), Error> {
     // Without a decoder in the weights, none: a freshly initialised one would say nothing.
     let weights = experiments::Weights::from_arg(a.weights.clone());
     let model = weights.load(InertialDecoderPolicy::Absent)?;
@@ -130,7 +183,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
         return Err(format!("frames {start}..{end}: a run needs 2 frames or more").into());
     }
     let schedule = Schedule::parse(&a.schedule, a.seed, false)?;
-    let (seq, frames) = open_sequence(a, range.end)?;
+    let (seq, frames) = open_sequence(a, seq_name, range.end)?;
     let seq_frames: SequenceWithFrames = match schedule {
         Schedule::Clean => (seq, frames),
         schedule => {
@@ -147,7 +200,11 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
     let n = seq.len();
     let end = range.end.unwrap_or(n);
     if end > n || start.saturating_add(2) > end {
-        return Err(format!("frames {start}..{end}: sequence {} has {n} frames", a.seq).into());
+        return Err(format!(
+            "frames {start}..{end}: sequence {} has {n} frames",
+            seq_name
+        )
+        .into());
     }
     // The ground truth re-based on the first frame run, as the estimate is.
     let gt: Vec<Pose> = seq.poses()[start..end]
@@ -194,7 +251,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
     match a.format {
         PoseFormat::Kitti => write_poses(&a.out, &est)?,
         PoseFormat::Tum => {
-            let times = times.ok_or_else(|| format!("sequence {} has no frame times", a.seq))?;
+            let times = times.ok_or_else(|| format!("sequence {} has no frame times", seq_name))?;
             write_tum(&a.out, &times, &est)?
         }
     }
@@ -220,7 +277,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
         let row = |e: &datasets::metrics::OdometryErrors| crate::eval::to_json(e);
         outln!(
             "{{\"seq\": \"{}\", \"frames\": [{start}, {end}], \"schedule\": \"{}\", \"fused\": {}, \"inertial\": {}, \"corr_t_err\": {}}}",
-            a.seq,
+            seq_name,
             a.schedule,
             row(&fused_row),
             inertial_row.as_ref().map_or("null".into(), row),
@@ -229,7 +286,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
     } else {
         outln!(
             "sequence {} frames {start}..{end} ({source}, {h}x{w}, {}), weights {}",
-            a.seq,
+            seq_name,
             a.schedule,
             weights.name()
         )?;
@@ -239,7 +296,7 @@ pub fn run(a: &RunArgs) -> Result<(), Error> {
     if let Some(path) = &a.plot {
         let title = format!(
             "KITTI {} frames {start}..{end} ({source}), from above",
-            a.seq
+            seq_name
         );
         let mut series = vec![("ground truth", &gt[..]), ("fused", &est[..])];
         if let Some(p) = &inertial_est {

@@ -2,12 +2,12 @@
 //! street world or the drone world.
 
 use datasets::corrupt::Corruption;
-use vio_data::pose::chain;
 use datasets::kitti::{FrameProvider, KittiSource};
 use datasets::metrics::kitti_rel_errors;
 use datasets::synth::{rendered_sequence, DriveSpec, SynthOptions, World};
 use experiments::{errln, outln};
 use std::path::PathBuf;
+use vio_data::pose::chain;
 use vio_model::train::{Stage, TrainConfig, Trainer};
 use vio_model::weights::read_checkpoint;
 use vio_model::{InertialDecoderPolicy, UlVio};
