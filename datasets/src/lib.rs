@@ -9,6 +9,7 @@ pub mod bag;
 pub mod corrupt;
 pub mod error;
 pub mod euroc;
+pub mod euroc_recording;
 pub mod folder;
 pub mod foxglove;
 pub mod image;

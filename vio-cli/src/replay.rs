@@ -1,13 +1,17 @@
-//! `ulvio run` on a robot's recording (a ROS 2 or ROS 1 bag): each frame rectified into the
+//! `ulvio run` on a robot's recording (a ROS 2 or ROS 1 bag, an EuRoC ASL folder): each frame
+//! rectified into the
 //! network's virtual camera, each IMU sample rotated into the network's body frame and moved
 //! onto the camera's clock by the calibration, frames thinned to the network's 10 Hz, and the
 //! network run on each pair of kept frames with the IMU resampled over their interval.
 //!
 //! Without `--calib` the frames are taken as they come (resized to the network, no
 //! undistortion) and the IMU as already in the body frame (x forward, y left, z up) on the
-//! camera's clock: right only for recordings made in the training camera's geometry.
+//! camera's clock: right only for recordings made in the training camera's geometry. An
+//! EuRoC folder carries its own calibration (cam0's and imu0's `sensor.yaml`), which
+//! `--calib` overrides.
 
-use datasets::bag::{Event, ReadSummary, Recording};
+use datasets::bag::{Event, Events, ReadSummary, Recording, Selection};
+use datasets::euroc_recording::{find_mav0, EurocRecording};
 use datasets::foxglove::FoxgloveWriter;
 use datasets::kalibr::{CamChain, KalibrCamera};
 use datasets::metrics::{odometry_errors, Align};
@@ -80,6 +84,83 @@ fn camera_for<'c>(chain: &'c CamChain, topic: &str) -> Option<&'c KalibrCamera> 
         .or(chain.cameras.first())
 }
 
+/// Where the events come from.
+enum Source {
+    Bag(Recording, Selection),
+    Euroc(EurocRecording),
+}
+
+impl Source {
+    fn open(a: &ReplayArgs) -> Result<Source, Error> {
+        if find_mav0(a.path).is_some() {
+            return Ok(Source::Euroc(EurocRecording::open(a.path)?));
+        }
+        let rec = Recording::open(a.path)?;
+        if let Some(t) = rec.truncation() {
+            experiments::errln!("warning: {t}");
+        }
+        let sel = rec.select(a.image_topic, a.imu_topic, a.gt_topic)?;
+        Ok(Source::Bag(rec, sel))
+    }
+
+    /// The image and IMU topics (EuRoC: its folders).
+    fn topics(&self) -> (String, String) {
+        match self {
+            Source::Bag(_, sel) => (
+                sel.image.clone().unwrap_or_default(),
+                sel.imu.clone().unwrap_or_default(),
+            ),
+            Source::Euroc(_) => ("cam0".into(), "imu0".into()),
+        }
+    }
+}
+
+/// The events of a [`Source`], with how far they have come.
+enum Stream<'s> {
+    Bag(Events),
+    Euroc {
+        events: Box<dyn Iterator<Item = datasets::Result<Event>> + 's>,
+        summary: ReadSummary,
+        total: u64,
+    },
+}
+
+impl Stream<'_> {
+    fn next(&mut self) -> Option<Result<Event, Error>> {
+        match self {
+            Stream::Bag(e) => e.next().map(|r| r.map_err(Error::from)),
+            Stream::Euroc {
+                events, summary, ..
+            } => {
+                let ev = events.next()?;
+                if let Ok(ev) = &ev {
+                    match ev {
+                        Event::Frame { .. } => summary.frames += 1,
+                        Event::Imu(_) => summary.imu += 1,
+                        Event::Pose { .. } => summary.poses += 1,
+                    }
+                }
+                Some(ev.map_err(Error::from))
+            }
+        }
+    }
+
+    /// `(done, total)` in the units of the progress bar.
+    fn progress(&self) -> (u64, u64) {
+        match self {
+            Stream::Bag(e) => (e.progress().read, e.progress().total),
+            Stream::Euroc { summary, total, .. } => (summary.frames, *total),
+        }
+    }
+
+    fn summary(&self) -> ReadSummary {
+        match self {
+            Stream::Bag(e) => e.summary(),
+            Stream::Euroc { summary, .. } => summary.clone(),
+        }
+    }
+}
+
 /// The network's input from the recording's frames: rectified through the calibration, or
 /// resized.
 enum Input {
@@ -142,28 +223,15 @@ struct Counts {
 /// Runs the recording and reports, on the current thread pool.
 pub fn run(a: &ReplayArgs) -> Result<(), Error> {
     let model = a.weights.load(InertialDecoderPolicy::Absent)?;
-    let rec = Recording::open(a.path)?;
-    if let Some(t) = rec.truncation() {
-        experiments::errln!("warning: {t}");
-    }
-    let sel = rec.select(a.image_topic, a.imu_topic, a.gt_topic)?;
-    let image_topic = sel.image.clone().unwrap_or_default();
-    let imu_topic = sel.imu.clone().unwrap_or_default();
+    let source = Source::open(a)?;
+    let (image_topic, imu_topic) = source.topics();
     let (h, w) = a.size;
-    let (mut input, extrinsics) = match a.calib {
-        Some(p) => {
+    let network = CameraModel::network(w, h)?;
+    let calib = match (a.calib, &source) {
+        (Some(p), _) => {
             let chain = CamChain::read(p)?;
             let cam = camera_for(&chain, &image_topic)
                 .ok_or_else(|| format!("{}: no camera", p.display()))?;
-            let rect = Rectifier::new(&cam.model, &CameraModel::network(w, h)?)?;
-            if rect.coverage() < 0.999 {
-                experiments::errln!(
-                    "warning: {} ({}) sees {:.1} % of the network's view; the rest is grey",
-                    cam.name,
-                    p.display(),
-                    100.0 * rect.coverage()
-                );
-            }
             let ext = cam.extrinsics.unwrap_or_else(|| {
                 experiments::errln!(
                     "warning: {} has no T_cam_imu: the IMU is taken as mounted like the \
@@ -172,13 +240,37 @@ pub fn run(a: &ReplayArgs) -> Result<(), Error> {
                 );
                 Extrinsics::aligned()
             });
+            Some((cam.model.clone(), ext, p.display().to_string()))
+        }
+        (None, Source::Euroc(e)) => e
+            .calibration()
+            .map(|(m, x)| (m, x, format!("{}/cam0/sensor.yaml", e.dir().display()))),
+        (None, Source::Bag(..)) => None,
+    };
+    let (mut input, extrinsics) = match calib {
+        Some((model, ext, from)) => {
+            let rect = Rectifier::new(&model, &network)?;
+            if rect.coverage() < 0.999 {
+                experiments::errln!(
+                    "warning: the camera of {from} sees {:.1} % of the network's view; the \
+                     rest is grey",
+                    100.0 * rect.coverage()
+                );
+            }
             (Input::Rectify(rect), ext)
         }
         None => (Input::Resize(Resizer::new()), Extrinsics::aligned()),
     };
-    let mut events = rec.events(&sel)?;
+    let mut events = match &source {
+        Source::Bag(rec, sel) => Stream::Bag(rec.events(sel)?),
+        Source::Euroc(e) => Stream::Euroc {
+            events: Box::new(e.events()),
+            summary: ReadSummary::default(),
+            total: e.counts().0 as u64,
+        },
+    };
     let bar = experiments::out::progress_bar(
-        rec.total_bytes().max(1),
+        events.progress().1.max(1),
         "reading [{bar:30}] {percent}% ({eta})",
     );
     let n3 = 3 * h * w;
@@ -251,7 +343,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), Error> {
             let (t, f) = pending.pop_front().expect("a front");
             step(t, &f, &mut imu, &mut prev, &mut counts)?;
         }
-        bar.set_position(events.progress().read);
+        bar.set_position(events.progress().0);
     }
     bar.finish_and_clear();
     counts.after_imu = pending.len() as u64;
@@ -446,5 +538,7 @@ fn report(
 /// Whether `path` is a recording this module reads (by extension or a rosbag2 directory).
 pub fn is_recording(path: &Path) -> bool {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
-    matches!(ext, "mcap" | "bag") || path.join("metadata.yaml").is_file()
+    matches!(ext, "mcap" | "bag")
+        || path.join("metadata.yaml").is_file()
+        || find_mav0(path).is_some()
 }

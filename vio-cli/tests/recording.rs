@@ -133,3 +133,90 @@ fn a_recording_that_is_not_there_or_not_a_recording_is_an_error_naming_it() {
     assert_eq!(code, 1);
     assert!(err.contains("--seq"), "{err}");
 }
+
+/// The shared ROS 1 bag rewritten as an EuRoC ASL folder (PNG frames, `imu0/data.csv` on the
+/// camera's clock, cam0's `sensor.yaml` from the Kalibr file, `T_BS = inv(T_cam_imu)`):
+/// `ulvio run` reads its calibration from the folder and gives the bag's answer.
+#[test]
+fn an_euroc_folder_carries_its_own_calibration() {
+    use datasets::bag::{Event, Recording};
+    use datasets::kalibr::CamChain;
+    use std::fmt::Write as _;
+    let Some(dir) = test_support::shared("data/recordings/street07-40") else {
+        return;
+    };
+    let chain = CamChain::read(&dir.join("camchain-imucam.yaml")).unwrap();
+    let cam = &chain.cameras[0];
+    let ext = cam.extrinsics.unwrap();
+    let mav0 = tmp("euroc").join("mav0");
+    for sub in ["cam0/data", "imu0", "state_groundtruth_estimate0"] {
+        std::fs::create_dir_all(mav0.join(sub)).unwrap();
+    }
+    let rec = Recording::open(dir.join("ros1.bag")).unwrap();
+    let sel = rec.select(None, None, None).unwrap();
+    let (mut cams, mut imu) = (String::from("#timestamp [ns],filename\n"), String::new());
+    imu.push_str("#timestamp [ns],w_x,w_y,w_z,a_x,a_y,a_z\n");
+    let ns = |t: f64| (t * 1e9).round() as i64;
+    for ev in rec.events(&sel).unwrap() {
+        match ev.unwrap() {
+            Event::Frame { time, frame } => {
+                let name = format!("{}.png", ns(time));
+                datasets::image::write_png(&mav0.join("cam0/data").join(&name), &frame).unwrap();
+                writeln!(cams, "{},{name}", ns(time)).unwrap();
+            }
+            Event::Imu(s) => {
+                let (a, g) = (s.accel(), s.gyro());
+                let t = ns(ext.imu_time_to_camera(s.time));
+                writeln!(
+                    imu,
+                    "{t},{},{},{},{},{},{}",
+                    g[0], g[1], g[2], a[0], a[1], a[2]
+                )
+                .unwrap();
+            }
+            Event::Pose { .. } => {}
+        }
+    }
+    std::fs::write(mav0.join("cam0/data.csv"), cams).unwrap();
+    std::fs::write(mav0.join("imu0/data.csv"), imu).unwrap();
+    let p = cam.model.intrinsics();
+    let t_bs = ext.t_cam_imu.inverse().to_matrix();
+    let flat: Vec<String> = t_bs.iter().flatten().map(|v| format!("{v:.12}")).collect();
+    let coeffs: Vec<String> = cam
+        .model
+        .distortion()
+        .coeffs()
+        .iter()
+        .map(|v| v.to_string())
+        .collect();
+    let yaml = format!(
+        "sensor_type: camera\nT_BS:\n  cols: 4\n  rows: 4\n  data: [{}]\nrate_hz: 10\n\
+         resolution: [{}, {}]\ncamera_model: pinhole\nintrinsics: [{}, {}, {}, {}] #fu, fv, cu, cv\n\
+         distortion_model: radial-tangential\ndistortion_coefficients: [{}]\n",
+        flat.join(", "),
+        p.width,
+        p.height,
+        p.fx,
+        p.fy,
+        p.cx,
+        p.cy,
+        coeffs.join(", ")
+    );
+    std::fs::write(mav0.join("cam0/sensor.yaml"), yaml).unwrap();
+    let gt = dir.join("gt.tum");
+    let gt = gt.to_str().unwrap();
+    let (euroc, _) = run(&mav0, &["--gt", gt], "euroc.tum");
+    let calib = dir.join("camchain-imucam.yaml");
+    let (bag, _) = run(
+        &dir.join("ros1.bag"),
+        &["--gt", gt, "--calib", calib.to_str().unwrap()],
+        "bag.tum",
+    );
+    let (a, b) = (t_rmse(&euroc), t_rmse(&bag));
+    // PNG frames are the bag's raw ones: the same pixels; the stamps are rounded to ns.
+    assert!(
+        (a - b).abs() < 0.05 * b,
+        "EuRoC folder {a} m against the bag's {b} m"
+    );
+    assert!(euroc["pairs"].as_u64().unwrap() >= 38, "{euroc}");
+}
