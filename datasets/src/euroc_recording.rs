@@ -172,7 +172,7 @@ impl EurocRecording {
             t_cam_imu: self.t_b_c.inverse(),
             timeshift_cam_imu: 0.0,
         };
-        self.camera.clone().map(|c| (c, ext))
+        self.camera.map(|c| (c, ext))
     }
 
     /// Frames, IMU samples and ground-truth poses in stamp order (at equal stamps: IMU, pose,

@@ -240,7 +240,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), Error> {
                 );
                 Extrinsics::aligned()
             });
-            Some((cam.model.clone(), ext, p.display().to_string()))
+            Some((cam.model, ext, p.display().to_string()))
         }
         (None, Source::Euroc(e)) => e
             .calibration()
