@@ -309,10 +309,16 @@ fn find(hay: &[u8], needle: &[u8]) -> usize {
 #[test]
 fn truncated_bags_read_to_the_cut_at_every_length() {
     let m = mcap_dir("cut-mcap", McapCompression::Zstd, ImageCodec::Png, 3);
+    let m4 = mcap_dir("cut-mcap-lz4", McapCompression::Lz4, ImageCodec::Rgb8, 1);
     let r1 = ros1_bag("cut-ros1", Ros1Compression::None, ImageCodec::Bgr8, 3);
+    let bz = ros1_bag("cut-ros1-bz2", Ros1Compression::Bz2, ImageCodec::Rgb8, 1);
+    let l4 = ros1_bag("cut-ros1-lz4", Ros1Compression::Lz4, ImageCodec::Png, 3);
     for (format, file) in [
         (BagFormat::Mcap, m.join("bag_0.mcap")),
+        (BagFormat::Mcap, m4.join("bag_0.mcap")),
         (BagFormat::Ros1, r1.clone()),
+        (BagFormat::Ros1, bz),
+        (BagFormat::Ros1, l4),
     ] {
         let bytes = std::fs::read(&file).unwrap();
         let mut last_frames = 0;
@@ -355,6 +361,26 @@ fn truncated_bags_read_to_the_cut_at_every_length() {
             last_frames = frames;
         }
         assert!(last_frames >= 8, "{format:?}: {last_frames}");
+    }
+}
+
+/// The offsets of an MCAP file's top-level chunk records.
+fn mcap_chunks(b: &[u8]) -> Vec<usize> {
+    let mut out = Vec::new();
+    let mut pos = 8;
+    while pos + 9 <= b.len() && b[pos] != 0x02 {
+        if b[pos] == 0x06 {
+            out.push(pos);
+        }
+        pos += 9 + u64::from_le_bytes(b[pos + 1..pos + 9].try_into().unwrap()) as usize;
+    }
+    out
+}
+
+/// Sets every chunk's CRC to 0 ("not computed"), so that a patch inside reaches the parser.
+fn zero_chunk_crcs(b: &mut [u8]) {
+    for c in mcap_chunks(b) {
+        b[c + 9 + 24..c + 9 + 28].fill(0);
     }
 }
 
@@ -424,9 +450,21 @@ fn bad_records_are_typed_errors() {
     let e = first_error(open(b, &opts));
     assert!(e.to_string().contains("its header says"), "{e}");
 
-    // An MCAP message record of a huge length.
+    // An MCAP chunk record of a huge length, and a message record inside a chunk whose
+    // length runs past the chunk.
     let m = mcap_dir("bad-mcap", McapCompression::None, ImageCodec::Rgb8, 3);
-    let mut b = std::fs::read(m.join("bag_0.mcap")).unwrap();
+    let orig = std::fs::read(m.join("bag_0.mcap")).unwrap();
+    let mut b = orig.clone();
+    let chunk = mcap_chunks(&b)[0];
+    b[chunk + 1..chunk + 9].copy_from_slice(&(1u64 << 60).to_le_bytes());
+    let e = first_error(Recording::from_bytes(
+        BagFormat::Mcap,
+        "m.mcap",
+        b,
+        opts.clone(),
+    ));
+    assert!(matches!(e, BagError::TooLarge { what: "chunk", .. }), "{e}");
+    let mut b = orig.clone();
     let first_imu = datasets::bag::msg::encode_imu(
         &datasets::bag::msg::Imu {
             header: datasets::bag::msg::Header {
@@ -442,13 +480,25 @@ fn bad_records_are_typed_errors() {
     let at = find(&b, &first_imu) - 22 - 8;
     assert_eq!(b[at - 1], 0x05, "a message record");
     b[at..at + 8].copy_from_slice(&(1u64 << 60).to_le_bytes());
+    zero_chunk_crcs(&mut b);
     let e = first_error(Recording::from_bytes(
         BagFormat::Mcap,
         "m.mcap",
         b,
         opts.clone(),
     ));
-    assert!(matches!(e, BagError::TooLarge { .. }), "{e}");
+    assert!(e.to_string().contains("runs past"), "{e}");
+    // And a chunk whose CRC does not match.
+    let mut b = orig;
+    let at = find(&b, &first_imu);
+    b[at + 40] ^= 1;
+    let e = first_error(Recording::from_bytes(
+        BagFormat::Mcap,
+        "m.mcap",
+        b,
+        opts.clone(),
+    ));
+    assert!(e.to_string().contains("CRC"), "{e}");
 
     // An unknown MCAP chunk compression.
     let m = mcap_dir("bad-mcap-lz4", McapCompression::Lz4, ImageCodec::Rgb8, 3);
@@ -514,6 +564,7 @@ fn bad_images_name_topic_time_and_encoding() {
     let mut b = std::fs::read(m.join("bag_0.mcap")).unwrap();
     let at = find(&b, &[0xff, 0xd8]);
     b[at + 2..at + 200].fill(0x55);
+    zero_chunk_crcs(&mut b);
     let e = first_error(Recording::from_bytes(
         BagFormat::Mcap,
         "m.mcap",
@@ -653,4 +704,46 @@ fn not_a_bag_says_what_it_is() {
         Recording::open(d.join("missing.mcap")),
         Err(BagError::Io { .. })
     ));
+}
+
+#[test]
+fn a_crafted_progressive_jpeg_is_an_error_not_a_panic() {
+    // Found by the `ros_msgs` fuzz target (from a synthetic seed): its upsampling tripped an
+    // assertion of the JPEG decoder's AVX2 path.
+    let b = include_bytes!("data/bags/jpeg-upsample-assert.jpg");
+    match datasets::bag::msg::decode_compressed("jpeg", b, 1 << 22) {
+        Ok(img) => assert_eq!(img.data.len(), img.width * img.height * img.channels),
+        Err(e) => println!("refused: {e}"),
+    }
+}
+
+#[test]
+fn a_record_longer_than_its_uncompressed_chunk_is_an_error() {
+    // Found by the `bag_mcap` fuzz target (from a synthetic seed): a record inside an
+    // uncompressed chunk whose length runs past the chunk (an overflow in the `mcap` crate's
+    // in-chunk reader, so chunks are read here).
+    let b = include_bytes!("data/bags/mcap-chunk-record-overflow.mcap");
+    let opts = ReadOptions::default().with_max_record_bytes(16 << 20);
+    match Recording::from_bytes(BagFormat::Mcap, "crash.mcap", b.to_vec(), opts) {
+        Ok(rec) => {
+            let sel = datasets::bag::Selection {
+                image: rec
+                    .topics()
+                    .iter()
+                    .find(|t| t.kind.is_image())
+                    .map(|t| t.topic.clone()),
+                imu: rec
+                    .topics()
+                    .iter()
+                    .find(|t| t.topic == "/imu")
+                    .map(|t| t.topic.clone()),
+                pose: None,
+            };
+            if let Ok(ev) = rec.events(&sel) {
+                let errors = ev.filter(|e| e.is_err()).count();
+                assert!(errors <= 1);
+            }
+        }
+        Err(e) => println!("refused: {e}"),
+    }
 }

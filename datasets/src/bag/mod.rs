@@ -66,10 +66,21 @@ pub(crate) trait ReadSeek: Read + Seek + Send {}
 impl<T: Read + Seek + Send> ReadSeek for T {}
 
 /// Where a recording's bytes are: its files in order, or one buffer in memory.
-#[derive(Clone, Debug)]
+#[derive(Clone)]
 pub(crate) enum Input {
     Files(Vec<PathBuf>),
     Bytes { name: PathBuf, data: Arc<[u8]> },
+}
+
+impl std::fmt::Debug for Input {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Input::Files(files) => f.debug_tuple("Files").field(files).finish(),
+            Input::Bytes { name, data } => {
+                write!(f, "Bytes({}, {} bytes)", name.display(), data.len())
+            }
+        }
+    }
 }
 
 impl Input {
@@ -883,6 +894,21 @@ pub struct Events {
     error: Option<BagError>,
     finished: bool,
     checked_empty: bool,
+}
+
+impl std::fmt::Debug for Events {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Events")
+            .field("path", &self.path)
+            .field(
+                "topics",
+                &self.slots.iter().map(|s| &s.topic).collect::<Vec<_>>(),
+            )
+            .field("buffered", &self.heap.len())
+            .field("progress", &self.progress())
+            .field("summary", &self.summary)
+            .finish()
+    }
 }
 
 impl Events {

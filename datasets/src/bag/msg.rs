@@ -497,7 +497,7 @@ pub enum Codec {
     Png,
 }
 
-/// Decodes a compressed image to an 8-bit grey or RGB frame. JPEG through `zune-jpeg`
+/// Decodes a compressed image to an 8-bit grey or RGB frame. JPEG through `jpeg-decoder`
 /// (grey JPEGs stay grey), PNG through [`crate::image::decode_png`]; frames over
 /// `max_pixels` (and [`MAX_PNG_PIXELS`]) are refused from the header, before any
 /// allocation for the pixels.
@@ -521,45 +521,51 @@ pub fn decode_compressed(
 }
 
 fn decode_jpeg(data: &[u8], max_pixels: usize) -> Result<Image, ImageError> {
-    use zune_jpeg::zune_core::bytestream::ZCursor;
-    use zune_jpeg::zune_core::colorspace::ColorSpace;
-    use zune_jpeg::zune_core::options::DecoderOptions;
-    let opts = DecoderOptions::default()
-        .set_max_width(MAX_PNG_SIDE)
-        .set_max_height(MAX_PNG_SIDE)
-        .jpeg_set_max_scans(64);
-    let bad = |e: zune_jpeg::errors::DecodeErrors| ImageError::Decode(format!("JPEG: {e}"));
-    let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(data), opts);
-    dec.decode_headers().map_err(bad)?;
+    // A decoder's panic on a crafted file (`zune-jpeg` 0.5.15 has an assertion a fuzzer
+    // trips, hence `jpeg-decoder`) is an error of that image, not the end of the program.
+    std::panic::catch_unwind(|| decode_jpeg_inner(data, max_pixels)).unwrap_or_else(|_| {
+        Err(ImageError::Decode(
+            "JPEG: the decoder failed on this image".into(),
+        ))
+    })
+}
+
+fn decode_jpeg_inner(data: &[u8], max_pixels: usize) -> Result<Image, ImageError> {
+    use jpeg_decoder::PixelFormat;
+    let bad = |e: jpeg_decoder::Error| ImageError::Decode(format!("JPEG: {e}"));
+    let mut dec = jpeg_decoder::Decoder::new(data);
+    dec.read_info().map_err(bad)?;
     let info = dec
         .info()
         .ok_or_else(|| ImageError::Decode("JPEG without a frame header".into()))?;
     let (w, h) = (info.width as usize, info.height as usize);
     check_size(w, h, max_pixels)?;
-    let grey = matches!(dec.input_colorspace(), Some(ColorSpace::Luma));
-    let (cs, ch) = if grey {
-        (ColorSpace::Luma, 1)
-    } else {
-        (ColorSpace::RGB, 3)
+    let ch = match info.pixel_format {
+        PixelFormat::L8 | PixelFormat::L16 => 1,
+        PixelFormat::RGB24 => 3,
+        PixelFormat::CMYK32 => return Err(ImageError::Encoding("cmyk jpeg".into())),
     };
-    dec.set_options(opts.jpeg_set_out_colorspace(cs));
-    let size = dec
-        .output_buffer_size()
-        .ok_or_else(|| ImageError::Decode("JPEG too large".into()))?;
-    if size != w * h * ch {
+    // The decoder's own buffers (coefficients of progressive files among them) within a
+    // bound of the same order as the frame's.
+    dec.set_max_decoding_buffer_size(w * h * 8 + (1 << 20));
+    let px = dec.decode().map_err(bad)?;
+    let data = match info.pixel_format {
+        // 16-bit grey (lossless JPEG): the high byte of each big-endian value.
+        PixelFormat::L16 => px.chunks_exact(2).map(|p| p[0]).collect(),
+        _ => px,
+    };
+    if data.len() != w * h * ch {
         return Err(ImageError::Decode(format!(
-            "JPEG of {w} x {h} gives {size} bytes, not {}",
+            "JPEG of {w} x {h} decoded to {} bytes, not {}",
+            data.len(),
             w * h * ch
         )));
     }
-    let mut out = alloc(size)?;
-    out.resize(size, 0);
-    dec.decode_into(&mut out).map_err(bad)?;
     Ok(Image {
         width: w,
         height: h,
         channels: ch,
-        data: out,
+        data,
     })
 }
 

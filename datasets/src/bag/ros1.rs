@@ -393,11 +393,6 @@ impl Ros1Stream {
         self.check_len(rec.pos, "chunk", rec.data_len)?;
         self.check_len(rec.pos, "chunk (uncompressed)", size)?;
         let cut = rec.data_len > self.len - rec.data_pos;
-        if cut && compression != "none" {
-            self.chunk.clear();
-            self.chunk_cut = true;
-            return Ok(());
-        }
         let data = self.read_data(rec)?;
         self.chunk_pos = rec.pos;
         self.chunk_at = 0;
@@ -429,6 +424,11 @@ impl Ros1Stream {
                 .take(size + 1)
                 .read_to_end(&mut self.chunk)
         };
+        if cut {
+            // What decompresses of a chunk cut short is kept, its records read while whole.
+            self.chunk.truncate(size as usize);
+            return Ok(());
+        }
         if let Err(e) = res {
             return Err(bad(
                 self,
@@ -798,6 +798,30 @@ mod tests {
         let (n, cut) = read(b[..b.len() - 10].to_vec());
         assert_eq!(n, 4);
         assert!(cut.unwrap().contains("past the end"));
+    }
+
+    #[test]
+    fn a_topic_without_messages_is_an_error_naming_it() {
+        let rec = Recording::from_bytes(
+            BagFormat::Ros1,
+            "u.bag",
+            unclosed_bag(0),
+            ReadOptions::default(),
+        )
+        .unwrap();
+        assert_eq!(rec.topics()[0].count, Some(0));
+        let sel = Selection {
+            imu: Some("/imu".into()),
+            ..Default::default()
+        };
+        let e = rec.events(&sel).unwrap_err();
+        assert!(
+            matches!(&e, BagError::EmptyTopic { topic, truncated: true, .. } if topic == "/imu"),
+            "{e}"
+        );
+        assert!(e
+            .to_string()
+            .contains("/imu has no messages before the recording's cut"));
     }
 
     #[test]
