@@ -2,7 +2,6 @@
 //! start of a training drive (never a test drive), clean for the source proxy and corrupted for
 //! each known kind. Only the pairs' frames are rendered and corrupted.
 
-use vio_tta::experimental::DistanceMaps;
 use super::methods::Calibration;
 use super::stream::{drive_renderer, window_f32, H, W};
 use super::TeacherArgs;
@@ -13,6 +12,7 @@ use datasets::resize::to_network_input;
 use datasets::synth::{DriveSpec, World};
 use rayon::prelude::*;
 use std::path::Path;
+use vio_tta::experimental::DistanceMaps;
 use vio_tta::CALIBRATION_FRAMES;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;

@@ -12,10 +12,10 @@ use super::{command_line, publish, Common, TtaArgs};
 use crate::plot::Band;
 use crate::Weights;
 use datasets::corrupt::{Corruption, Kind};
-use vio_data::pose::chain;
 use datasets::schedule::Schedule;
 use datasets::synth::{DriveSpec, World};
 use std::path::Path;
+use vio_data::pose::chain;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 

@@ -25,9 +25,9 @@ pub mod stream;
 pub mod tune;
 pub mod weights;
 
-use vio_tta::experimental::TurnSpeed;
 use clap::Subcommand;
 use std::path::{Path, PathBuf};
+use vio_tta::experimental::TurnSpeed;
 use vio_tta::{Config, Optimizer, DEFAULT_BETA, DEFAULT_LR};
 pub use weights::Weights;
 

@@ -17,13 +17,13 @@
 //!   statistics. The inertial encoder's statistics are put back after every update (they are
 //!   not image statistics); gamma/beta stay the source's.
 
-use vio_tta::experimental::DistanceMaps;
 use super::stream::{Stream, H, W};
 use crate::Weights;
 use std::time::Instant;
 use tensor::Shape;
 use vio_model::infer::Session;
 use vio_model::{ForwardOpts, InertialDecoderPolicy, UlVio};
+use vio_tta::experimental::DistanceMaps;
 use vio_tta::{
     Adapter, BnDictionary, Config, Ddf, ImuSample, ImuWindow, Odometry, OpenSet, SpeedFilter,
 };

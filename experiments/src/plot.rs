@@ -2,10 +2,10 @@
 //! them (x (right) across, z (forward) up, metres on both axes at the same scale), and errors
 //! over time.
 
-use vio_data::pose::Pose;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;
+use vio_data::pose::Pose;
 
 const SIZE: (u32, u32) = (800, 800);
 const MARGIN: u32 = 15;

@@ -2,9 +2,9 @@
 
 use super::methods::Outcome;
 use super::stream::Stream;
-use vio_data::pose::chain;
 use datasets::metrics::{ddf_accuracy, kitti_rel_errors, r_rmse, t_rmse};
 use std::ops::Range;
+use vio_data::pose::chain;
 
 /// One method's errors on one stream (or part of it).
 #[derive(Clone, Copy, Debug)]

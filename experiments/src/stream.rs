@@ -3,7 +3,6 @@
 //! [`Schedule`] says, so that every method sees the same pixels.
 
 use datasets::corrupt::Corruption;
-use vio_data::pose::Pose;
 use datasets::image::Image;
 use datasets::kitti::{KittiSequence, SequenceParts};
 use datasets::resize::to_network_input;
@@ -11,6 +10,7 @@ use datasets::schedule::Schedule;
 use datasets::synth::{load_drive, scene_seed, Drive, DriveSpec, Renderer, SynthOptions, World};
 use rayon::prelude::*;
 use std::path::Path;
+use vio_data::pose::Pose;
 
 type Error = Box<dyn std::error::Error + Send + Sync>;
 

@@ -117,7 +117,7 @@ impl Source {
 
 /// The events of a [`Source`], with how far they have come.
 enum Stream<'s> {
-    Bag(Events),
+    Bag(Box<Events>),
     Euroc {
         events: Box<dyn Iterator<Item = datasets::Result<Event>> + 's>,
         summary: ReadSummary,
@@ -262,7 +262,7 @@ pub fn run(a: &ReplayArgs) -> Result<(), Error> {
         None => (Input::Resize(Resizer::new()), Extrinsics::aligned()),
     };
     let mut events = match &source {
-        Source::Bag(rec, sel) => Stream::Bag(rec.events(sel)?),
+        Source::Bag(rec, sel) => Stream::Bag(Box::new(rec.events(sel)?)),
         Source::Euroc(e) => Stream::Euroc {
             events: Box::new(e.events()),
             summary: ReadSummary::default(),

@@ -84,7 +84,7 @@ fn the_shared_recording_runs_with_its_calibration_and_is_worse_without() {
     assert!((38..=39).contains(&pairs), "{ros2}");
     assert!(ros2["paired_with_gt"].as_u64().unwrap() >= 38, "{ros2}");
     // The written stamps are the recording's image stamps (gt.tum's, to its printed digits).
-    let gt_stamps: Vec<f64> = std::fs::read_to_string(&gt)
+    let gt_stamps: Vec<f64> = std::fs::read_to_string(gt)
         .unwrap()
         .lines()
         .filter(|l| !l.starts_with('#'))
