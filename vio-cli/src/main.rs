@@ -5,6 +5,7 @@ mod bench;
 mod eval;
 mod replay;
 mod run;
+mod synth;
 mod train;
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -69,30 +70,10 @@ enum Cmd {
     /// Train on synthetic street sequences rendered along drives (stage 1: the visual and
     /// inertial encoders and the fused decoder; stage 2: the inertial decoder alone).
     Train(train::TrainArgs),
-    /// Render a synthetic sequence into a KITTI-layout folder (frames, poses, times, IMU).
-    Synth {
-        /// street (a road world along the drive) or drone (a room, grey camera).
-        #[arg(long, default_value = "street")]
-        world: String,
-        /// kitti:NN (a real KITTI trajectory and IMU), procedural:SEED or loop:SEED.
-        #[arg(long)]
-        drive: String,
-        /// Root of the real KITTI poses, times and IMU, for kitti:NN drives.
-        #[arg(long, default_value = "../shared/data/kitti")]
-        kitti_root: PathBuf,
-        /// Output root (gets sequences/NN/image_2, poses/NN.txt, imus/NN.mat).
-        #[arg(long)]
-        out: PathBuf,
-        /// Frame size as HxW (default: 256x512 streets, 480x752 drone).
-        #[arg(long, value_parser = parse_size)]
-        size: Option<(usize, usize)>,
-        /// Render only the first N frames.
-        #[arg(long)]
-        frames: Option<usize>,
-        /// Scene seed (layout, facades, light).
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-    },
+    /// Render a synthetic sequence: a KITTI-layout folder in the training camera, or through
+    /// any camera, lens, IMU rate and mounting, time offset and frame rate as a ROS 2 bag,
+    /// a ROS 1 bag or a folder, with its Kalibr calibration and ground truth.
+    Synth(synth::SynthArgs),
     /// Corrupt an image as the environment simulator does (severity 1..5, deterministic by seed).
     Corrupt {
         /// multiplicative, blur, rain, snow, shadow, brightness, contrast, defocus or motion.
@@ -271,31 +252,7 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             )?;
         }
         Cmd::Train(args) => train::run(args)?,
-        Cmd::Synth {
-            world,
-            drive,
-            kitti_root,
-            out,
-            size,
-            frames,
-            seed,
-        } => {
-            use datasets::synth::{synth_to_folder, DriveSpec, SynthOptions, World};
-            let mut o = SynthOptions::new(World::parse(&world)?, DriveSpec::parse(&drive)?, &out);
-            o.kitti_root = Some(kitti_root);
-            o.frames = frames;
-            o.seed = seed;
-            if let Some((h, w)) = size {
-                (o.height, o.width) = (Some(h), Some(w));
-            }
-            let bar = out::progress_bar(0, "rendering [{bar:30}] {pos}/{len} frames ({eta})");
-            synth_to_folder(&o, |done, total| {
-                bar.set_length(total as u64);
-                bar.set_position(done as u64);
-            })?;
-            bar.finish_and_clear();
-            outln!("wrote {}", out.display())?;
-        }
+        Cmd::Synth(args) => synth::run(&args)?,
         Cmd::Corrupt {
             kind,
             severity,

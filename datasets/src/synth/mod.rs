@@ -7,7 +7,9 @@
 //! flights, grey camera). A scene is built once per sequence from the whole trajectory and a
 //! seed, so revisits see the same scene. Frames are rasterised triangles shaded per pixel with
 //! procedural textures in world coordinates; the depth map is metres along the camera z axis
-//! (`f32::INFINITY` for sky). [`synth_to_folder`] writes a sequence in KITTI layout.
+//! (`f32::INFINITY` for sky). [`synth_to_folder`] writes a sequence in KITTI layout;
+//! [`synth_rig`] renders it through any camera, IMU mounting and rates ([`SensorRig`]) as a
+//! ROS 2 or ROS 1 bag with its Kalibr calibration.
 
 pub mod drive;
 pub mod imu;
@@ -16,11 +18,13 @@ pub mod mesh;
 pub mod noise;
 pub mod raster;
 pub mod render;
+pub mod rig;
 pub mod room;
 pub mod street;
 
 pub use drive::{drone_flight, kitti_drive, loop_drive, street_drive, Drive, IMU_PER_FRAME};
 pub use imu::ImuNoise;
+pub use rig::{synth_rig, LensView, RigFormat, RigRecording, RigSummary, SensorRig};
 pub use room::RoomScene;
 pub use street::StreetScene;
 
@@ -238,6 +242,15 @@ impl Renderer {
 
     /// The view from any camera pose (camera to world); an error for a non-finite pose.
     pub fn render_pose(&self, pose: &Pose) -> Result<(Image, Vec<f32>)> {
+        self.render_pose_through(pose, &self.intr)
+    }
+
+    /// The view from `pose` through the pinhole camera `k` rather than the renderer's own
+    /// (8 to 8192 pixels a side); an error for a non-finite pose or camera.
+    pub fn render_pose_through(&self, pose: &Pose, k: &Pinhole) -> Result<(Image, Vec<f32>)> {
+        check_size(k.width, k.height)?;
+        k.validate()
+            .map_err(|e| DataError::Invalid(format!("render camera: {e}")))?;
         if pose
             .t
             .iter()
@@ -249,8 +262,8 @@ impl Renderer {
             )));
         }
         Ok(match &self.scene {
-            Scene::Street(s) => render::render(s.as_ref(), pose, &self.intr, false),
-            Scene::Room(s) => render::render(s.as_ref(), pose, &self.intr, true),
+            Scene::Street(s) => render::render(s.as_ref(), pose, k, false),
+            Scene::Room(s) => render::render(s.as_ref(), pose, k, true),
         })
     }
 }
