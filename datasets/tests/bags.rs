@@ -747,3 +747,82 @@ fn a_record_longer_than_its_uncompressed_chunk_is_an_error() {
         Err(e) => println!("refused: {e}"),
     }
 }
+
+/// Peak resident memory of this process, kB (Linux).
+fn peak_rss_kb() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// Memory stays bounded on a large bag: `ULVIO_BIG_BAG_MB` (default 2048) of raw 512 x 256
+/// frames at 10 Hz with a 200 Hz IMU, written as MCAP (zstd) and ROS 1, then read through.
+/// Run by hand: `cargo test --release -p ulvio-datasets --test bags -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn memory_stays_bounded_on_a_large_bag() {
+    let mb: usize = std::env::var("ULVIO_BIG_BAG_MB")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2048);
+    let frames = mb * (1 << 20) / (512 * 256 * 3);
+    let d = tmp("big");
+    let mut img = Image::new(512, 256, 3);
+    for (format, path) in [
+        (BagFormat::Ros1, d.join("big.bag")),
+        (BagFormat::Mcap, d.join("big.mcap")),
+    ] {
+        let mut w: Box<dyn BagWrite> = if format == BagFormat::Ros1 {
+            Box::new(Ros1Writer::create(&path, Ros1Compression::None).unwrap())
+        } else {
+            Box::new(McapWriter::create(&path, McapCompression::Zstd).unwrap())
+        };
+        let t0 = std::time::Instant::now();
+        for k in 0..frames {
+            for i in 0..20 {
+                w.write_imu("/imu0", &imu(k * 20 + i), "imu").unwrap();
+            }
+            // Noise-like pixels, so that zstd cannot shrink them much.
+            let mut x = k as u32 * 2_654_435_761;
+            for v in img.data.iter_mut() {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                *v = x as u8;
+            }
+            let t = imu(k * 20).time;
+            w.write_image("/cam0/image_raw", t, &img, ImageCodec::Rgb8, "cam0")
+                .unwrap();
+        }
+        w.finish().unwrap();
+        let size = std::fs::metadata(&path).unwrap().len();
+        let write_s = t0.elapsed().as_secs_f64();
+        let before = peak_rss_kb().unwrap_or(0);
+        let t0 = std::time::Instant::now();
+        let rec = Recording::open(&path).unwrap();
+        let sel = rec.select(None, None, None).unwrap();
+        let mut n = 0u64;
+        for e in rec.events(&sel).unwrap() {
+            if let Event::Frame { .. } = e.unwrap() {
+                n += 1;
+            }
+        }
+        let read_s = t0.elapsed().as_secs_f64();
+        let after = peak_rss_kb().unwrap_or(0);
+        println!(
+            "{format:?}: {:.2} GB, {n} frames; written in {write_s:.1} s, read in {read_s:.1} s \
+             ({:.2} ms a frame); peak RSS {} MB before reading, {} MB after",
+            size as f64 / 1e9,
+            read_s * 1e3 / n as f64,
+            before / 1024,
+            after / 1024
+        );
+        assert_eq!(n as usize, frames);
+        assert!(
+            after < before + 200 * 1024,
+            "peak RSS grew by {} MB",
+            (after - before) / 1024
+        );
+        std::fs::remove_file(&path).unwrap();
+    }
+}

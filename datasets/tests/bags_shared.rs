@@ -188,7 +188,9 @@ fn the_shared_bags_cut_short_read_to_the_cut() {
         assert!(trunc.offset > 0 && trunc.offset <= bytes.len() as u64 / 2);
         let sel = rec.select(None, None, None).unwrap();
         let mut events = rec.events(&sel).unwrap();
-        let n = (&mut events).map(|e| e.unwrap()).count();
+        let n = (&mut events)
+            .inspect(|e| assert!(e.is_ok(), "{e:?}"))
+            .count();
         let s = events.summary();
         assert!(s.truncation.is_some());
         assert!(

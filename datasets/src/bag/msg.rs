@@ -707,7 +707,7 @@ mod tests {
 
     #[test]
     fn stamps_round_trip_through_seconds() {
-        for t in [1.7e9, 1_700_000_000.123_456_789, 0.5, 12.999_999_999_9] {
+        for t in [1.7e9, 1_700_000_000.123_456_7, 0.5, 12.999_999_999_9] {
             let s = Stamp::from_secs(t);
             assert!(s.nanosec < 1_000_000_000);
             assert!((s.to_secs() - t).abs() < 1e-6, "{t} {s:?}");

@@ -29,7 +29,6 @@ const MAX_HEADER: u64 = 1 << 20;
 mod op {
     pub const MSG_DATA: u8 = 0x02;
     pub const BAG_HEADER: u8 = 0x03;
-    pub const INDEX_DATA: u8 = 0x04;
     pub const CHUNK: u8 = 0x05;
     pub const CHUNK_INFO: u8 = 0x06;
     pub const CONNECTION: u8 = 0x07;
@@ -595,7 +594,7 @@ impl RawStream for Ros1Stream {
                         put_record(&mut chunk, &h, &data);
                         self.chunk = chunk;
                         self.chunk_pos = rec.pos;
-                    } else if self.conns.get(&conn).is_none() {
+                    } else if !self.conns.contains_key(&conn) {
                         return Err(BagError::format(
                             &self.path,
                             Some(rec.pos),
@@ -611,7 +610,7 @@ impl RawStream for Ros1Stream {
                     ))
                 }
                 // Index data, chunk infos, unknown records: skipped.
-                Some(op::INDEX_DATA | op::CHUNK_INFO) | _ => {}
+                _ => {}
             }
         }
     }
