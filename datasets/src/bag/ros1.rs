@@ -609,7 +609,7 @@ impl RawStream for Ros1Stream {
                         "a second bag header",
                     ))
                 }
-                // Index data (0x04), chunk infos, unknown records: skipped.
+                // Index data, chunk infos, unknown records: skipped.
                 _ => {}
             }
         }
