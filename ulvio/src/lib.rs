@@ -90,6 +90,8 @@
 
 #[cfg(feature = "datasets")]
 pub use datasets;
+#[cfg(feature = "datasets")]
+pub mod replay;
 pub use tensor::Threads;
 pub use vio_data as data;
 pub use vio_data::{Frame, FrameError, ImuSample, PixelFormat, Pose, RelativePose};

@@ -143,7 +143,7 @@ fn to_f64(v: &[f32]) -> [f64; 6] {
 /// Runs the sequence or recording and reports, on the current thread pool.
 pub fn run(a: &RunArgs) -> Result<(), Error> {
     let Some(seq) = a.seq.as_deref() else {
-        if !crate::replay::is_recording(&a.data) {
+        if !ulvio::replay::is_recording(&a.data) {
             return Err(format!(
                 "{}: not a recording (.mcap, rosbag2 directory, .bag); a KITTI root needs --seq",
                 a.data.display()
