@@ -47,13 +47,14 @@ fn shared_rig(dir: &Path) -> (SensorRig, Extrinsics) {
     (rig, ext)
 }
 
-fn read_events(
-    path: &Path,
-) -> (
+/// A recording's frames, IMU samples and poses, each with its stamp.
+type Events = (
     Vec<(f64, Image)>,
     Vec<vio_data::ImuSample>,
     Vec<(f64, Pose)>,
-) {
+);
+
+fn read_events(path: &Path) -> Events {
     let rec = Recording::open(path).unwrap();
     let sel = rec.select(None, None, None).unwrap();
     let (mut frames, mut imu, mut poses) = (Vec::new(), Vec::new(), Vec::new());
