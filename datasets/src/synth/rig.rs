@@ -752,8 +752,9 @@ pub fn synth_rig(
     })
 }
 
-/// Kalibr's `imu.yaml` of the rig: its rate and the noise of the drive's IMU (densities from
-/// the per-sample values at the drive's 10 samples per frame interval).
+/// Kalibr's `imu.yaml` of the rig: its rate, and as noise the densities of `opts.imu_noise`
+/// (the model of the synthesised IMU, MEMS-grade like KITTI's OXTS) from its per-sample
+/// values at the drive's 10 samples per frame interval.
 fn kalibr_imu(opts: &SynthOptions, rig: &SensorRig, drive: &Drive) -> KalibrImu {
     let n = drive.times.len();
     let drive_rate =
