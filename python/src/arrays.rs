@@ -96,8 +96,10 @@ impl<'py> ImageArg<'py> {
         width: usize,
         format: PixelFormat,
     ) -> Res<Self> {
+        let c_order = a.is_c_contiguous();
         let ro = a.try_readonly().map_err(|e| Fail::input(e.to_string()))?;
-        let pixels = if ro.as_slice().is_ok() {
+        // (numpy's `as_slice` also takes Fortran order, whose bytes are not row-major.)
+        let pixels = if c_order && ro.as_slice().is_ok() {
             Pixels::Borrowed(ro)
         } else {
             // Not C-contiguous (a crop, a transposed or reversed view): one copy, row-major.
@@ -204,11 +206,12 @@ pub fn f64_array<'py>(
                 .map_err(|e| Fail::input(format!("{what}: {e}")))?
         }
     };
+    let c_order = a.is_c_contiguous();
     let ro = a.try_readonly().map_err(|e| Fail::input(e.to_string()))?;
     let shape = ro.shape().to_vec();
     let data = match ro.as_slice() {
-        Ok(s) => s.to_vec(),
-        Err(_) => ro.as_array().iter().copied().collect(),
+        Ok(s) if c_order => s.to_vec(),
+        _ => ro.as_array().iter().copied().collect(),
     };
     Ok((shape, data))
 }

@@ -8,6 +8,9 @@ use crate::sources::{open_path, parse_world, OpenOptions, PySource};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PySlice};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Condvar, Mutex};
+use std::time::Duration;
 use ulvio::data::{DataSource, IMU_VALUES, POSE_VALUES};
 use ulvio::datasets::corrupt::{Corruption, Kind};
 use ulvio::datasets::kitti::{KittiSource, SequenceWithFrames};
@@ -167,6 +170,64 @@ pub fn run<'py>(
     Ok(poses_to_array(py, &poses)?.into_any())
 }
 
+/// Runs `work` on a thread of its own inside `pool` (one `install` for the whole loop, as the
+/// command line does), while this thread waits without the GIL, taking it for a moment every
+/// 50 ms to check for signals: Ctrl-C sets the flag `work` checks between frames, and its
+/// KeyboardInterrupt is raised once the work has stopped.
+fn interruptible<R: Send>(
+    py: Python<'_>,
+    pool: &tensor::Threads,
+    work: impl FnOnce(&AtomicBool) -> Res<R> + Send,
+) -> PyResult<R> {
+    let stop = AtomicBool::new(false);
+    let done = (Mutex::new(false), Condvar::new());
+    std::thread::scope(|s| {
+        let h = s.spawn(|| {
+            // Set `done` even when the work panics, so that the wait below ends.
+            struct Done<'a>(&'a (Mutex<bool>, Condvar));
+            impl Drop for Done<'_> {
+                fn drop(&mut self) {
+                    if let Ok(mut d) = self.0 .0.lock() {
+                        *d = true;
+                    }
+                    self.0 .1.notify_all();
+                }
+            }
+            let _done = Done(&done);
+            pool.install(|| work(&stop))
+        });
+        let mut interrupt = None;
+        loop {
+            let finished = py.detach(|| {
+                let (lock, cv) = &done;
+                let d = lock.lock().unwrap_or_else(|e| e.into_inner());
+                let (d, _) = cv
+                    .wait_timeout_while(d, Duration::from_millis(50), |d| !*d)
+                    .unwrap_or_else(|e| e.into_inner());
+                *d
+            });
+            if finished {
+                break;
+            }
+            if let Err(e) = py.check_signals() {
+                stop.store(true, Ordering::Relaxed);
+                interrupt = Some(e);
+            }
+        }
+        let r = py
+            .detach(|| h.join())
+            .map_err(|_| Fail::other("the native run panicked"))?;
+        match interrupt {
+            Some(e) => Err(e),
+            None => Ok(r?),
+        }
+    })
+}
+
+fn interrupted() -> Fail {
+    Fail::other("interrupted")
+}
+
 /// `ulvio run`'s loop: pairs through the network with a [`Session`], chained.
 fn infer(
     py: Python<'_>,
@@ -181,24 +242,24 @@ fn infer(
         Ok((PyModel::build_or_embedded(model)?, pool(threads)?))
     })?;
     let mut src = KittiSource::new(vec![seq_frames], h, w).map_err(Fail::from)?;
-    let (mut pair, mut imu, mut target) = (
-        vec![0.0; 6 * h * w],
-        vec![0.0; IMU_VALUES],
-        vec![0.0; POSE_VALUES],
-    );
-    let mut session = Session::new();
-    let mut fused = Vec::with_capacity(end - start - 1);
-    for i in start..end - 1 {
-        let y = py.detach(|| {
-            threads.install(|| -> Res<[f64; 6]> {
-                src.fill(i, &mut pair, &mut imu, &mut target)?;
-                let y = session.run(&net, &pair, tensor::Shape::from([1, 6, h, w]), &imu)?;
-                Ok(to_f64(y.fused))
-            })
-        })?;
-        fused.push(y);
-        py.check_signals()?;
-    }
+    let fused = interruptible(py, &threads, |stop| {
+        let (mut pair, mut imu, mut target) = (
+            vec![0.0; 6 * h * w],
+            vec![0.0; IMU_VALUES],
+            vec![0.0; POSE_VALUES],
+        );
+        let mut session = Session::new();
+        let mut fused = Vec::with_capacity(end - start - 1);
+        for i in start..end - 1 {
+            if stop.load(Ordering::Relaxed) {
+                return Err(interrupted());
+            }
+            src.fill(i, &mut pair, &mut imu, &mut target)?;
+            let y = session.run(&net, &pair, tensor::Shape::from([1, 6, h, w]), &imu)?;
+            fused.push(to_f64(y.fused));
+        }
+        Ok(fused)
+    })?;
     Ok(chain(&fused))
 }
 
@@ -214,26 +275,26 @@ fn stream(
         Fail::input(format!("sequence {} has no IMU", seq.name()))
     })?;
     o.odo.reset();
-    let t0 = seq.time(start);
-    let mut next = imu.partition_point(|s| s.time <= t0).saturating_sub(1);
-    let mut poses = vec![Pose::IDENTITY];
-    for i in start..end {
-        let t = seq.time(i);
-        let upto = next + imu[next..].partition_point(|s| s.time <= t);
-        let samples = &imu[next..upto];
-        next = upto;
-        let frames = &mut frames;
-        let e = o.with(py, |odo| {
-            odo.push_imu_many(samples)?;
+    let (odo, pool) = (&mut o.odo, &o.pool);
+    interruptible(py, pool, |stop| {
+        let t0 = seq.time(start);
+        let mut next = imu.partition_point(|s| s.time <= t0).saturating_sub(1);
+        let mut poses = vec![Pose::IDENTITY];
+        for i in start..end {
+            if stop.load(Ordering::Relaxed) {
+                return Err(interrupted());
+            }
+            let t = seq.time(i);
+            let upto = next + imu[next..].partition_point(|s| s.time <= t);
+            odo.push_imu_many(&imu[next..upto])?;
+            next = upto;
             let img = frames.frame(i)?;
-            Ok(odo.push_frame(&as_frame(&img)?, t)?)
-        })?;
-        if let Some(e) = e {
-            poses.push(e.pose);
+            if let Some(e) = odo.push_frame(&as_frame(&img)?, t)? {
+                poses.push(e.pose);
+            }
         }
-        py.check_signals()?;
-    }
-    Ok(poses)
+        Ok(poses)
+    })
 }
 
 /// A pose-file path or a pose array as a trajectory.

@@ -71,11 +71,8 @@ pub fn open_path(path: &Path, o: &OpenOptions) -> Res<Opened> {
     if let Some(world) = o.world {
         return open_rendered(path, o, world);
     }
-    if !path.exists() {
-        return Err(Fail::io(
-            path,
-            &std::io::Error::from(std::io::ErrorKind::NotFound),
-        ));
+    if let Err(e) = std::fs::metadata(path) {
+        return Err(Fail::io(path, &e));
     }
     for (_, reader) in READERS {
         if let Some(r) = reader(path, o) {

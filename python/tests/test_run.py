@@ -121,7 +121,7 @@ def test_run_rejects_bad_arguments(drive: Path, tmp_path: Path) -> None:
     with pytest.raises(ulvio.InputError):
         ulvio.run(drive, threads=0)
     with pytest.raises(ulvio.InputError):
-        ulvio.run(drive, height=8, width=8)
+        ulvio.run(drive, height=0, width=8)
     with pytest.raises(ulvio.FileError):
         ulvio.run(tmp_path / "nowhere")
 

@@ -1,0 +1,137 @@
+"""`ulvio.open` (layouts, events in time order), `ulvio.corrupt` and `ulvio.synth`."""
+
+from __future__ import annotations
+
+import errno
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ulvio
+from conftest import FRAMES, SHARED
+
+
+def test_open_kitti_layout(drive: Path) -> None:
+    src = ulvio.open(drive)
+    assert src.kind == "kitti" and src.name == "00" and len(src) == FRAMES
+    assert src.path == drive
+    assert src.times.shape == (FRAMES,) and np.all(np.diff(src.times) > 0)
+    assert src.poses.shape == (FRAMES, 4, 4)
+    np.testing.assert_allclose(src.poses[0], np.eye(4), atol=1e-12)
+    imu = src.imu
+    assert imu is not None and imu.shape == (10 * (FRAMES - 1) + 1, 7)
+    assert imu[0, 0] == src.times[0] and imu[-1, 0] == src.times[-1]
+    # At rest or driving on a level road, gravity is on +z of the body.
+    assert 8.0 < imu[:, 3].mean() < 11.0
+    f = src.frame(0)
+    assert f.shape == (256, 512, 3) and f.dtype == np.uint8 and f.flags.c_contiguous
+    calib = src.calib
+    assert calib is not None and calib["P2"].shape == (3, 4) and calib["Tr"].shape == (4, 4)
+    seq_dir = ulvio.open(drive / "sequences" / "00")
+    assert seq_dir.kind == "kitti" and len(seq_dir) == FRAMES
+    assert ulvio.open(drive, seq="00").name == "00"
+
+
+def test_events_come_in_time_order(drive: Path) -> None:
+    src = ulvio.open(drive)
+    events = list(src)
+    frames = [e for e in events if isinstance(e, ulvio.FrameEvent)]
+    imus = [e for e in events if isinstance(e, ulvio.ImuEvent)]
+    assert [f.index for f in frames] == list(range(FRAMES))
+    assert len(imus) == 10 * (FRAMES - 1) + 1
+    times = [e.t for e in events]
+    assert times == sorted(times)
+    # A sample at a frame's time comes before the frame.
+    assert isinstance(events[0], ulvio.ImuEvent) and events[0].t == frames[0].t
+    assert events[0].kind == "imu" and frames[0].kind == "frame"
+    assert events[0].accel.shape == (3,) and events[0].gyro.shape == (3,)
+    np.testing.assert_array_equal(frames[7].image, src.frame(7))
+    # A range starts at the last sample at or before its first frame.
+    part = list(src.events(5, 8))
+    assert isinstance(part[0], ulvio.ImuEvent) and part[0].t == src.times[5]
+    assert [e.index for e in part if isinstance(e, ulvio.FrameEvent)] == [5, 6, 7]
+    assert len(part) == 3 + 21
+
+
+def test_open_errors(drive: Path, tmp_path: Path) -> None:
+    with pytest.raises(ulvio.FileError) as e:
+        ulvio.open(tmp_path / "nowhere")
+    assert isinstance(e.value, OSError) and e.value.errno == errno.ENOENT
+    with pytest.raises(ulvio.InputError):
+        ulvio.open(tmp_path)  # a folder of no known layout
+    with pytest.raises(ulvio.FileError):
+        ulvio.open(drive, seq="99")
+    bag = tmp_path / "rec.mcap"
+    bag.write_bytes(b"")
+    with pytest.raises(ulvio.Error):
+        ulvio.open(bag)
+    with pytest.raises(ulvio.InputError):
+        ulvio.open(drive).frame(FRAMES)
+    with pytest.raises(ulvio.InputError):
+        ulvio.open(drive).events(4, 4)
+    with pytest.raises(ulvio.InputError):
+        ulvio.open(drive, world="moon")
+    calib = tmp_path / "calib.txt"
+    calib.write_text("P0: 1 2 3\n")
+    with pytest.raises(ulvio.FileError):
+        ulvio.open(drive, calib)
+
+
+def test_open_with_calibration(drive: Path, tmp_path: Path) -> None:
+    c = tmp_path / "calib.txt"
+    rows = ["P0", "P1", "P2", "P3", "Tr"]
+    c.write_text("".join(f"{k}: " + " ".join(["2"] * 12) + "\n" for k in rows))
+    src = ulvio.open(drive, c)
+    cal = src.calib
+    assert cal is not None and np.all(cal["P1"] == 2.0)
+
+
+def test_rendered_kitti_drive() -> None:
+    root = SHARED / "data" / "kitti"
+    if not (root / "poses" / "07.txt").exists():
+        pytest.skip(f"{root} is absent")
+    src = ulvio.open(root, seq="07", world="street")
+    assert src.kind == "rendered" and len(src) == 1101
+    assert src.frame(0).shape == (256, 512, 3)
+    with pytest.raises(ulvio.InputError):
+        ulvio.open(root, seq="07")  # no images there: only a rendered world has frames
+
+
+def test_corrupt() -> None:
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    assert set(ulvio.CORRUPTIONS) >= {"blur", "rain", "snow", "contrast"}
+    for kind in ulvio.CORRUPTIONS:
+        out = ulvio.corrupt(img, kind, 3, seed=1)
+        assert out.shape == img.shape and out.dtype == np.uint8
+        np.testing.assert_array_equal(out, ulvio.corrupt(img, kind, 3, seed=1))
+    blurred = ulvio.corrupt(img, "blur", 5)
+    assert blurred.std() < img.std()
+    assert not np.array_equal(ulvio.corrupt(img, "rain", 3, frame=0), ulvio.corrupt(img, "rain", 3, frame=1))
+    np.testing.assert_array_equal(
+        ulvio.corrupt(img, "rain", 3, frame=0, fixed=True),
+        ulvio.corrupt(img, "rain", 3, frame=1, fixed=True),
+    )
+    grey = img[:, :, 0].copy()
+    assert ulvio.corrupt(grey, "contrast", 2).shape == grey.shape
+    np.testing.assert_array_equal(ulvio.corrupt(img[:, ::-1], "blur", 2), ulvio.corrupt(img[:, ::-1].copy(), "blur", 2))
+    for bad in (("fog", 3), ("blur", 0), ("blur", 6)):
+        with pytest.raises(ulvio.InputError):
+            ulvio.corrupt(img, *bad)
+    with pytest.raises(ulvio.InputError):
+        ulvio.corrupt(img.astype(float), "blur", 3)
+
+
+def test_synth(tmp_path: Path) -> None:
+    out = ulvio.synth(tmp_path / "d", drive="procedural:5", frames=4, height=64, width=128)
+    assert out == tmp_path / "d"
+    src = ulvio.open(out)
+    assert len(src) == 4 and src.frame(3).shape == (64, 128, 3)
+    grey = ulvio.synth(tmp_path / "g", drive="procedural:1", world="drone", frames=3, height=48, width=64, seq="fly")
+    g = ulvio.open(grey)
+    assert g.name == "fly" and g.frame(0).shape[:2] == (48, 64)
+    with pytest.raises(ulvio.InputError):
+        ulvio.synth(tmp_path / "x", drive="somewhere")
+    with pytest.raises(ulvio.InputError):
+        ulvio.synth(tmp_path / "x", world="sea")
