@@ -79,7 +79,8 @@ def pair_errors(est: Poses, gt: Poses) -> npt.NDArray[np.float64]:
     """Per-pair translation error (m) of the relative motions."""
 
     def rel(p: Poses) -> npt.NDArray[np.float64]:
-        return np.einsum("nji,njk->nik", p[:-1, :3, :3], p[1:, :3, 3:] - p[:-1, :3, 3:])[..., 0]
+        d = np.einsum("nji,njk->nik", p[:-1, :3, :3], p[1:, :3, 3:] - p[:-1, :3, 3:])
+        return np.asarray(d[..., 0], dtype=np.float64)
 
     return np.asarray(np.linalg.norm(rel(est) - rel(gt), axis=1), dtype=np.float64)
 
