@@ -270,3 +270,21 @@ def test_released_weights_cannot_adapt() -> None:
     assert not m.has_inertial_decoder and m.parameters == 893_976
     with pytest.raises(ulvio.InputError):
         ulvio.Odometry(m, height=H, width=W)
+
+
+def test_run_streams_through_an_odometry(drive: Path) -> None:
+    src = ulvio.open(drive)
+    a = calibrated(src)
+    traj = ulvio.run(drive, odometry=a, frames=(2, 8))
+    assert traj.shape == (6, 4, 4) and a.frames == 6
+    b = calibrated(src)
+    est = []
+    for ev in src.events(2, 8):
+        if isinstance(ev, ulvio.ImuEvent):
+            b.push_imu(ev.t, ev.accel, ev.gyro)
+        elif (e := b.push_frame(ev.image, ev.t)) is not None:
+            est.append(e.pose)
+    np.testing.assert_array_equal(traj[0], np.eye(4))
+    np.testing.assert_array_equal(traj[1:], np.array(est))
+    # Run again: the odometry is reset first, so the trajectory starts afresh.
+    np.testing.assert_array_equal(ulvio.run(drive, odometry=a, frames=(2, 8)), traj)

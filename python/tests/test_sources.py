@@ -135,3 +135,71 @@ def test_synth(tmp_path: Path) -> None:
         ulvio.synth(tmp_path / "x", drive="somewhere")
     with pytest.raises(ulvio.InputError):
         ulvio.synth(tmp_path / "x", world="sea")
+
+
+def quaternion(r: np.ndarray) -> np.ndarray:
+    """A rotation matrix as a unit quaternion (w, x, y, z)."""
+    t = np.trace(r)
+    if t > 0:
+        s = 2.0 * np.sqrt(1.0 + t)
+        return np.array([s / 4, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s])
+    i = int(np.argmax(np.diag(r)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = 2.0 * np.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
+    q = np.zeros(4)
+    q[0] = (r[k, j] - r[j, k]) / s
+    q[1 + i] = s / 4
+    q[1 + j] = (r[j, i] + r[i, j]) / s
+    q[1 + k] = (r[k, i] + r[i, k]) / s
+    return q
+
+
+def sensor_yaml(t: np.ndarray) -> str:
+    return "T_BS:\n  cols: 4\n  rows: 4\n  data: [" + ", ".join(repr(float(v)) for v in t.ravel()) + "]\n"
+
+
+def test_open_euroc_layout(drive: Path, tmp_path: Path) -> None:
+    import shutil
+
+    src = ulvio.open(drive)
+    mav = tmp_path / "MH_00_synthetic" / "mav0"
+    (mav / "cam0" / "data").mkdir(parents=True)
+    (mav / "imu0").mkdir()
+    (mav / "state_groundtruth_estimate0").mkdir()
+    ns = (10**9 + np.round(src.times * 1e9)).astype(np.int64)
+    lines = ["#timestamp [ns],filename"]
+    for i, p in enumerate(sorted((drive / "sequences" / "00" / "image_2").glob("*.png"))):
+        shutil.copy(p, mav / "cam0" / "data" / f"{ns[i]}.png")
+        lines.append(f"{ns[i]},{ns[i]}.png")
+    (mav / "cam0" / "data.csv").write_text("\n".join(lines) + "\n")
+    (mav / "cam0" / "sensor.yaml").write_text(sensor_yaml(np.eye(4)))
+    imu = src.imu
+    assert imu is not None
+    rows = [
+        f"{10**9 + round(r[0] * 1e9)}," + ",".join(repr(float(r[k])) for k in (4, 5, 6, 1, 2, 3))
+        for r in imu
+    ]
+    (mav / "imu0" / "data.csv").write_text("#timestamp,w,a\n" + "\n".join(rows) + "\n")
+    gt = [
+        f"{ns[i]}," + ",".join(repr(float(v)) for v in [*p[:3, 3], *quaternion(p[:3, :3])])
+        for i, p in enumerate(src.poses)
+    ]
+    (mav / "state_groundtruth_estimate0" / "data.csv").write_text("#t,p,q\n" + "\n".join(gt) + "\n")
+
+    e = ulvio.open(mav.parent)
+    assert e.kind == "euroc" and e.name == "MH_00_synthetic" and len(e) == len(src)
+    np.testing.assert_allclose(e.poses, src.poses, atol=1e-9)
+    np.testing.assert_allclose(e.times, src.times - src.times[0], atol=1e-9)
+    e_imu = e.imu
+    assert e_imu is not None and e_imu.shape == imu.shape
+    np.testing.assert_allclose(e_imu[:, 1:], imu[:, 1:], atol=1e-5)
+    np.testing.assert_array_equal(e.frame(3), src.frame(3))
+    # Another camera-to-body extrinsic: the camera poses follow from the body's.
+    t = np.eye(4)
+    t[:3, :3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+    t[:3, 3] = [0.1, 0.0, -0.2]
+    other = tmp_path / "sensor.yaml"
+    other.write_text(sensor_yaml(t))
+    moved = ulvio.open(mav, other)
+    np.testing.assert_allclose(moved.poses, src.poses @ t, atol=1e-9)
+    np.testing.assert_allclose(ulvio.run(mav, frames=(0, 5)), ulvio.run(drive, frames=(0, 5)), atol=1e-5)
