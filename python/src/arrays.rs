@@ -3,8 +3,8 @@
 
 use crate::errors::{Fail, Res};
 use numpy::{
-    PyArray1, PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn,
-    PyUntypedArray, PyUntypedArrayMethods,
+    PyArray1, PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
+    PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
 use ulvio::datasets::image::Image;
@@ -189,10 +189,7 @@ impl<'py> FrameSet<'py> {
 }
 
 /// `obj` as a float64 array: as it is when it is one, else through `numpy.asarray`.
-pub fn f64_array<'py>(
-    obj: &Bound<'py, PyAny>,
-    what: &str,
-) -> Res<(Vec<usize>, Vec<f64>)> {
+pub fn f64_array<'py>(obj: &Bound<'py, PyAny>, what: &str) -> Res<(Vec<usize>, Vec<f64>)> {
     let py = obj.py();
     let a = match obj.cast::<PyArrayDyn<f64>>() {
         Ok(a) => a.clone(),

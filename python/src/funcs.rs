@@ -11,6 +11,7 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Condvar, Mutex};
 use std::time::Duration;
+use ulvio::data::pose::chain;
 use ulvio::data::{DataSource, IMU_VALUES, POSE_VALUES};
 use ulvio::datasets::corrupt::{Corruption, Kind};
 use ulvio::datasets::kitti::{KittiSource, SequenceWithFrames};
@@ -19,7 +20,6 @@ use ulvio::datasets::resize::as_frame;
 use ulvio::datasets::schedule::{Schedule, ScheduledFrames};
 use ulvio::datasets::synth::{synth_to_folder, DriveSpec, SynthOptions};
 use ulvio::datasets::trajectory::{pair, read_trajectory, PoseFormat, Trajectory};
-use ulvio::data::pose::chain;
 use ulvio::{Pose, Session};
 
 /// Opens a recorded sequence for reading its frames and IMU in time order.
@@ -62,9 +62,9 @@ fn frame_range(obj: Option<&Bound<'_, PyAny>>) -> Res<(usize, Option<usize>)> {
             if v.is_none() {
                 return Ok(None);
             }
-            v.extract::<usize>()
-                .map(Some)
-                .map_err(|_| Fail::input(format!("frames: slice {name} must be a non-negative int")))
+            v.extract::<usize>().map(Some).map_err(|_| {
+                Fail::input(format!("frames: slice {name} must be a non-negative int"))
+            })
         };
         if get("step")?.is_some_and(|st| st != 1) {
             return Err(Fail::input("frames: a slice with step 1"));
@@ -132,10 +132,9 @@ pub fn run<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let (start, end) = frame_range(frames)?;
     if let Some(e) = end.filter(|&e| start.saturating_add(2) > e) {
-        return Err(Fail::input(format!(
-            "frames {start}..{e}: a run needs 2 frames or more"
-        ))
-        .into());
+        return Err(
+            Fail::input(format!("frames {start}..{e}: a run needs 2 frames or more")).into(),
+        );
     }
     let schedule = Schedule::parse(schedule, seed, false).map_err(Fail::from)?;
     let (h, w) = match &odometry {
@@ -165,7 +164,15 @@ pub fn run<'py>(
     }
     let poses = match odometry {
         Some(o) => stream(py, &mut o.borrow_mut(), seq_frames, start, end)?,
-        None => infer(py, model.as_deref(), threads, seq_frames, (h, w), start, end)?,
+        None => infer(
+            py,
+            model.as_deref(),
+            threads,
+            seq_frames,
+            (h, w),
+            start,
+            end,
+        )?,
     };
     Ok(poses_to_array(py, &poses)?.into_any())
 }
@@ -238,9 +245,8 @@ fn infer(
     start: usize,
     end: usize,
 ) -> PyResult<Vec<Pose>> {
-    let (net, threads) = py.detach(|| -> Res<_> {
-        Ok((PyModel::build_or_embedded(model)?, pool(threads)?))
-    })?;
+    let (net, threads) =
+        py.detach(|| -> Res<_> { Ok((PyModel::build_or_embedded(model)?, pool(threads)?)) })?;
     let mut src = KittiSource::new(vec![seq_frames], h, w).map_err(Fail::from)?;
     let fused = interruptible(py, &threads, |stop| {
         let (mut pair, mut imu, mut target) = (
@@ -271,9 +277,9 @@ fn stream(
     start: usize,
     end: usize,
 ) -> PyResult<Vec<Pose>> {
-    let imu = seq.imu_samples().ok_or_else(|| {
-        Fail::input(format!("sequence {} has no IMU", seq.name()))
-    })?;
+    let imu = seq
+        .imu_samples()
+        .ok_or_else(|| Fail::input(format!("sequence {} has no IMU", seq.name())))?;
     o.odo.reset();
     let (odo, pool) = (&mut o.odo, &o.pool);
     interruptible(py, pool, |stop| {
@@ -329,9 +335,7 @@ pub fn eval<'py>(
     format: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let align: Align = align.parse().map_err(Fail::Input)?;
-    let format: Option<PoseFormat> = format
-        .map(|f| f.parse().map_err(Fail::Input))
-        .transpose()?;
+    let format: Option<PoseFormat> = format.map(|f| f.parse().map_err(Fail::Input)).transpose()?;
     let g = trajectory(gt, "gt", format)?;
     let e = trajectory(est, "est", format)?;
     let errs = py.detach(|| -> Res<_> {

@@ -47,7 +47,10 @@ fn ulvio_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(funcs::corrupt, m)?)?;
     m.add_function(wrap_pyfunction!(funcs::synth, m)?)?;
     m.add_function(wrap_pyfunction!(_frame_buffer, m)?)?;
-    m.add("CORRUPTIONS", pyo3::types::PyTuple::new(py, funcs::kind_names())?)?;
+    m.add(
+        "CORRUPTIONS",
+        pyo3::types::PyTuple::new(py, funcs::kind_names())?,
+    )?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

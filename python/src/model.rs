@@ -100,7 +100,11 @@ impl PyModel {
             "Model({:?}, parameters={}, inertial_decoder={})",
             self.name,
             self.parameters,
-            if self.inertial_decoder { "True" } else { "False" }
+            if self.inertial_decoder {
+                "True"
+            } else {
+                "False"
+            }
         )
     }
 }

@@ -92,7 +92,9 @@ impl PyOdometry {
     fn calibrate_source(&mut self, py: Python<'_>, frames: &Bound<'_, PyAny>) -> PyResult<()> {
         let set = FrameSet::new(frames, "frames")?;
         let frames = set.frames()?;
-        self.with(py, |o| Ok(o.calibrate_source_frames(&frames).map(|_| ())?))?;
+        self.with(py, |o| {
+            Ok(o.calibrate_source_frames(&frames).map(|_| ())?)
+        })?;
         Ok(())
     }
 
@@ -109,7 +111,12 @@ impl PyOdometry {
     /// (rad/s), 3 values each, body frame. Samples come in time order, each once, at any
     /// rate. Raises :class:`InputError` for a non-finite value or a time not after the
     /// previous sample's.
-    fn push_imu(&mut self, t: f64, accel: &Bound<'_, PyAny>, gyro: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn push_imu(
+        &mut self,
+        t: f64,
+        accel: &Bound<'_, PyAny>,
+        gyro: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
         let a = three(accel, "accel")?;
         let g = three(gyro, "gyro")?;
         self.odo

@@ -358,9 +358,7 @@ impl PySource {
         let flat: Vec<f64> = self
             .imu
             .iter()
-            .flat_map(|s| {
-                std::iter::once(s.time).chain(s.values.iter().map(|&v| f64::from(v)))
-            })
+            .flat_map(|s| std::iter::once(s.time).chain(s.values.iter().map(|&v| f64::from(v))))
             .collect();
         Ok(Some(
             PyArray1::from_vec(py, flat)
