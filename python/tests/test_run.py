@@ -131,16 +131,27 @@ def test_ctrl_c_interrupts_a_run(drive: Path) -> None:
     import threading
     import time
 
+    # A big network input makes the run long enough to interrupt in its middle.
+    size = {"height": 512, "width": 1024}
     t0 = time.perf_counter()
-    ulvio.run(drive)
+    ulvio.run(drive, **size)  # type: ignore[arg-type]
     whole = time.perf_counter() - t0
-    timer = threading.Timer(0.2, _thread.interrupt_main)
-    t0 = time.perf_counter()
-    timer.start()
+    delay = whole / 4
+    timer = threading.Timer(delay, _thread.interrupt_main)
+    stopped = None
     try:
-        with pytest.raises(KeyboardInterrupt):
-            ulvio.run(drive)
+        t0 = time.perf_counter()
+        timer.start()
+        try:
+            ulvio.run(drive, **size)  # type: ignore[arg-type]
+        except KeyboardInterrupt:
+            stopped = time.perf_counter() - t0
+        else:
+            time.sleep(1.0)  # where a late interrupt lands, not in the tests after this one
+    except KeyboardInterrupt:
+        pass
     finally:
         timer.cancel()
-    # Stopped between frames, not after the run returned.
-    assert time.perf_counter() - t0 < 0.2 + whole / 2, whole
+    # Stopped between frames, well before the run's end.
+    assert stopped is not None, f"the run ({whole:.2f} s) ended before the interrupt"
+    assert stopped < delay + whole / 2, (stopped, whole)
