@@ -31,7 +31,8 @@ pub fn pool(threads: Option<usize>) -> Res<Threads> {
 /// :meth:`load_dictionary`. Then push IMU samples as they arrive and each camera frame once
 /// the samples up to its time are in (:meth:`push_imu`, :meth:`push_frame`). Pairs whose
 /// frames match a degraded domain adapt that domain's BatchNorm row, with the inertial-only
-/// pose as the teacher. A rejected call leaves the odometry exactly as it was.
+/// pose as the teacher. A rejected call leaves the odometry exactly as it was. One odometry
+/// serves one thread at a time: a call while another thread's is running raises RuntimeError.
 ///
 /// IMU: body frame (x forward, y left, z up), specific force with gravity in m/s^2 (``az``
 /// about +9.8 at rest) and angular rate in rad/s. Poses: camera frame (x right, y down,

@@ -104,3 +104,26 @@ def test_two_odometries_on_two_threads_run_in_parallel(drive: Path) -> None:
     if os.getloadavg()[0] < (os.cpu_count() or 1) - 1.0:
         speedup = 2 * one / two
         assert speedup > 1.3, f"one odometry {one:.2f} s, two in parallel {two:.2f} s"
+
+
+def test_one_odometry_on_two_threads_raises_not_crashes(drive: Path) -> None:
+    frames, times, imu = frames_and_imu(drive, 12)
+    odo = ulvio.Odometry(height=256, width=512, threads=1)
+    odo.calibrate_source(frames[:5])
+    odo.push_imu_many(imu)
+    errors: list[BaseException] = []
+
+    def work(k: int) -> None:
+        for i in range(k, 12, 2):
+            try:
+                odo.push_frame(frames[i], float(times[i]))
+            except (RuntimeError, ValueError) as e:  # busy, or a frame out of order
+                errors.append(e)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert 1 <= odo.frames <= 12
+    assert all(isinstance(e, (RuntimeError, ulvio.InputError)) for e in errors)

@@ -105,7 +105,8 @@ class Odometry:
 
     ``model`` defaults to the embedded weights; frames of any size are resized to
     ``height x width``; ``threads`` worker threads (default one per core) of its own; ``lr``
-    the adaptation's learning rate (default 1e-3).
+    the adaptation's learning rate (default 1e-3). One odometry serves one thread at a time
+    (a call while another thread's runs raises RuntimeError); use one per thread.
     """
 
     def __init__(
