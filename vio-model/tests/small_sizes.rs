@@ -1,13 +1,11 @@
 //! Frames far below the training size run as in PyTorch: the released weights on pairs of
-//! 47 x 127 (the size issue 13 names), 5 x 9 (a batch of two) and 1 x 1, against the fused
+//! 47 x 127 (both odd), 5 x 9 (a batch of two) and 1 x 1, against the fused
 //! poses PyTorch 2.15 gives for the same inputs (`../shared/peers/torch_ulvio.py`, eval mode,
 //! the script in the test's comment below), through both forward paths.
 
 use tensor::{Shape, Tensor};
 use vio_model::infer::Session;
 use vio_model::{ForwardOpts, UlVio};
-
-mod common;
 
 // import sys, torch; sys.path.insert(0, "../shared/peers")
 // from torch_ulvio import ULVIO, load_weights
@@ -30,11 +28,9 @@ const TORCH: [Case; 3] = [
 
 #[test]
 fn small_frames_match_pytorch() {
-    let w = common::shared().join("weights/ulvio_v1.safetensors");
-    if !w.exists() {
-        println!("skipping: {} is absent", w.display());
+    let Some(w) = test_support::shared("weights/ulvio_v1.safetensors") else {
         return;
-    }
+    };
     let mut m = UlVio::load(&w).unwrap();
     let mut s = Session::new();
     for ((n, h, wd), want) in TORCH {
