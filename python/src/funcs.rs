@@ -32,6 +32,12 @@ use ulvio::{Pose, Session};
 /// ``sensor.yaml``). ``world="street"`` renders a synthetic street along the sequence's real
 /// poses instead of reading images (``path`` then is the KITTI root of its poses, times and
 /// IMU). Raises :class:`FileError` for a missing or malformed file.
+///
+/// An EuRoC sequence is read with the data set's loader (frames as they are, the IMU
+/// interpolated onto 10 sub-samples per frame interval, the camera's poses from the ground
+/// truth and cam0's ``T_BS``), as training reads it; ``ulvio run`` replays an EuRoC folder,
+/// like a ROS bag, as a robot's recording (rectified through its calibration, thinned to
+/// 10 Hz), which this package does not wrap yet (a bag raises :class:`Error`).
 #[pyfunction]
 #[pyo3(signature = (path, calib = None, *, seq = None, world = None))]
 pub fn open(
@@ -104,7 +110,9 @@ fn to_f64(v: &[f32]) -> [f64; 6] {
 /// arguments: ``frames``, ``schedule``, ``seed``, ``world``, network size ``height x width``;
 /// ``seq``/``calib`` as :func:`open` takes them): each frame pair with its IMU window
 /// through the network, nothing adapting, the relative poses chained from the identity.
-/// With an :class:`Odometry` (calibrated beforehand), the frames and IMU samples are streamed
+/// (An EuRoC folder is read as :func:`open` reads it, where ``ulvio run`` replays it as a
+/// recording.) With an :class:`Odometry` (calibrated beforehand), the frames and IMU samples
+/// are streamed
 /// through it instead, adapting as it goes (it is reset first; its own size applies).
 ///
 /// ``frames`` is ``(start, end)`` (end not included, ``None`` for the last) or a slice;
@@ -247,6 +255,7 @@ fn infer(
 ) -> PyResult<Vec<Pose>> {
     let (net, threads) =
         py.detach(|| -> Res<_> { Ok((PyModel::build_or_embedded(model)?, pool(threads)?)) })?;
+    let imu_file = seq_frames.0.files().imu.clone();
     let mut src = KittiSource::new(vec![seq_frames], h, w).map_err(Fail::from)?;
     let fused = interruptible(py, &threads, |stop| {
         let (mut pair, mut imu, mut target) = (
@@ -261,6 +270,15 @@ fn infer(
                 return Err(interrupted());
             }
             src.fill(i, &mut pair, &mut imu, &mut target)?;
+            if let Some(k) = imu.iter().position(|v| !v.is_finite()) {
+                return Err(Fail::input(format!(
+                    "{}: IMU row {} (pair {i}, frames {i} to {}) holds a non-finite value: the \
+                     network cannot take it",
+                    imu_file.display(),
+                    10 * i + k / 6,
+                    i + 1
+                )));
+            }
             let y = session.run(&net, &pair, tensor::Shape::from([1, 6, h, w]), &imu)?;
             fused.push(to_f64(y.fused));
         }

@@ -225,8 +225,9 @@ fn open_bag(path: &Path, _: &OpenOptions) -> Option<Res<Opened>> {
         || (path.is_dir() && path.join("metadata.yaml").is_file());
     is_bag.then(|| {
         Err(Fail::other(format!(
-            "{}: ROS bags are not readable from Python yet (convert the recording to the \
-             folder format: frames/, poses.txt, imu.csv)",
+            "{}: ROS bags are not readable from Python yet: `ulvio run --data` replays them \
+             from the command line, or convert the recording to the folder format (frames/, \
+             poses.txt, imu.csv)",
             path.display()
         )))
     })

@@ -232,8 +232,10 @@ def open(
     seq: Optional[str] = None,
     world: Optional[Literal["street", "drone"]] = None,
 ) -> Source:
-    """Opens a KITTI root or sequence, a folder-format sequence or an EuRoC sequence;
-    ``world="street"`` renders a street along a KITTI sequence's real poses instead."""
+    """Opens a KITTI root or sequence, a folder-format sequence or an EuRoC sequence (with
+    the data set's loader; ``ulvio run`` replays EuRoC folders and ROS bags as recordings,
+    not wrapped here yet); ``world="street"`` renders a street along a KITTI sequence's real
+    poses instead."""
 
 def run(
     path: _Path,
