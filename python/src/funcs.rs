@@ -35,9 +35,9 @@ use ulvio::{Pose, Session};
 ///
 /// An EuRoC sequence is read with the data set's loader (frames as they are, the IMU
 /// interpolated onto 10 sub-samples per frame interval, the camera's poses from the ground
-/// truth and cam0's ``T_BS``), as training reads it; ``ulvio run`` replays an EuRoC folder,
-/// like a ROS bag, as a robot's recording (rectified through its calibration, thinned to
-/// 10 Hz), which this package does not wrap yet (a bag raises :class:`Error`).
+/// truth and cam0's ``T_BS``), as training reads it; :func:`run` replays an EuRoC folder,
+/// like a ROS bag, as a robot's recording, as ``ulvio run`` does (``open`` does not read bags
+/// yet: it raises :class:`Error`).
 #[pyfunction]
 #[pyo3(signature = (path, calib = None, *, seq = None, world = None))]
 pub fn open(
@@ -110,9 +110,13 @@ fn to_f64(v: &[f32]) -> [f64; 6] {
 /// arguments: ``frames``, ``schedule``, ``seed``, ``world``, network size ``height x width``;
 /// ``seq``/``calib`` as :func:`open` takes them): each frame pair with its IMU window
 /// through the network, nothing adapting, the relative poses chained from the identity.
-/// (An EuRoC folder is read as :func:`open` reads it, where ``ulvio run`` replays it as a
-/// recording.) With an :class:`Odometry` (calibrated beforehand), the frames and IMU samples
-/// are streamed
+/// A recording (a ROS 2 bag, ``.mcap`` or rosbag2 folder; a ROS 1 ``.bag``; an EuRoC folder
+/// without ``seq``) is replayed as ``ulvio run`` replays it: each frame rectified through
+/// ``calib`` (Kalibr's ``camchain-imucam.yaml``; an EuRoC folder's own ``sensor.yaml`` files
+/// without it), the IMU rotated into the body frame onto the camera's clock, frames thinned to
+/// 10 Hz (``image_topic`` / ``imu_topic`` pick the topics when there are several); the
+/// trajectory has one pose per kept frame. With an :class:`Odometry` (calibrated beforehand),
+/// the frames and IMU samples of a sequence are streamed
 /// through it instead, adapting as it goes (it is reset first; its own size applies).
 ///
 /// ``frames`` is ``(start, end)`` (end not included, ``None`` for the last) or a slice;
@@ -121,7 +125,8 @@ fn to_f64(v: &[f32]) -> [f64; 6] {
 /// Ctrl-C stops it between frames (KeyboardInterrupt).
 #[pyfunction]
 #[pyo3(signature = (path, *, seq = None, calib = None, world = None, model = None, height = 256,
-    width = 512, frames = None, schedule = "clean", seed = 0, threads = None, odometry = None))]
+    width = 512, frames = None, schedule = "clean", seed = 0, threads = None, odometry = None,
+    image_topic = None, imu_topic = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,
@@ -137,7 +142,36 @@ pub fn run<'py>(
     seed: u64,
     threads: Option<usize>,
     odometry: Option<Bound<'py, PyOdometry>>,
+    image_topic: Option<String>,
+    imu_topic: Option<String>,
 ) -> PyResult<Bound<'py, PyAny>> {
+    if seq.is_none() && world.is_none() && crate::replay::is_recording(&path) {
+        if odometry.is_some() || frames.is_some() || schedule != "clean" {
+            return Err(Fail::input(
+                "a recording (a bag, an EuRoC folder) runs whole, as `ulvio run` runs it: \
+                 frames=, schedule= and odometry= take KITTI-layout and folder sequences",
+            )
+            .into());
+        }
+        let topics = crate::replay::Topics {
+            image: image_topic,
+            imu: imu_topic,
+        };
+        let m = model.as_deref();
+        let (net, threads) =
+            py.detach(|| -> Res<_> { Ok((PyModel::build_or_embedded(m)?, pool(threads)?)) })?;
+        let (poses, _times) = interruptible(py, &threads, |stop| {
+            crate::replay::replay(
+                &path,
+                calib.as_deref(),
+                &topics,
+                &net,
+                (height, width),
+                stop,
+            )
+        })?;
+        return Ok(poses_to_array(py, &poses)?.into_any());
+    }
     let (start, end) = frame_range(frames)?;
     if let Some(e) = end.filter(|&e| start.saturating_add(2) > e) {
         return Err(

@@ -11,6 +11,7 @@ mod errors;
 mod funcs;
 mod model;
 mod odometry;
+mod replay;
 mod sources;
 
 use pyo3::prelude::*;

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import ulvio
-from conftest import FRAMES, read_kitti, run_cli
+from conftest import FRAMES, SHARED, read_kitti, run_cli
 
 
 def test_run_equals_the_command_line(drive: Path, cli_trajectory: Path) -> None:
@@ -155,3 +155,38 @@ def test_ctrl_c_interrupts_a_run(drive: Path) -> None:
     # Stopped between frames, well before the run's end.
     assert stopped is not None, f"the run ({whole:.2f} s) ended before the interrupt"
     assert stopped < delay + whole / 2, (stopped, whole)
+
+
+REC = SHARED / "data" / "recordings" / "street07-40"
+
+
+@pytest.mark.parametrize("name", ["ros1.bag", "ros2", "ros2/ros2.mcap"])
+@pytest.mark.parametrize("calibrated", [False, True])
+def test_recording_equals_the_command_line(
+    cli: Path, tmp_path: Path, name: str, calibrated: bool
+) -> None:
+    bag = REC / name
+    if not bag.exists():
+        pytest.skip(f"{bag} is absent")
+    calib = REC / "camchain-imucam.yaml" if calibrated else None
+    out = tmp_path / "est.txt"
+    args = ["--calib", str(calib)] if calib else []
+    run_cli(cli, "run", "--data", bag, *args, "--format", "kitti", "--out", out)
+    traj = ulvio.run(bag, calib=calib)
+    want = read_kitti(out)
+    assert traj.shape == want.shape and len(traj) >= 2
+    np.testing.assert_allclose(traj, want, rtol=0, atol=1e-6)
+
+
+def test_recording_arguments(tmp_path: Path) -> None:
+    bag = REC / "ros1.bag"
+    if not bag.exists():
+        pytest.skip(f"{bag} is absent")
+    with pytest.raises(ulvio.InputError):
+        ulvio.run(bag, frames=(0, 10))
+    with pytest.raises(ulvio.InputError):
+        ulvio.run(bag, schedule="stationary:blur:3")
+    with pytest.raises(ulvio.Error):
+        ulvio.run(bag, image_topic="/no/such/topic")
+    with pytest.raises(ulvio.FileError):
+        ulvio.run(tmp_path / "absent.bag")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import ulvio
-from conftest import FRAMES, SHARED
+from conftest import FRAMES, SHARED, run_cli
 
 
 def test_open_kitti_layout(drive: Path) -> None:
@@ -202,4 +202,15 @@ def test_open_euroc_layout(drive: Path, tmp_path: Path) -> None:
     other.write_text(sensor_yaml(t))
     moved = ulvio.open(mav, other)
     np.testing.assert_allclose(moved.poses, src.poses @ t, atol=1e-9)
-    np.testing.assert_allclose(ulvio.run(mav, frames=(0, 5)), ulvio.run(drive, frames=(0, 5)), atol=1e-5)
+
+def test_euroc_folder_runs_as_the_command_line_replays_it(
+    cli: Path, drive: Path, tmp_path: Path
+) -> None:
+    test_open_euroc_layout(drive, tmp_path)
+    mav = tmp_path / "MH_00_synthetic"
+    out = tmp_path / "est.txt"
+    run_cli(cli, "run", "--data", mav, "--format", "kitti", "--out", out)
+    want = np.loadtxt(out, ndmin=2)
+    traj = ulvio.run(mav)
+    assert traj.shape[0] == want.shape[0]
+    np.testing.assert_allclose(traj[:, :3, :].reshape(len(traj), 12), want, rtol=0, atol=1e-6)

@@ -233,9 +233,9 @@ def open(
     world: Optional[Literal["street", "drone"]] = None,
 ) -> Source:
     """Opens a KITTI root or sequence, a folder-format sequence or an EuRoC sequence (with
-    the data set's loader; ``ulvio run`` replays EuRoC folders and ROS bags as recordings,
-    not wrapped here yet); ``world="street"`` renders a street along a KITTI sequence's real
-    poses instead."""
+    the data set's loader; :func:`run` replays EuRoC folders and ROS bags as recordings, as
+    ``ulvio run`` does; ``open`` does not read bags yet); ``world="street"`` renders a street
+    along a KITTI sequence's real poses instead."""
 
 def run(
     path: _Path,
@@ -251,9 +251,12 @@ def run(
     seed: int = 0,
     threads: Optional[int] = None,
     odometry: Optional[Odometry] = None,
+    image_topic: Optional[str] = None,
+    imu_topic: Optional[str] = None,
 ) -> npt.NDArray[np.float64]:
-    """Runs a sequence through the network and returns the trajectory ``(N, 4, 4)``: what
-    ``ulvio run`` computes, or, with ``odometry``, the stream through it (adapting)."""
+    """Runs a sequence or a recording (a ROS bag, an EuRoC folder; ``calib`` Kalibr's
+    camchain) through the network and returns the trajectory ``(N, 4, 4)``: what ``ulvio run``
+    computes, or, with ``odometry``, the stream of a sequence through it (adapting)."""
 
 def eval(
     gt: _Poses,
