@@ -158,7 +158,7 @@ pub fn replay(
         ),
         None => (Input::Resize(Resizer::new()), Extrinsics::aligned()),
     };
-    let mut events: Box<dyn Iterator<Item = Res<Event>> + '_> = match &source {
+    let events: Box<dyn Iterator<Item = Res<Event>> + '_> = match &source {
         Source::Bag(rec, sel) => Box::new(rec.events(sel).map_err(err)?.map(|r| r.map_err(err))),
         Source::Euroc(e) => Box::new(e.events().map(|r| r.map_err(Fail::from))),
     };
@@ -190,7 +190,7 @@ pub fn replay(
             times.push(t1);
             Ok(())
         };
-    while let Some(ev) = events.next() {
+    for ev in events {
         if stop.load(Ordering::Relaxed) {
             return Err(Fail::other("interrupted"));
         }
