@@ -30,8 +30,21 @@ pub enum ImageCodec {
     Png,
 }
 
-/// What every bag writer writes.
+/// What every bag writer writes: each message encoded in the bag's wire format, then written
+/// on its topic.
 pub trait BagWrite {
+    /// The bag's serialization.
+    fn wire(&self) -> Wire;
+    /// The file written, for errors.
+    fn file(&self) -> &Path;
+    /// Writes one encoded message of `kind` on `topic` at `time` (s).
+    fn write_message(
+        &mut self,
+        topic: &str,
+        kind: MessageKind,
+        time: f64,
+        data: &[u8],
+    ) -> Result<(), BagError>;
     /// Writes `frame` on `topic` at `time` (s) in `codec`.
     fn write_image(
         &mut self,
@@ -40,14 +53,21 @@ pub trait BagWrite {
         frame: &Image,
         codec: ImageCodec,
         frame_id: &str,
-    ) -> Result<(), BagError>;
+    ) -> Result<(), BagError> {
+        let (kind, data) = encode(codec, time, frame, frame_id, self.wire())
+            .map_err(|e| with_topic(e, self.file(), topic, time))?;
+        self.write_message(topic, kind, time, &data)
+    }
     /// Writes an IMU sample on `topic` (its time is the stamp).
     fn write_imu(
         &mut self,
         topic: &str,
         sample: &ImuSample,
         frame_id: &str,
-    ) -> Result<(), BagError>;
+    ) -> Result<(), BagError> {
+        let data = imu_msg(sample, frame_id, self.wire());
+        self.write_message(topic, MessageKind::Imu, sample.time, &data)
+    }
     /// Writes a `geometry_msgs/PoseStamped` on `topic` at `time`.
     fn write_pose(
         &mut self,
@@ -55,7 +75,10 @@ pub trait BagWrite {
         time: f64,
         pose: &Pose,
         frame_id: &str,
-    ) -> Result<(), BagError>;
+    ) -> Result<(), BagError> {
+        let data = pose_msg(time, pose, frame_id, self.wire());
+        self.write_message(topic, MessageKind::PoseStamped, time, &data)
+    }
     /// Writes the index or summary and closes the bag.
     fn finish(self: Box<Self>) -> Result<(), BagError>;
 }
@@ -362,37 +385,22 @@ impl McapWriter {
 }
 
 impl BagWrite for McapWriter {
-    fn write_image(
-        &mut self,
-        topic: &str,
-        time: f64,
-        frame: &Image,
-        codec: ImageCodec,
-        frame_id: &str,
-    ) -> Result<(), BagError> {
-        let (kind, data) = encode(codec, time, frame, frame_id, Wire::Cdr)
-            .map_err(|e| with_topic(e, &self.path, topic, time))?;
-        self.write(topic, kind, time, &data)
+    fn wire(&self) -> Wire {
+        Wire::Cdr
     }
 
-    fn write_imu(&mut self, topic: &str, s: &ImuSample, frame_id: &str) -> Result<(), BagError> {
-        self.write(
-            topic,
-            MessageKind::Imu,
-            s.time,
-            &imu_msg(s, frame_id, Wire::Cdr),
-        )
+    fn file(&self) -> &Path {
+        &self.path
     }
 
-    fn write_pose(
+    fn write_message(
         &mut self,
         topic: &str,
+        kind: MessageKind,
         time: f64,
-        pose: &Pose,
-        frame_id: &str,
+        data: &[u8],
     ) -> Result<(), BagError> {
-        let data = pose_msg(time, pose, frame_id, Wire::Cdr);
-        self.write(topic, MessageKind::PoseStamped, time, &data)
+        self.write(topic, kind, time, data)
     }
 
     fn finish(mut self: Box<Self>) -> Result<(), BagError> {
@@ -666,37 +674,22 @@ impl Ros1Writer {
 }
 
 impl BagWrite for Ros1Writer {
-    fn write_image(
-        &mut self,
-        topic: &str,
-        time: f64,
-        frame: &Image,
-        codec: ImageCodec,
-        frame_id: &str,
-    ) -> Result<(), BagError> {
-        let (kind, data) = encode(codec, time, frame, frame_id, Wire::Ros1)
-            .map_err(|e| with_topic(e, &self.path, topic, time))?;
-        self.write(topic, kind, time, &data)
+    fn wire(&self) -> Wire {
+        Wire::Ros1
     }
 
-    fn write_imu(&mut self, topic: &str, s: &ImuSample, frame_id: &str) -> Result<(), BagError> {
-        self.write(
-            topic,
-            MessageKind::Imu,
-            s.time,
-            &imu_msg(s, frame_id, Wire::Ros1),
-        )
+    fn file(&self) -> &Path {
+        &self.path
     }
 
-    fn write_pose(
+    fn write_message(
         &mut self,
         topic: &str,
+        kind: MessageKind,
         time: f64,
-        pose: &Pose,
-        frame_id: &str,
+        data: &[u8],
     ) -> Result<(), BagError> {
-        let data = pose_msg(time, pose, frame_id, Wire::Ros1);
-        self.write(topic, MessageKind::PoseStamped, time, &data)
+        self.write(topic, kind, time, data)
     }
 
     fn finish(mut self: Box<Self>) -> Result<(), BagError> {
