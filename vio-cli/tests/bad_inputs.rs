@@ -2,30 +2,12 @@
 //! stops for longer than two frame intervals. Each is an error naming the file or topic and
 //! time, with exit code 1, never NaN poses.
 
+mod common;
+use common::*;
 use datasets::bag::{BagWrite, ImageCodec, McapCompression, McapWriter};
 use datasets::image::Image;
 use datasets::mat::{read_mat, write_mat, MatArray};
-use std::path::PathBuf;
-use std::process::Command;
 use vio_data::ImuSample;
-
-fn ulvio(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ulvio"))
-        .args(args)
-        .output()
-        .expect("runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ulvio-bad-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
-}
 
 #[test]
 fn a_kitti_imu_with_nan_rows_is_an_error_naming_the_file_and_row() {

@@ -1,34 +1,12 @@
 //! The `ulvio` binary as a user meets it: help, exit codes, `info`, `convert`, `run`, `eval`,
 //! `demo` and `experiment`'s arguments.
 
+mod common;
+use common::*;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use vio_model::weights::{write_safetensors, StoreAs};
 use vio_model::UlVio;
-
-fn ulvio(args: &[&str]) -> (i32, String, String) {
-    ulvio_in(Path::new("."), args)
-}
-
-/// `ulvio` run in `dir` (the defaults that name `../shared` are relative to it).
-fn ulvio_in(dir: &Path, args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ulvio"))
-        .current_dir(dir)
-        .args(args)
-        .output()
-        .expect("runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ulvio-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
-}
 
 #[test]
 fn help_and_usage_errors() {

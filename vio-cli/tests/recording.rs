@@ -4,26 +4,9 @@
 //! truth): the calibration is used, both bags give the same answer, the TUM output carries the
 //! image stamps, and the MCAP output holds Foxglove's schemas.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn ulvio(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ulvio"))
-        .args(args)
-        .output()
-        .expect("runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ulvio-rec-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
-}
+mod common;
+use common::*;
+use std::path::Path;
 
 /// `ulvio run --json` on `rec`, its JSON and the written TUM file's stamps.
 fn run(rec: &Path, extra: &[&str], name: &str) -> (serde_json::Value, Vec<f64>) {

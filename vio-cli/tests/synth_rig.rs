@@ -7,6 +7,8 @@
 //! the same through bags written by the Python `rosbags` package
 //! (`scripts/bag_from_folder.py`), where a Python with rosbags and OpenCV is found.
 
+mod common;
+
 use datasets::tum::read_tum;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -17,16 +19,7 @@ fn project() -> PathBuf {
 
 /// `ulvio` run from the project's root.
 fn ulvio(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ulvio"))
-        .current_dir(project())
-        .args(args)
-        .output()
-        .expect("runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    common::ulvio_in(&project(), args)
 }
 
 fn ok(args: &[&str]) -> String {
