@@ -386,20 +386,7 @@ pub fn synth_to_folder(opts: &SynthOptions, progress: impl FnMut(usize, usize)) 
     let drive = load_drive(opts)?;
     let (dw, dh) = opts.world.default_size();
     let (w, h) = (opts.width.unwrap_or(dw), opts.height.unwrap_or(dh));
-    let seq = match (&opts.seq, &opts.drive) {
-        (Some(s), _) => s.clone(),
-        (None, DriveSpec::Kitti(s)) => s.clone(),
-        _ => "00".to_string(),
-    };
-    if seq.is_empty()
-        || !seq
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-    {
-        return Err(DataError::Invalid(format!(
-            "sequence name `{seq}`: letters, digits, - and _ only"
-        )));
-    }
+    let seq = rig::seq_name(opts)?;
     let r = match opts.world {
         World::Street => Renderer::street(drive.poses.clone(), scene_seed(opts), w, h)?,
         World::Drone => Renderer::drone(drive.poses.clone(), scene_seed(opts), w, h)?,

@@ -769,8 +769,9 @@ fn kalibr_imu(opts: &SynthOptions, rig: &SensorRig, drive: &Drive) -> KalibrImu 
     k
 }
 
-/// The sequence name `opts` asks for.
-fn seq_name(opts: &SynthOptions) -> Result<String> {
+/// The sequence name `opts` asks for (`--seq`, the KITTI drive's, else `00`), checked to be
+/// a safe folder name.
+pub(crate) fn seq_name(opts: &SynthOptions) -> Result<String> {
     let seq = match (&opts.seq, &opts.drive) {
         (Some(s), _) => s.clone(),
         (None, super::DriveSpec::Kitti(s)) => s.clone(),
