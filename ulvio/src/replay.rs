@@ -316,7 +316,8 @@ pub fn replay(
     };
     let n3 = 3 * h * w;
     let mut pair = vec![0.0f32; 2 * n3];
-    let mut frame_buf = vec![0.0f32; n3];
+    // Frames waiting for the IMU, and the buffers of those already run, reused.
+    let mut spare: Vec<Vec<f32>> = Vec::new();
     let mut flat = vec![0.0f32; IMU_VALUES];
     let mut session = Session::new();
     let mut imu = ImuBuffer::default();
@@ -341,11 +342,12 @@ pub fn replay(
                     continue;
                 }
                 let f = as_frame(&frame)?;
+                let mut buf = spare.pop().unwrap_or_else(|| vec![0.0f32; n3]);
                 match &mut input {
-                    Input::Rectify(r) => r.rectify_to_network(&f, &mut frame_buf)?,
-                    Input::Resize(r) => r.to_network(&f, (h, w), &mut frame_buf)?,
+                    Input::Rectify(r) => r.rectify_to_network(&f, &mut buf)?,
+                    Input::Resize(r) => r.to_network(&f, (h, w), &mut buf)?,
                 }
-                pending.push_back((time, frame_buf.clone()));
+                pending.push_back((time, buf));
             }
         }
         // A frame waits until the IMU (moved onto the camera's clock) has reached it.
@@ -356,6 +358,7 @@ pub fn replay(
             let (_, frame) = pending.pop_front().expect("a front");
             pair.copy_within(n3.., 0);
             pair[n3..].copy_from_slice(&frame);
+            spare.push(frame);
             if let Some(t0) = prev {
                 let window = imu.window(t0, t1, &imu_topic)?;
                 flat.copy_from_slice(window.as_flattened());
