@@ -1,6 +1,7 @@
 //! conv2d forward, input-gradient and weight-gradient for the eight UL-VIO visual-encoder
-//! layers (trained weights: `ULVIO_WEIGHTS`, default the embedded ones) at 256 x 512,
-//! batch 1, on 2 threads (`ULVIO_THREADS` to change), in GFLOP/s; and the
+//! layers (trained weights: `ULVIO_WEIGHTS`, default the embedded ones) at 256 x 512
+//! (`ULVIO_SIZE=HxW` to change), batch 1, on 2 threads (`ULVIO_THREADS` to change), in
+//! GFLOP/s; and the
 //! whole encoder's conv + BatchNorm + LeakyReLU chain.
 //!
 //! `cargo bench -p ulvio-benches --bench conv`; criterion's "elem/s" is FLOP/s (2 per MAC). A table
@@ -59,6 +60,14 @@ fn layers(h: usize, w: usize) -> Vec<Layer> {
         .collect()
 }
 
+/// `ULVIO_SIZE` as (height, width), 256 x 512 when unset.
+fn bench_size() -> (usize, usize) {
+    let s = std::env::var("ULVIO_SIZE").unwrap_or_else(|_| "256x512".into());
+    s.split_once('x')
+        .and_then(|(h, w)| Some((h.parse().ok()?, w.parse().ok()?)))
+        .unwrap_or_else(|| panic!("ULVIO_SIZE must be HxW, got {s}"))
+}
+
 fn median_ms(mut f: impl FnMut()) -> f64 {
     for _ in 0..5 {
         f();
@@ -107,10 +116,14 @@ fn encoder_forward(ls: &mut [Layer], s: &mut Scratch) {
 fn bench(c: &mut Criterion) {
     let threads = benches::bench_threads();
     let pool = Threads::new(threads).unwrap();
-    let mut ls = layers(256, 512);
+    let (h, w) = bench_size();
+    let mut ls = layers(h, w);
     let mut s = Scratch::new();
     pool.install(|| {
-        println!("\n{threads} threads, 256 x 512, batch 1: median ms (GFLOP/s)");
+        println!(
+            "\n{threads} threads, {h} x {w}, batch 1, kernels {:?}: median ms (GFLOP/s)",
+            tensor::simd::level()
+        );
         println!(
             "{:<8} {:>8} {:>18} {:>18} {:>18}",
             "layer", "MMAC", "forward", "input grad", "weight grad"
@@ -140,7 +153,7 @@ fn bench(c: &mut Criterion) {
             "sum of conv forwards {total:.3} ms; encoder convs + BN + LeakyReLU {enc:.3} ms\n"
         );
     });
-    let mut group = c.benchmark_group("conv2d_256x512");
+    let mut group = c.benchmark_group(format!("conv2d_{h}x{w}"));
     for l in ls.iter_mut() {
         group.throughput(Throughput::Elements(2 * l.g.macs() as u64));
         group.bench_function(format!("{}/forward", l.name), |b| {
@@ -160,7 +173,7 @@ fn bench(c: &mut Criterion) {
         });
     }
     group.finish();
-    c.bench_function("visual_encoder_convs_256x512", |b| {
+    c.bench_function(&format!("visual_encoder_convs_{h}x{w}"), |b| {
         b.iter(|| pool.install(|| encoder_forward(&mut ls, &mut s)))
     });
 }

@@ -9,19 +9,89 @@
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
-/// An instruction-set level, from the baseline up.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+/// An instruction-set level, from the baseline up. Each CPU architecture has its own levels
+/// (x86-64: baseline, AVX2, AVX-512; aarch64: baseline, NEON); the order is what caps compare.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Level {
-    /// What the build targets (SSE2 on x86-64, NEON on aarch64): plain Rust loops.
+    /// Plain Rust loops, vectorised by LLVM for what the build targets (SSE2 on x86-64, NEON
+    /// on aarch64), without the hand-written kernels.
     Baseline,
+    /// aarch64's hand-written NEON kernels (every aarch64 CPU has NEON).
+    Neon,
     /// x86-64 with AVX2 and FMA (x86-64-v3).
     Avx2,
     /// x86-64 with AVX-512F besides.
     Avx512,
 }
 
-/// The cap set by [`set_max_level`] (255: none).
-static CAP: AtomicU8 = AtomicU8::new(u8::MAX);
+impl Level {
+    /// Every level, lowest first.
+    pub const ALL: [Level; 4] = [Level::Baseline, Level::Neon, Level::Avx2, Level::Avx512];
+
+    /// The name [`Level::from_str`](std::str::FromStr) reads and `Display` writes:
+    /// `baseline`, `neon`, `avx2` or `avx512`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Baseline => "baseline",
+            Level::Neon => "neon",
+            Level::Avx2 => "avx2",
+            Level::Avx512 => "avx512",
+        }
+    }
+
+    /// Whether the level belongs to the architecture this build is for.
+    fn native(self) -> bool {
+        match self {
+            Level::Baseline => true,
+            Level::Neon => cfg!(target_arch = "aarch64"),
+            Level::Avx2 | Level::Avx512 => cfg!(target_arch = "x86_64"),
+        }
+    }
+}
+
+impl std::fmt::Display for Level {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A level name that is none of `baseline`, `neon`, `avx2`, `avx512`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ParseLevelError(pub String);
+
+impl std::fmt::Display for ParseLevelError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "unknown kernel level {:?} (expected baseline, neon, avx2 or avx512)",
+            self.0
+        )
+    }
+}
+
+impl std::error::Error for ParseLevelError {}
+
+impl std::str::FromStr for Level {
+    type Err = ParseLevelError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let t = s.trim().to_ascii_lowercase();
+        Level::ALL
+            .into_iter()
+            .find(|l| l.name() == t)
+            .ok_or_else(|| ParseLevelError(s.to_string()))
+    }
+}
+
+/// The environment variable that caps the level for a process (`baseline`, `neon`, `avx2`,
+/// `avx512`), read once, before the first kernel runs, unless [`set_max_level`] came first.
+pub const ENV_VAR: &str = "ULVIO_SIMD";
+
+/// The cap: a [`Level`]'s index in [`Level::ALL`], [`NONE`] for none, [`UNREAD`] before
+/// [`ENV_VAR`] is read.
+static CAP: AtomicU8 = AtomicU8::new(UNREAD);
+const NONE: u8 = u8::MAX;
+const UNREAD: u8 = u8::MAX - 1;
 
 fn detected() -> Level {
     #[cfg(target_arch = "x86_64")]
@@ -37,30 +107,65 @@ fn detected() -> Level {
             }
         })
     }
-    #[cfg(not(target_arch = "x86_64"))]
+    #[cfg(target_arch = "aarch64")]
+    return Level::Neon;
+    #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
     Level::Baseline
 }
 
-/// The level the kernels use now: the CPU's, capped by [`set_max_level`].
+/// The cap [`ENV_VAR`] asks for: `Ok(None)` when it is unset or empty, an error naming the
+/// value when it is not a level. (The kernels ignore a value they cannot read; a program
+/// that reads its environment calls this to report it.)
+pub fn env_cap() -> Result<Option<Level>, ParseLevelError> {
+    match std::env::var(ENV_VAR) {
+        Ok(v) if !v.trim().is_empty() => v.parse().map(Some),
+        _ => Ok(None),
+    }
+}
+
+fn encode(cap: Option<Level>) -> u8 {
+    cap.map_or(NONE, |l| l as u8)
+}
+
+/// The cap now in force, reading [`ENV_VAR`] the first time.
+fn cap() -> Option<Level> {
+    let mut c = CAP.load(Ordering::Relaxed);
+    if c == UNREAD {
+        let from_env = encode(env_cap().ok().flatten());
+        // A `set_max_level` that raced ahead wins.
+        c = match CAP.compare_exchange(UNREAD, from_env, Ordering::Relaxed, Ordering::Relaxed) {
+            Ok(_) => from_env,
+            Err(now) => now,
+        };
+    }
+    Level::ALL.get(c as usize).copied()
+}
+
+/// The level the kernels use now: the CPU's, capped by [`set_max_level`] or [`ENV_VAR`] to
+/// the highest level of this architecture at or below the cap.
 #[inline]
 pub fn level() -> Level {
     let d = detected();
-    match CAP.load(Ordering::Relaxed) {
-        0 => Level::Baseline,
-        1 => d.min(Level::Avx2),
+    match cap() {
+        Some(c) if c < d => Level::ALL
+            .into_iter()
+            .rev()
+            .find(|l| *l <= c && l.native())
+            .unwrap_or(Level::Baseline),
         _ => d,
     }
 }
 
-/// Caps the level for the whole process (`None` lifts the cap): to check that the fallbacks
-/// give the same results, or to time them. Kernels read it at each call.
+/// The highest level this CPU has, whatever the cap.
+pub fn detected_level() -> Level {
+    detected()
+}
+
+/// Caps the level for the whole process (`None` lifts the cap), overriding [`ENV_VAR`]: to
+/// check that the fallbacks give the same results, or to time them. Kernels read it at each
+/// call.
 pub fn set_max_level(cap: Option<Level>) {
-    let v = match cap {
-        Some(Level::Baseline) => 0,
-        Some(Level::Avx2) => 1,
-        Some(Level::Avx512) | None => u8::MAX,
-    };
-    CAP.store(v, Ordering::Relaxed);
+    CAP.store(encode(cap), Ordering::Relaxed);
 }
 
 /// Defines a function whose body is compiled twice, for the build's baseline and, on x86-64,

@@ -12,6 +12,8 @@
 
 use crate::conv::{Conv2dGeom, Epilogue};
 use crate::scratch::{Scratch, SyncPtr, WeightKey};
+#[allow(unused_imports)]
+use crate::simd::Level;
 
 /// Whether [`crate::conv::conv2d_forward`] takes this path: for few output channels, where
 /// im2col would write `K` values per 8 multiply-adds, and for strided layers with few input
@@ -36,6 +38,9 @@ const LANES: usize = 8;
 const COLS: usize = 16;
 /// Floats of slab a band aims at.
 const SLAB_FLOATS: usize = 64 * 1024;
+/// Floats a slab buffer holds past the band's slab, so that the AVX2 and NEON blocks load a
+/// row's last pixels as a whole vector (the lanes past the row are computed, never stored).
+const SLACK: usize = 16;
 
 struct Layout {
     /// Floats per phase row: output columns plus the taps' reach.
@@ -304,11 +309,10 @@ unsafe fn band(
     let len = g.cin * rows * g.sw * lay.wq;
     let slab: &[f32] = match slab {
         Slab::Fill(buf) => {
-            let slab = &mut buf[..len];
-            fill_slab(g, lay.wq, x, oy0 * g.sh, rows, slab);
-            slab
+            fill_slab(g, lay.wq, x, oy0 * g.sh, rows, &mut buf[..len]);
+            &buf[..len + SLACK]
         }
-        Slab::Filled(slab) => &slab[..len],
+        Slab::Filled(slab) => &slab[..len + SLACK],
     };
     // Each tap's slab offset, computed once (the divisions by the stride stay out of the loop).
     idx.clear();
@@ -321,9 +325,14 @@ unsafe fn band(
     }
     let offs = &idx[..];
     #[cfg(target_arch = "x86_64")]
-    if wide() {
-        band_wide(g, lay, wt, (oy0, oy1), slab, offs, dst, ep, blks);
-        return;
+    match crate::simd::level() {
+        Level::Avx512 => return band_wide(g, lay, wt, (oy0, oy1), slab, offs, dst, ep, blks),
+        Level::Avx2 => return band_avx2(g, lay, wt, (oy0, oy1), slab, offs, dst, ep, blks),
+        _ => {}
+    }
+    #[cfg(target_arch = "aarch64")]
+    if crate::simd::level() == Level::Neon {
+        return band_neon(g, lay, wt, (oy0, oy1), slab, offs, dst, ep, blks);
     }
     for oy in oy0..oy1 {
         for blk in blks.clone() {
@@ -337,10 +346,7 @@ unsafe fn band(
                 // Every tap reads `width` floats at a column below ow + (kw - 1) / sw = wq.
                 let xs = &slab[row0 + ox0..];
                 let mut acc = [[0f32; LANES]; LANES];
-                match width {
-                    LANES => block_8(offs, xs, wb, &mut acc),
-                    _ => block_scalar(offs, xs, wb, width, &mut acc),
-                }
+                block_scalar(offs, xs, wb, width, &mut acc);
                 for (c, a) in acc.iter_mut().enumerate().take(nco) {
                     if let Some(ep) = ep {
                         ep.apply(co0 + c, &mut a[..width]);
@@ -385,7 +391,10 @@ pub(crate) fn thin_forward(
     let spatial = g.n * bands;
     let parts = crate::conv::channel_parts(spatial, nblk, 2);
     let slabs = (parts > 1).then(|| fill_slabs(g, &lay, x, slab_len, scratch));
-    let (shared, buf_len) = (slabs.as_deref(), if parts > 1 { 0 } else { slab_len });
+    let (shared, buf_len) = (
+        slabs.as_deref(),
+        if parts > 1 { 0 } else { slab_len + SLACK },
+    );
     scratch.run_dynamic(spatial * parts, buf_len, 0, |t, buf| {
         let (t, part) = (t / parts, t % parts);
         let blks = part * nblk / parts..(part + 1) * nblk / parts;
@@ -394,7 +403,7 @@ pub(crate) fn thin_forward(
         let oy1 = (oy0 + lay.band_rows).min(g.oh);
         let chw = g.cin * g.h * g.w;
         let slab = match shared {
-            Some(all) => Slab::Filled(&all[t * slab_len..][..slab_len]),
+            Some(all) => Slab::Filled(&all[t * slab_len..][..slab_len + SLACK]),
             None => Slab::Fill(&mut buf.col),
         };
         let dst = Dst {
@@ -437,7 +446,7 @@ fn fill_slabs(
     let bands = g.oh.div_ceil(lay.band_rows);
     let spatial = g.n * bands;
     let mut slabs = std::mem::take(&mut scratch.slabs);
-    slabs.resize(spatial * slab_len, 0.0);
+    slabs.resize(spatial * slab_len + SLACK, 0.0);
     let runs = (2 * rayon::current_num_threads()).min(g.cin);
     let out = SyncPtr(slabs.as_mut_ptr());
     let span = g.sw * lay.wq;
@@ -488,7 +497,8 @@ pub(crate) fn thin_chain_forward(
     );
     let (wt1, wt2) = (&wt1_buf[..], &wt2_buf[..]);
     let yp = SyncPtr(y2.as_mut_ptr());
-    scratch.run_dynamic(g1.n * bands, slab1 + slab2, t1_len, |t, buf| {
+    // conv1's slab is consumed before conv2's is filled: one buffer holds either.
+    scratch.run_dynamic(g1.n * bands, slab1.max(slab2) + SLACK, t1_len, |t, buf| {
         let (ni, b) = (t / bands, t % bands);
         let oy0 = b * lay2.band_rows;
         let oy1 = (oy0 + lay2.band_rows).min(g2.oh);
@@ -498,7 +508,6 @@ pub(crate) fn thin_chain_forward(
         if r1 <= r0 {
             return;
         }
-        let (s1, s2) = buf.col.split_at_mut(slab1);
         let t1 = &mut buf.acc[..g1.cout * (r1 - r0) * g1.ow];
         let chw = g1.cin * g1.h * g1.w;
         // SAFETY: `t1` is this worker's, with room for rows r0..r1 of every channel.
@@ -515,7 +524,7 @@ pub(crate) fn thin_chain_forward(
                 wt1,
                 x1,
                 (r0, r1),
-                Slab::Fill(s1),
+                Slab::Fill(&mut buf.col),
                 &mut buf.idx,
                 dst,
                 Some(ep1),
@@ -543,7 +552,7 @@ pub(crate) fn thin_chain_forward(
                 wt2,
                 t1,
                 (oy0, oy1),
-                Slab::Fill(s2),
+                Slab::Fill(&mut buf.col),
                 &mut buf.idx,
                 dst,
                 Some(ep2),
@@ -555,11 +564,64 @@ pub(crate) fn thin_chain_forward(
     give_back(scratch, k2, 1, wt2_buf);
 }
 
-/// [`band`] with AVX-512: the band's output pixels taken 16 at a time along each row (the
-/// last of a row masked), three such vectors a block whatever rows they fall in, so that the
-/// deep layers' rows of 8-32 outputs still fill the registers; each block runs over channel
-/// blocks `blks`, with the same multiply-adds in the same order as [`band`]'s 8-column blocks.
-/// (Three vectors of 24 accumulators are faster on the whole network than blocks of 8 x 32:
+/// Up to three pixel vectors of a block: where each starts in the slab and in a channel's
+/// output plane, and how many of its lanes are pixels; with rows of at most half a vector
+/// (AVX-512 only), also where a second row in the upper half starts, and its width (0 for
+/// none: a band's last odd row).
+#[derive(Default)]
+struct Vectors {
+    n: usize,
+    x: [usize; 3],
+    y: [usize; 3],
+    width: [usize; 3],
+    x2: [usize; 3],
+    y2: [usize; 3],
+    width2: [usize; 3],
+}
+
+impl Vectors {
+    /// The next group of a band's output pixels from `at` (row, column), `cols` at a time
+    /// along each row and up to three vectors a group whatever rows they fall in, so that the
+    /// deep layers' short rows still fill the registers; `at` moves past them.
+    #[inline(always)]
+    fn next(
+        g: &Conv2dGeom,
+        lay: &Layout,
+        (oy0, oy1): (usize, usize),
+        dst: &Dst,
+        (cols, pair): (usize, bool),
+        at: &mut (usize, usize),
+    ) -> Vectors {
+        let row = g.sh * g.sw * lay.wq;
+        let (mut oy, mut ox) = *at;
+        let mut v = Vectors::default();
+        while v.n < 3 && oy < oy1 {
+            let width = (g.ow - ox).min(cols);
+            v.x[v.n] = (oy - oy0) * row + ox;
+            v.y[v.n] = (oy - dst.row0) * g.ow + ox;
+            v.width[v.n] = width;
+            ox += width;
+            if ox == g.ow {
+                (oy, ox) = (oy + 1, 0);
+                if pair && oy < oy1 {
+                    v.x2[v.n] = v.x[v.n] + row;
+                    v.y2[v.n] = v.y[v.n] + g.ow;
+                    v.width2[v.n] = g.ow;
+                    oy += 1;
+                }
+            }
+            v.n += 1;
+        }
+        *at = (oy, ox);
+        v
+    }
+}
+
+/// [`band`] with AVX-512: the band's output pixels in groups of up to three vectors of 16
+/// ([`Vectors::next`], the last of a row masked), each group run over channel blocks `blks`
+/// with the same multiply-adds in the same order as [`band`]'s 8-column blocks. Rows of at
+/// most 8 outputs (conv5_1 at 128 x 256) go two to a vector, one in each half. (Three vectors
+/// of 24 accumulators are faster on the whole network than blocks of 8 x 32:
 /// docs/performance.md.)
 ///
 /// # Safety
@@ -580,33 +642,10 @@ unsafe fn band_wide(
 ) {
     let k = g.k();
     let xs = slab.as_ptr();
-    // Rows of at most 8 outputs (conv5_1 at 128 x 256: 8) go two to a vector, one in each
-    // half, rather than one to a half-empty vector.
     let pair = g.ow <= COLS / 2;
-    let row_mask = (u32::MAX >> (32 - g.ow.min(COLS))) as u16;
-    // The next vector: output row and first column.
-    let (mut oy, mut ox) = (oy0, 0);
-    while oy < oy1 {
-        let mut v = Vectors::default();
-        while v.n < 3 && oy < oy1 {
-            let width = (g.ow - ox).min(COLS);
-            v.x[v.n] = (oy - oy0) * g.sh * g.sw * lay.wq + ox;
-            v.y[v.n] = (oy - dst.row0) * g.ow + ox;
-            v.mask[v.n] = (u32::MAX >> (32 - width)) as u16;
-            ox += width;
-            if ox == g.ow {
-                (oy, ox) = (oy + 1, 0);
-                if pair && oy < oy1 {
-                    // The next row in lanes 8.., read and written 8 floats before its start
-                    // (those lanes masked off).
-                    v.x2[v.n] = v.x[v.n] + g.sh * g.sw * lay.wq;
-                    v.y2[v.n] = v.y[v.n] + g.ow;
-                    v.mask2[v.n] = row_mask << (COLS / 2);
-                    oy += 1;
-                }
-            }
-            v.n += 1;
-        }
+    let mut at = (oy0, 0);
+    while at.0 < oy1 {
+        let v = Vectors::next(g, lay, (oy0, oy1), &dst, (COLS, pair), &mut at);
         // The group's slab stays in cache across the channel blocks (the other order, each
         // block's weights kept across the groups, measured the same).
         for blk in blks.clone() {
@@ -642,19 +681,11 @@ unsafe fn band_wide(
     }
 }
 
-/// Up to three pixel vectors of a [`band_wide`] block: where each starts in the slab and in a
-/// channel's output plane, and which of its 16 lanes are pixels; with rows of 8 or fewer
-/// outputs, also where the second row of the vector (lanes 8..) starts, and its lanes (none
-/// for a band's last odd row).
-#[derive(Default)]
-struct Vectors {
-    n: usize,
-    x: [usize; 3],
-    y: [usize; 3],
-    mask: [u16; 3],
-    x2: [usize; 3],
-    y2: [usize; 3],
-    mask2: [u16; 3],
+/// The AVX-512 lane mask of a vector's first `width` lanes, shifted up by `at` lanes.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn mask16(width: usize, at: usize) -> u16 {
+    (((1u32 << width) - 1) << at) as u16
 }
 
 /// `a[c][v] = sum_t w[t][c] x[off_t + v.x[v]]` over every tap, for 8 channels and `V` pixel
@@ -676,17 +707,21 @@ unsafe fn block_8xv<const V: usize, const PAIR: bool>(
     let mut a = [[_mm512_setzero_ps(); V]; LANES];
     let mut base = [xs; V];
     let mut base2 = [xs; V];
+    let mut mask = [0u16; V];
+    let mut mask2 = [0u16; V];
     for j in 0..V {
         base[j] = xs.add(v.x[j]);
         // Lane 8 + i reads the second row's float i: the masked load starts 8 floats early.
         base2[j] = xs.wrapping_add(v.x2[j]).wrapping_sub(COLS / 2);
+        mask[j] = mask16(v.width[j], 0);
+        mask2[j] = mask16(v.width2[j], COLS / 2);
     }
     for (t, &off) in offs.iter().enumerate() {
         let mut xv = [_mm512_setzero_ps(); V];
         for j in 0..V {
-            xv[j] = _mm512_maskz_loadu_ps(v.mask[j], base[j].add(off));
+            xv[j] = _mm512_maskz_loadu_ps(mask[j], base[j].add(off));
             if PAIR {
-                xv[j] = _mm512_mask_loadu_ps(xv[j], v.mask2[j], base2[j].wrapping_add(off));
+                xv[j] = _mm512_mask_loadu_ps(xv[j], mask2[j], base2[j].wrapping_add(off));
             }
         }
         let wt = w.add(t * LANES);
@@ -721,20 +756,15 @@ unsafe fn store_8xv<const V: usize>(
     for (c, ac) in a.iter().enumerate().take(nco) {
         for (j, &a) in ac.iter().enumerate() {
             let r = epilogue_16(a, ep, co0 + c);
-            _mm512_mask_storeu_ps(out.add(c * cstride + v.y[j]), v.mask[j], r);
-            if v.mask2[j] != 0 {
+            _mm512_mask_storeu_ps(out.add(c * cstride + v.y[j]), mask16(v.width[j], 0), r);
+            if v.width2[j] != 0 {
                 let at = out
                     .wrapping_add(c * cstride + v.y2[j])
                     .wrapping_sub(COLS / 2);
-                _mm512_mask_storeu_ps(at, v.mask2[j], r);
+                _mm512_mask_storeu_ps(at, mask16(v.width2[j], COLS / 2), r);
             }
         }
     }
-}
-
-/// Whether the AVX-512 blocks ([`band_wide`]) can run here.
-fn wide() -> bool {
-    crate::simd::level() >= crate::simd::Level::Avx512
 }
 
 /// Channel `c`'s epilogue on 16 lanes in registers: the same operations, in the same order,
@@ -763,86 +793,374 @@ unsafe fn epilogue_16(
     v
 }
 
-/// The 8-column block in AVX2 registers where the CPU has them (and AVX-512 is missing),
-/// else [`block_scalar`].
-///
-/// # Safety
-/// `x` must hold 8 floats at every offset in `offs`, and `w` 8 per tap.
-#[inline]
-unsafe fn block_8(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; LANES]; LANES]) {
-    #[cfg(target_arch = "x86_64")]
-    if crate::simd::level() >= crate::simd::Level::Avx2 {
-        return block_8_avx2(offs, x, w, acc);
-    }
-    #[cfg(target_arch = "aarch64")]
-    return block_8_neon(offs, x, w, acc);
-    #[allow(unreachable_code)]
-    block_scalar(offs, x, w, LANES, acc);
-}
+/// Output channels of an AVX2 block: 4 channels x 3 vectors of 8 pixels are 12 of the 16
+/// ymm registers, leaving 3 for the pixels and 1 for a weight (8 x 2 would spill).
+const AVX2_CH: usize = 4;
 
-/// [`block_8`] in NEON registers (every aarch64 CPU has them): 16 accumulators of 4 lanes,
-/// each tap's 8 weights loaded once as two vectors and used lane by lane.
+/// [`band`] with AVX2 and FMA: groups of up to three vectors of 8 pixels ([`Vectors::next`];
+/// a row's last vector loaded whole from the slab's slack and stored masked), each run over
+/// channel blocks `blks` in halves of [`AVX2_CH`] channels, with the same multiply-adds in
+/// the same order as [`band`]'s blocks.
 ///
 /// # Safety
-/// As [`block_8`].
-#[cfg(target_arch = "aarch64")]
-unsafe fn block_8_neon(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; LANES]; LANES]) {
-    use std::arch::aarch64::*;
-    let (xp, wp) = (x.as_ptr(), w.as_ptr());
-    let mut lo = [vdupq_n_f32(0.0); LANES];
-    let mut hi = [vdupq_n_f32(0.0); LANES];
-    for (t, &off) in offs.iter().enumerate() {
-        let (x0, x1) = (vld1q_f32(xp.add(off)), vld1q_f32(xp.add(off + 4)));
-        let (w0, w1) = (
-            vld1q_f32(wp.add(t * LANES)),
-            vld1q_f32(wp.add(t * LANES + 4)),
-        );
-        macro_rules! lane {
-            ($c:expr, $w:ident, $l:expr) => {
-                lo[$c] = vfmaq_laneq_f32::<$l>(lo[$c], x0, $w);
-                hi[$c] = vfmaq_laneq_f32::<$l>(hi[$c], x1, $w);
-            };
-        }
-        lane!(0, w0, 0);
-        lane!(1, w0, 1);
-        lane!(2, w0, 2);
-        lane!(3, w0, 3);
-        lane!(4, w1, 0);
-        lane!(5, w1, 1);
-        lane!(6, w1, 2);
-        lane!(7, w1, 3);
-    }
-    for c in 0..LANES {
-        vst1q_f32(acc[c].as_mut_ptr(), lo[c]);
-        vst1q_f32(acc[c].as_mut_ptr().add(4), hi[c]);
-    }
-}
-
-/// [`block_8`] in AVX2 registers: one load feeds 8 FMAs of 8 lanes.
-///
-/// # Safety
-/// AVX2 and FMA must be available; as [`block_8`] otherwise.
+/// As [`band`]; the slab is filled, holds [`SLACK`] floats past its end, and `offs` holds the
+/// tap offsets.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn block_8_avx2(offs: &[usize], x: &[f32], w: &[f32], acc: &mut [[f32; LANES]; LANES]) {
-    use std::arch::x86_64::*;
-    let (xp, wp) = (x.as_ptr(), w.as_ptr());
-    let mut a = [_mm256_setzero_ps(); LANES];
-    for (t, &off) in offs.iter().enumerate() {
-        let xv = _mm256_loadu_ps(xp.add(off));
-        let wt = wp.add(t * LANES);
-        for (c, ac) in a.iter_mut().enumerate() {
-            *ac = _mm256_fmadd_ps(_mm256_broadcast_ss(&*wt.add(c)), xv, *ac);
+#[allow(clippy::too_many_arguments)]
+unsafe fn band_avx2(
+    g: &Conv2dGeom,
+    lay: &Layout,
+    wt: &[f32],
+    (oy0, oy1): (usize, usize),
+    slab: &[f32],
+    offs: &[usize],
+    dst: Dst,
+    ep: Option<&Epilogue>,
+    blks: std::ops::Range<usize>,
+) {
+    let k = g.k();
+    let xs = slab.as_ptr();
+    let mut at = (oy0, 0);
+    while at.0 < oy1 {
+        let v = Vectors::next(g, lay, (oy0, oy1), &dst, (8, false), &mut at);
+        for blk in blks.clone() {
+            let co0 = blk * LANES;
+            let nco = (g.cout - co0).min(LANES);
+            for c0 in (0..nco).step_by(AVX2_CH) {
+                let wb = wt[blk * k * LANES + c0..][..(k - 1) * LANES + AVX2_CH].as_ptr();
+                let out = dst.base.get().add((co0 + c0) * dst.cstride);
+                let (c, n) = (dst.cstride, (nco - c0).min(AVX2_CH));
+                let v = &v;
+                macro_rules! block {
+                    ($n:literal) => {
+                        store_avx2(
+                            block_avx2::<$n>(offs, xs, v, wb),
+                            v,
+                            out,
+                            c,
+                            n,
+                            ep,
+                            co0 + c0,
+                        )
+                    };
+                }
+                match v.n {
+                    3 => block!(3),
+                    2 => block!(2),
+                    _ => block!(1),
+                }
+            }
         }
     }
-    for (c, ac) in a.iter().enumerate() {
-        _mm256_storeu_ps(acc[c].as_mut_ptr(), *ac);
+}
+
+/// `a[c][v] = sum_t w[t][c] x[off_t + v.x[v]]` over every tap, for [`AVX2_CH`] channels (the
+/// weights of tap `t` at `w + 8 t`) and `V` vectors of 8 pixels: each tap's `V` loads and 4
+/// broadcasts feed `4 V` FMAs.
+///
+/// # Safety
+/// AVX2 and FMA must be available; the slab at `xs` must hold 8 floats of each vector at every
+/// offset in `offs`, and `w` [`AVX2_CH`] weights 8 floats apart per tap.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn block_avx2<const V: usize>(
+    offs: &[usize],
+    xs: *const f32,
+    v: &Vectors,
+    w: *const f32,
+) -> [[std::arch::x86_64::__m256; V]; AVX2_CH] {
+    use std::arch::x86_64::*;
+    if V == 3 {
+        let a = block_avx2_4x3(offs, [v.x[0], v.x[1], v.x[2]].map(|x| xs.add(x)), w);
+        return std::array::from_fn(|c| std::array::from_fn(|j| a[c * 3 + j]));
+    }
+    let mut a = [[_mm256_setzero_ps(); V]; AVX2_CH];
+    let mut base = [xs; V];
+    for (b, &x) in base.iter_mut().zip(&v.x) {
+        *b = xs.add(x);
+    }
+    for (t, &off) in offs.iter().enumerate() {
+        let mut xv = [_mm256_setzero_ps(); V];
+        for j in 0..V {
+            xv[j] = _mm256_loadu_ps(base[j].add(off));
+        }
+        let wt = w.add(t * LANES);
+        for (c, ac) in a.iter_mut().enumerate() {
+            let wc = _mm256_broadcast_ss(&*wt.add(c));
+            for j in 0..V {
+                ac[j] = _mm256_fmadd_ps(wc, xv[j], ac[j]);
+            }
+        }
+    }
+    a
+}
+
+/// [`block_avx2`] for three vectors, in assembly: its 12 accumulators, 3 pixel vectors and a
+/// broadcast weight take all 16 ymm registers, where LLVM spills an accumulator through the
+/// stack every tap (a store-to-load chain that halves the speed). The same FMAs
+/// (`acc = w * x + acc`) in the same order.
+///
+/// # Safety
+/// AVX2 and FMA must be available; `offs` not empty, each base holding 8 floats at every
+/// offset in `offs`, and `w` [`AVX2_CH`] weights 8 floats apart per tap.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn block_avx2_4x3(
+    offs: &[usize],
+    base: [*const f32; 3],
+    w: *const f32,
+) -> [std::arch::x86_64::__m256; 12] {
+    use std::arch::x86_64::*;
+    let mut a = [_mm256_setzero_ps(); 12];
+    let [a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11] = &mut a;
+    debug_assert!(!offs.is_empty());
+    std::arch::asm!(
+        "2:",
+        "mov {o}, qword ptr [{offs}]",
+        "vmovups ymm12, ymmword ptr [{b0} + 4*{o}]",
+        "vmovups ymm13, ymmword ptr [{b1} + 4*{o}]",
+        "vmovups ymm14, ymmword ptr [{b2} + 4*{o}]",
+        "vbroadcastss ymm15, dword ptr [{w}]",
+        "vfmadd231ps {a0}, ymm15, ymm12",
+        "vfmadd231ps {a1}, ymm15, ymm13",
+        "vfmadd231ps {a2}, ymm15, ymm14",
+        "vbroadcastss ymm15, dword ptr [{w} + 4]",
+        "vfmadd231ps {a3}, ymm15, ymm12",
+        "vfmadd231ps {a4}, ymm15, ymm13",
+        "vfmadd231ps {a5}, ymm15, ymm14",
+        "vbroadcastss ymm15, dword ptr [{w} + 8]",
+        "vfmadd231ps {a6}, ymm15, ymm12",
+        "vfmadd231ps {a7}, ymm15, ymm13",
+        "vfmadd231ps {a8}, ymm15, ymm14",
+        "vbroadcastss ymm15, dword ptr [{w} + 12]",
+        "vfmadd231ps {a9}, ymm15, ymm12",
+        "vfmadd231ps {a10}, ymm15, ymm13",
+        "vfmadd231ps {a11}, ymm15, ymm14",
+        "add {offs}, 8",
+        "add {w}, 32",
+        "dec {n}",
+        "jnz 2b",
+        offs = inout(reg) offs.as_ptr() => _,
+        n = inout(reg) offs.len() => _,
+        w = inout(reg) w => _,
+        o = out(reg) _,
+        b0 = in(reg) base[0],
+        b1 = in(reg) base[1],
+        b2 = in(reg) base[2],
+        a0 = inout(ymm_reg) *a0,
+        a1 = inout(ymm_reg) *a1,
+        a2 = inout(ymm_reg) *a2,
+        a3 = inout(ymm_reg) *a3,
+        a4 = inout(ymm_reg) *a4,
+        a5 = inout(ymm_reg) *a5,
+        a6 = inout(ymm_reg) *a6,
+        a7 = inout(ymm_reg) *a7,
+        a8 = inout(ymm_reg) *a8,
+        a9 = inout(ymm_reg) *a9,
+        a10 = inout(ymm_reg) *a10,
+        a11 = inout(ymm_reg) *a11,
+        out("ymm12") _,
+        out("ymm13") _,
+        out("ymm14") _,
+        out("ymm15") _,
+        options(nostack, readonly),
+    );
+    a
+}
+
+/// Stores a [`block_avx2`] block's first `n` channels, channel `c` at `out + c * cstride`,
+/// with their epilogue applied in registers, each vector's lanes past its width masked off.
+///
+/// # Safety
+/// AVX2 must be available; each vector's pixels must be inside every channel's plane.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn store_avx2<const V: usize>(
+    a: [[std::arch::x86_64::__m256; V]; AVX2_CH],
+    v: &Vectors,
+    out: *mut f32,
+    cstride: usize,
+    n: usize,
+    ep: Option<&Epilogue>,
+    co0: usize,
+) {
+    use std::arch::x86_64::*;
+    let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    for (c, ac) in a.iter().enumerate().take(n) {
+        for (j, &a) in ac.iter().enumerate() {
+            let r = epilogue_8(a, ep, co0 + c);
+            let at = out.add(c * cstride + v.y[j]);
+            if v.width[j] == 8 {
+                _mm256_storeu_ps(at, r);
+            } else {
+                let mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(v.width[j] as i32), lanes);
+                _mm256_maskstore_ps(at, mask, r);
+            }
+        }
+    }
+}
+
+/// Channel `c`'s epilogue on 8 lanes in registers: the same operations, in the same order,
+/// as [`Epilogue::apply`].
+///
+/// # Safety
+/// AVX2 must be available; `ep` must hold channel `c`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn epilogue_8(
+    mut v: std::arch::x86_64::__m256,
+    ep: Option<&Epilogue>,
+    c: usize,
+) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::*;
+    if let Some(ep) = ep {
+        let k = _mm256_set1_ps(ep.scale[c]);
+        v = _mm256_add_ps(_mm256_mul_ps(v, k), _mm256_set1_ps(ep.shift[c]));
+        if let Some(a) = ep.slope {
+            // v where v > 0, else a * v (NaN compares false and stays NaN).
+            let pos = _mm256_cmp_ps::<_CMP_GT_OQ>(v, _mm256_setzero_ps());
+            v = _mm256_blendv_ps(_mm256_mul_ps(v, _mm256_set1_ps(a)), v, pos);
+        }
+    }
+    v
+}
+
+/// [`band`] with NEON: groups of up to three vectors of 4 pixels ([`Vectors::next`]; a row's
+/// last vector loaded whole from the slab's slack, its lanes past the row not stored), each
+/// run over channel blocks `blks` in 8 channels x 3 vectors: 24 of aarch64's 32 registers
+/// accumulate, each tap's 8 weights are two loads used lane by lane.
+///
+/// # Safety
+/// As [`band_avx2`].
+#[cfg(target_arch = "aarch64")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn band_neon(
+    g: &Conv2dGeom,
+    lay: &Layout,
+    wt: &[f32],
+    (oy0, oy1): (usize, usize),
+    slab: &[f32],
+    offs: &[usize],
+    dst: Dst,
+    ep: Option<&Epilogue>,
+    blks: std::ops::Range<usize>,
+) {
+    let k = g.k();
+    let xs = slab.as_ptr();
+    let mut at = (oy0, 0);
+    while at.0 < oy1 {
+        let v = Vectors::next(g, lay, (oy0, oy1), &dst, (4, false), &mut at);
+        for blk in blks.clone() {
+            let wb = wt[blk * k * LANES..][..k * LANES].as_ptr();
+            let co0 = blk * LANES;
+            let nco = (g.cout - co0).min(LANES);
+            let out = dst.base.get().add(co0 * dst.cstride);
+            let (c, v) = (dst.cstride, &v);
+            macro_rules! block {
+                ($n:literal) => {
+                    store_neon(block_neon::<$n>(offs, xs, v, wb), v, out, c, nco, ep, co0)
+                };
+            }
+            match v.n {
+                3 => block!(3),
+                2 => block!(2),
+                _ => block!(1),
+            }
+        }
+    }
+}
+
+/// `a[c][v] = sum_t w[t][c] x[off_t + v.x[v]]` over every tap, for 8 channels and `V` vectors
+/// of 4 pixels.
+///
+/// # Safety
+/// The slab at `xs` must hold 4 floats of each vector at every offset in `offs`, and `w` 8
+/// weights per tap.
+#[cfg(target_arch = "aarch64")]
+#[inline]
+unsafe fn block_neon<const V: usize>(
+    offs: &[usize],
+    xs: *const f32,
+    v: &Vectors,
+    w: *const f32,
+) -> [[std::arch::aarch64::float32x4_t; V]; LANES] {
+    use std::arch::aarch64::*;
+    let mut a = [[vdupq_n_f32(0.0); V]; LANES];
+    let mut base = [xs; V];
+    for (b, &x) in base.iter_mut().zip(&v.x) {
+        *b = xs.add(x);
+    }
+    for (t, &off) in offs.iter().enumerate() {
+        let mut xv = [vdupq_n_f32(0.0); V];
+        for j in 0..V {
+            xv[j] = vld1q_f32(base[j].add(off));
+        }
+        let (w0, w1) = (vld1q_f32(w.add(t * LANES)), vld1q_f32(w.add(t * LANES + 4)));
+        for j in 0..V {
+            a[0][j] = vfmaq_laneq_f32::<0>(a[0][j], xv[j], w0);
+            a[1][j] = vfmaq_laneq_f32::<1>(a[1][j], xv[j], w0);
+            a[2][j] = vfmaq_laneq_f32::<2>(a[2][j], xv[j], w0);
+            a[3][j] = vfmaq_laneq_f32::<3>(a[3][j], xv[j], w0);
+            a[4][j] = vfmaq_laneq_f32::<0>(a[4][j], xv[j], w1);
+            a[5][j] = vfmaq_laneq_f32::<1>(a[5][j], xv[j], w1);
+            a[6][j] = vfmaq_laneq_f32::<2>(a[6][j], xv[j], w1);
+            a[7][j] = vfmaq_laneq_f32::<3>(a[7][j], xv[j], w1);
+        }
+    }
+    a
+}
+
+/// Stores a [`block_neon`] block's first `nco` channels, channel `c` at `out + c * cstride`,
+/// with their epilogue applied in registers (the same operations, in the same order, as
+/// [`Epilogue::apply`]); a vector narrower than 4 goes through a copy.
+///
+/// # Safety
+/// Each vector's pixels must be inside every channel's plane.
+#[cfg(target_arch = "aarch64")]
+#[inline]
+unsafe fn store_neon<const V: usize>(
+    a: [[std::arch::aarch64::float32x4_t; V]; LANES],
+    v: &Vectors,
+    out: *mut f32,
+    cstride: usize,
+    nco: usize,
+    ep: Option<&Epilogue>,
+    co0: usize,
+) {
+    use std::arch::aarch64::*;
+    for (c, ac) in a.iter().enumerate().take(nco) {
+        for (j, &a) in ac.iter().enumerate() {
+            let mut r = a;
+            if let Some(ep) = ep {
+                let (k, b) = (ep.scale[co0 + c], ep.shift[co0 + c]);
+                r = vaddq_f32(vmulq_f32(r, vdupq_n_f32(k)), vdupq_n_f32(b));
+                if let Some(s) = ep.slope {
+                    // r where r > 0, else s * r (NaN compares false and stays NaN).
+                    let pos = vcgtq_f32(r, vdupq_n_f32(0.0));
+                    r = vbslq_f32(pos, r, vmulq_f32(r, vdupq_n_f32(s)));
+                }
+            }
+            let at = out.add(c * cstride + v.y[j]);
+            if v.width[j] == 4 {
+                vst1q_f32(at, r);
+            } else {
+                let mut tmp = [0f32; 4];
+                vst1q_f32(tmp.as_mut_ptr(), r);
+                std::ptr::copy_nonoverlapping(tmp.as_ptr(), at, v.width[j]);
+            }
+        }
     }
 }
 
 crate::multiversion! {
-/// The same block for any width up to 8, in plain Rust (the last columns of a row, and
-/// targets without AVX2 or NEON).
+/// The same block for any width up to 8, in plain Rust (the level without hand-written
+/// kernels).
 fn block_scalar(
     offs: &[usize],
     x: &[f32],

@@ -138,9 +138,9 @@ fn every_level_gives_the_same_bits() {
     let pool = Threads::new(2).unwrap();
     let full = level();
     let reference = pool.install(outputs);
-    for cap in [Level::Baseline, Level::Avx2] {
+    for cap in Level::ALL.into_iter().filter(|&l| l < full) {
         set_max_level(Some(cap));
-        assert_eq!(level(), full.min(cap));
+        assert!(level() <= cap, "{:?} under the cap {cap:?}", level());
         let got = pool.install(outputs);
         set_max_level(None);
         assert_eq!(got.len(), reference.len());
