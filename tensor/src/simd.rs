@@ -161,6 +161,30 @@ pub fn detected_level() -> Level {
     detected()
 }
 
+/// The CPU's model name as the system reports it (`model name` in Linux's `/proc/cpuinfo`;
+/// on ARM boards, which leave it out, the `CPU implementer` and `CPU part`), else the
+/// architecture: to name the machine beside a timing.
+pub fn cpu_name() -> String {
+    let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let field = |key: &str| {
+        info.lines()
+            .filter_map(|l| l.split_once(':'))
+            .find(|(k, _)| k.trim() == key)
+            .map(|(_, v)| v.trim().to_string())
+            .filter(|v| !v.is_empty())
+    };
+    field("model name")
+        .or_else(|| {
+            let part = field("CPU part")?;
+            Some(format!(
+                "{} CPU implementer {} part {part}",
+                std::env::consts::ARCH,
+                field("CPU implementer").unwrap_or_default()
+            ))
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
+}
+
 /// Caps the level for the whole process (`None` lifts the cap), overriding [`ENV_VAR`]: to
 /// check that the fallbacks give the same results, or to time them. Kernels read it at each
 /// call.

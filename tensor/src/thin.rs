@@ -819,39 +819,61 @@ unsafe fn band_avx2(
     ep: Option<&Epilogue>,
     blks: std::ops::Range<usize>,
 ) {
-    let k = g.k();
     let xs = slab.as_ptr();
+    // The group's slab stays in cache across the channel blocks (the other order, each
+    // block's weights kept across the groups, measured the same).
     let mut at = (oy0, 0);
     while at.0 < oy1 {
         let v = Vectors::next(g, lay, (oy0, oy1), &dst, (8, false), &mut at);
         for blk in blks.clone() {
-            let co0 = blk * LANES;
-            let nco = (g.cout - co0).min(LANES);
-            for c0 in (0..nco).step_by(AVX2_CH) {
-                let wb = wt[blk * k * LANES + c0..][..(k - 1) * LANES + AVX2_CH].as_ptr();
-                let out = dst.base.get().add((co0 + c0) * dst.cstride);
-                let (c, n) = (dst.cstride, (nco - c0).min(AVX2_CH));
-                let v = &v;
-                macro_rules! block {
-                    ($n:literal) => {
-                        store_avx2(
-                            block_avx2::<$n>(offs, xs, v, wb),
-                            v,
-                            out,
-                            c,
-                            n,
-                            ep,
-                            co0 + c0,
-                        )
-                    };
-                }
-                match v.n {
-                    3 => block!(3),
-                    2 => block!(2),
-                    _ => block!(1),
-                }
+            for c0 in (0..(g.cout - blk * LANES).min(LANES)).step_by(AVX2_CH) {
+                part_avx2(g, wt, xs, offs, &v, &dst, ep, (blk, c0));
             }
         }
+    }
+}
+
+/// One group of vectors `v` through channels `c0..c0 + 4` of channel block `blk`.
+///
+/// # Safety
+/// As [`band_avx2`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn part_avx2(
+    g: &Conv2dGeom,
+    wt: &[f32],
+    xs: *const f32,
+    offs: &[usize],
+    v: &Vectors,
+    dst: &Dst,
+    ep: Option<&Epilogue>,
+    (blk, c0): (usize, usize),
+) {
+    let k = g.k();
+    let co0 = blk * LANES;
+    let nco = (g.cout - co0).min(LANES);
+    let wb = wt[blk * k * LANES + c0..][..(k - 1) * LANES + AVX2_CH].as_ptr();
+    let out = dst.base.get().add((co0 + c0) * dst.cstride);
+    let (c, n) = (dst.cstride, (nco - c0).min(AVX2_CH));
+    macro_rules! block {
+        ($n:literal) => {
+            store_avx2(
+                block_avx2::<$n>(offs, xs, v, wb),
+                v,
+                out,
+                c,
+                n,
+                ep,
+                co0 + c0,
+            )
+        };
+    }
+    match v.n {
+        3 => block!(3),
+        2 => block!(2),
+        _ => block!(1),
     }
 }
 

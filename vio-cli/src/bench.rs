@@ -151,8 +151,8 @@ pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Error> {
     if o.json {
         let tr = train.map_or("null".to_string(), |v| format!("{v:.2}"));
         outln!(
-            "{{\"infer_ms\": {infer:.3}, \"tta_step_ms\": {tta:.3}, \"train_samples_per_s\": {tr}, \"peak_rss_mb\": {rss:.1}, \"threads\": {threads}, \"height\": {}, \"width\": {}, \"stream_ms_per_pair\": {stream_ms:.3}, \"stream_pairs\": {}, \"weights\": \"{}\", \"infer_alloc_bytes_per_frame\": {infer_alloc}, \"tta_alloc_bytes_per_step\": {tta_alloc}}}",
-            o.h, o.w, o.frames, weights_name(o)
+            "{{\"infer_ms\": {infer:.3}, \"tta_step_ms\": {tta:.3}, \"train_samples_per_s\": {tr}, \"peak_rss_mb\": {rss:.1}, \"threads\": {threads}, \"height\": {}, \"width\": {}, \"stream_ms_per_pair\": {stream_ms:.3}, \"stream_pairs\": {}, \"weights\": \"{}\", \"infer_alloc_bytes_per_frame\": {infer_alloc}, \"tta_alloc_bytes_per_step\": {tta_alloc}, \"kernels\": \"{}\", \"cpu\": {}}}",
+            o.h, o.w, o.frames, weights_name(o), tensor::simd::level(), format!("{:?}", tensor::simd::cpu_name())
         )?;
     } else {
         outln!(
@@ -160,6 +160,11 @@ pub fn run(o: &BenchOpts, threads: usize) -> Result<(), Error> {
             o.h,
             o.w,
             weights_name(o)
+        )?;
+        outln!(
+            "  {}, kernels {}",
+            tensor::simd::cpu_name(),
+            tensor::simd::level()
         )?;
         outln!("  inference per frame pair      {infer:8.3} ms (median of 30), {infer_alloc} bytes allocated a frame")?;
         outln!("  adaptation step (BN-only)     {tta:8.3} ms (median of 30), {tta_alloc} bytes allocated a step")?;

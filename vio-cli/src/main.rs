@@ -27,6 +27,10 @@ struct Cli {
     /// Worker threads for the tensor ops (0: one per core).
     #[arg(long, global = true, default_value_t = 0)]
     threads: usize,
+    /// Cap the kernels' instruction set: baseline, neon, avx2 or avx512 (default: the best
+    /// this CPU has, or the `ULVIO_SIMD` environment variable's).
+    #[arg(long, global = true, value_name = "LEVEL")]
+    simd: Option<tensor::simd::Level>,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -148,6 +152,12 @@ fn parse_size(s: &str) -> Result<(usize, usize), String> {
 }
 
 fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
+    match cli.simd {
+        Some(level) => tensor::simd::set_max_level(Some(level)),
+        None => {
+            tensor::simd::env_cap().map_err(|e| format!("{}: {e}", tensor::simd::ENV_VAR))?;
+        }
+    }
     let pool = tensor::Threads::new(cli.threads)?;
     match cli.cmd {
         Cmd::Info { weights } => {
@@ -295,9 +305,11 @@ fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
             .map_err(|e| e as Box<dyn std::error::Error>)?,
         Cmd::Env => {
             outln!("threads: {}", pool.count())?;
+            outln!("cpu: {}", tensor::simd::cpu_name())?;
             outln!(
-                "kernels: {:?} (chosen at run time; the build targets {})",
+                "kernels: {} (this CPU has {}; chosen at run time, the build targets {})",
                 tensor::simd::level(),
+                tensor::simd::detected_level(),
                 std::env::consts::ARCH
             )?;
         }
