@@ -1,6 +1,9 @@
-//! Row-major GEMM on faer, single-threaded inside: the callers parallelise over tiles.
+//! Row-major GEMM, single-threaded inside: the callers parallelise over tiles. faer's on
+//! x86-64; on aarch64 our own (`gemm_neon`), which allocates nothing once warm.
 
+#[cfg(not(target_arch = "aarch64"))]
 use faer::linalg::matmul::matmul;
+#[cfg(not(target_arch = "aarch64"))]
 use faer::{Accum, MatMut, MatRef, Par};
 
 /// A row-major matrix view: `rows x cols`, rows `stride` apart. `t` reads it transposed.
@@ -27,6 +30,7 @@ impl<'a> View<'a> {
         }
     }
 
+    #[cfg(not(target_arch = "aarch64"))]
     fn faer(self) -> MatRef<'a, f32> {
         assert!(
             self.cols <= self.stride && self.data.len() >= span(self.rows, self.cols, self.stride)
@@ -46,7 +50,7 @@ impl<'a> View<'a> {
 }
 
 /// Elements a `rows x cols` row-major block with row stride `stride` reaches.
-fn span(rows: usize, cols: usize, stride: usize) -> usize {
+pub(crate) fn span(rows: usize, cols: usize, stride: usize) -> usize {
     if rows == 0 || cols == 0 {
         0
     } else {
@@ -65,18 +69,11 @@ pub fn gemm(
     tb: bool,
     accumulate: bool,
 ) {
-    let a = if ta { a.faer().transpose() } else { a.faer() };
-    let b = if tb { b.faer().transpose() } else { b.faer() };
-    let (m, n) = (a.nrows(), b.ncols());
+    let m = if ta { a.cols } else { a.rows };
+    let n = if tb { b.rows } else { b.cols };
     assert!(n <= dst_stride && dst.len() >= span(m, n, dst_stride));
-    // SAFETY: the block lies inside `dst`, checked above.
-    let d = unsafe { MatMut::from_raw_parts_mut(dst.as_mut_ptr(), m, n, dst_stride as isize, 1) };
-    let acc = if accumulate {
-        Accum::Add
-    } else {
-        Accum::Replace
-    };
-    matmul(d, acc, a, b, 1.0f32, Par::Seq);
+    // SAFETY: the block lies inside `dst`, checked above, and `dst` is borrowed exclusively.
+    unsafe { gemm_raw(dst.as_mut_ptr(), dst_stride, a, ta, b, tb, accumulate) }
 }
 
 /// Like [`gemm`] but into a raw destination shared by tasks that write disjoint blocks.
@@ -93,13 +90,18 @@ pub(crate) unsafe fn gemm_raw(
     tb: bool,
     accumulate: bool,
 ) {
-    let a = if ta { a.faer().transpose() } else { a.faer() };
-    let b = if tb { b.faer().transpose() } else { b.faer() };
-    let d = MatMut::from_raw_parts_mut(dst, a.nrows(), b.ncols(), dst_stride as isize, 1);
-    let acc = if accumulate {
-        Accum::Add
-    } else {
-        Accum::Replace
-    };
-    matmul(d, acc, a, b, 1.0f32, Par::Seq);
+    #[cfg(target_arch = "aarch64")]
+    crate::gemm_neon::gemm(dst, dst_stride, a, ta, b, tb, accumulate);
+    #[cfg(not(target_arch = "aarch64"))]
+    {
+        let a = if ta { a.faer().transpose() } else { a.faer() };
+        let b = if tb { b.faer().transpose() } else { b.faer() };
+        let d = MatMut::from_raw_parts_mut(dst, a.nrows(), b.ncols(), dst_stride as isize, 1);
+        let acc = if accumulate {
+            Accum::Add
+        } else {
+            Accum::Replace
+        };
+        matmul(d, acc, a, b, 1.0f32, Par::Seq);
+    }
 }

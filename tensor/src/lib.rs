@@ -22,6 +22,8 @@ pub mod dropout;
 pub mod elementwise;
 mod error;
 pub mod gemm;
+#[cfg(target_arch = "aarch64")]
+mod gemm_neon;
 pub mod layout;
 pub mod linear;
 pub mod reduce;
