@@ -35,6 +35,7 @@ fn deep(g: &Conv2dGeom) -> bool {
 /// Output channels of a register block.
 const LANES: usize = 8;
 /// Pixels of an AVX-512 vector.
+#[cfg(target_arch = "x86_64")]
 const COLS: usize = 16;
 /// Floats of slab a band aims at.
 const SLAB_FLOATS: usize = 64 * 1024;
@@ -795,6 +796,7 @@ unsafe fn epilogue_16(
 
 /// Output channels of an AVX2 block: 4 channels x 3 vectors of 8 pixels are 12 of the 16
 /// ymm registers, leaving 3 for the pixels and 1 for a weight (8 x 2 would spill).
+#[cfg(target_arch = "x86_64")]
 const AVX2_CH: usize = 4;
 
 /// [`band`] with AVX2 and FMA: groups of up to three vectors of 8 pixels ([`Vectors::next`];
