@@ -148,8 +148,10 @@ mod tests {
             }
             let mut nb = vec![f32::NAN; n * fout];
             linear_forward(&x, n, fin, &w, fout, None, &mut nb).unwrap();
+            // The bias enters the sum first or last: the two round apart by the same bound.
+            let tol = 2e-6 * (fin as f32).sqrt().max(1.0);
             for (a, (c, o)) in y.iter().zip(nb.iter().zip(b.iter().cycle())) {
-                assert!((a - (c + o)).abs() < 1e-6, "without bias: {c} + {o} vs {a}");
+                assert!((a - (c + o)).abs() < tol, "without bias: {c} + {o} vs {a}");
             }
         }
     }

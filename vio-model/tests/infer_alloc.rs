@@ -38,15 +38,7 @@ fn session_matches_pytorch_and_does_not_allocate_when_warm() {
                 .fused[0];
             fewest = fewest.min(tensor::alloc::allocations() - before);
         }
-        if cfg!(target_arch = "x86_64") {
-            assert_eq!(fewest, 0, "a warm inference allocated {fewest} times");
-        } else {
-            // Known gap (aarch64): faer's generic GEMM (gemm-common 0.19, `gemm.rs` lines 437
-            // and 490) allocates its packing buffers on every call, about two per GEMM; our own
-            // kernels allocate nothing. Bounded here so that anything more shows.
-            println!("a warm inference allocated {fewest} times (faer's GEMM packing)");
-            assert!(fewest <= 64, "a warm inference allocated {fewest} times");
-        }
+        assert_eq!(fewest, 0, "a warm inference allocated {fewest} times");
         assert_eq!(again, first[0]);
     });
 }

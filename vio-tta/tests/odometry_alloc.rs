@@ -65,18 +65,7 @@ fn warm_frames_allocate_nothing() {
             o.push_frame(&frame(k), t(k)).unwrap();
         }
         let resized = tensor::alloc::allocations() - n0;
-        if cfg!(target_arch = "x86_64") {
-            assert_eq!(fewest, 0, "four warm frames allocated {fewest} times");
-            assert_eq!(resized, 0, "six resized frames allocated {resized} times");
-        } else {
-            // Known gap (aarch64): faer's generic GEMM (gemm-common 0.19) allocates its packing
-            // buffers on every call; our own kernels allocate nothing. Bounded so more shows.
-            println!("four warm frames allocated {fewest} times (faer's GEMM packing)");
-            assert!(fewest <= 256, "four warm frames allocated {fewest} times");
-            assert!(
-                resized <= 512,
-                "six resized frames allocated {resized} times"
-            );
-        }
+        assert_eq!(fewest, 0, "four warm frames allocated {fewest} times");
+        assert_eq!(resized, 0, "six resized frames allocated {resized} times");
     });
 }

@@ -82,17 +82,7 @@ fn step_updates_only_visual_bn_by_sgd_and_is_allocation_free_when_warm() {
             r3 = a.step(&mut m, &pair, shape, &imu).unwrap();
             fewest = fewest.min(tensor::alloc::allocations() - n0);
         }
-        if cfg!(target_arch = "x86_64") {
-            assert_eq!(fewest, 0, "a warm adaptation step allocated {fewest} times");
-        } else {
-            // Known gap (aarch64): faer's generic GEMM (gemm-common 0.19) allocates its packing
-            // buffers on every call; our own kernels allocate nothing. Bounded so more shows.
-            println!("a warm adaptation step allocated {fewest} times (faer's GEMM packing)");
-            assert!(
-                fewest <= 256,
-                "a warm adaptation step allocated {fewest} times"
-            );
-        }
+        assert_eq!(fewest, 0, "a warm adaptation step allocated {fewest} times");
         assert!(
             r3.loss < r.loss,
             "three steps on the same pair reduce its loss: {} -> {}",
