@@ -42,8 +42,8 @@ awk -v size="$SIZE" '
     return n % 2 ? a[(n + 1) / 2] : (a[n / 2] + a[n / 2 + 1]) / 2
   }
   / ours \{/ {
-    r = $2; match($0, /"infer_ms": [0-9.]+/); ours[r] = substr($0, RSTART + 12, RLENGTH - 12)
-    match($0, /"tta_step_ms": [0-9.]+/); tta[r] = substr($0, RSTART + 15, RLENGTH - 15)
+    r = $2; match($0, /"infer_ms": [0-9.]+/); ours[r] = substr($0, RSTART + 12, RLENGTH - 12) + 0
+    match($0, /"tta_step_ms": [0-9.]+/); tta[r] = substr($0, RSTART + 15, RLENGTH - 15) + 0
     match($0, /"kernels": "[a-z0-9]+"/); kern = substr($0, RSTART + 12, RLENGTH - 13)
     match($0, /"cpu": "[^"]*"/); cpu = substr($0, RSTART + 8, RLENGTH - 9)
   }
