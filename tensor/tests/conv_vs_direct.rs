@@ -274,26 +274,14 @@ fn the_forward_is_bitwise_the_same_on_any_thread_count() {
         let one = on(1);
         for threads in [2, 3] {
             let other = on(threads);
-            if cfg!(target_arch = "x86_64") {
-                assert!(
-                    one.iter()
-                        .zip(&other)
-                        .all(|(a, b)| a.to_bits() == b.to_bits()),
-                    "{g:?} on {threads} threads"
-                );
-            } else {
-                // faer's GEMM kernels elsewhere (aarch64) sum in an order that follows the
-                // block's shape, and bands follow the thread count: equal to rounding only. A
-                // 576-term dot product (64 channels x 3 x 3) of values in [-1, 1] summed in
-                // another order differs by about sqrt(576) 2^-24 sum|terms| ~ 2e-4 (seen under
-                // qemu-aarch64: 1.4e-5).
-                let d = one
-                    .iter()
+            // Every kernel sums each output in one order whatever the bands and blocks: the
+            // GEMMs too (faer's on x86-64, the crate's own on aarch64).
+            assert!(
+                one.iter()
                     .zip(&other)
-                    .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
-                    .fold(0.0, f32::max);
-                assert!(d < 2e-4, "{g:?} on {threads} threads: {d}");
-            }
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{g:?} on {threads} threads"
+            );
         }
     }
 }
