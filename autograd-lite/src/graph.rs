@@ -8,9 +8,11 @@
 use crate::{ParamId, Params};
 use std::mem::take;
 use tensor::batchnorm::{batch_norm_backward, batch_norm_eval, batch_norm_train};
-use tensor::conv::{conv2d_backward_input, conv2d_backward_weight, conv2d_forward, Conv2dGeom};
+use tensor::conv::{
+    conv2d_backward_input, conv2d_backward_weight, conv2d_forward_keyed, Conv2dGeom,
+};
 use tensor::{dropout, elementwise as ew, layout, linear, reduce};
-use tensor::{Result, Scratch, Shape, Tensor, TensorError};
+use tensor::{Result, Scratch, Shape, Tensor, TensorError, WeightKey};
 
 /// A value in the graph: a node's output or a parameter.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -301,11 +303,20 @@ impl Graph {
     }
 
     fn conv(&mut self, x: Var, w: Var, g: Conv2dGeom) -> Result<Var> {
+        // A parameter's weights are named by its slot and version, so that the direct
+        // kernel's reordered copy is kept while they do not change (adaptation, inference).
+        let key = match w {
+            Var::Param(p) => Some(WeightKey {
+                slot: p.0,
+                version: self.params.get(p).version(),
+            }),
+            Var::Node(_) => None,
+        };
         self.push(Op::Conv { x, w, g }, g.out_shape(), &[x, w], |gr, n, s| {
-            conv2d_forward(
+            conv2d_forward_keyed(
                 &g,
                 gr.value(x).data(),
-                gr.value(w).data(),
+                (gr.value(w).data(), key),
                 n.value.data_mut(),
                 s,
             )

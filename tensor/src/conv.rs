@@ -437,6 +437,20 @@ pub fn conv2d_forward(
     forward(g, x, (w, None), y, scratch, None)
 }
 
+/// [`conv2d_forward`] with a `key` naming `w`'s values: the direct kernel keeps its reordered
+/// copy of them in `scratch` for the next call with the same key (as
+/// [`conv2d_forward_fused`]'s), which a graph's forward, frame after frame on frozen weights,
+/// would otherwise redo every call.
+pub fn conv2d_forward_keyed(
+    g: &Conv2dGeom,
+    x: &[f32],
+    (w, key): (&[f32], Option<WeightKey>),
+    y: &mut [f32],
+    scratch: &mut Scratch,
+) -> Result<()> {
+    forward(g, x, (w, key), y, scratch, None)
+}
+
 /// [`conv2d_forward`] with `ep` applied to every output value as it is stored (eval-mode
 /// BatchNorm and LeakyReLU fused into the convolution); `ep` needs `Cout` values of each.
 /// With a `key` naming `w`'s values, the direct kernel keeps its reordered copy of them in
