@@ -5,7 +5,9 @@
 #     as natively, to 1e-6 (our kernels give the same bits at every level, see
 #     tensor/tests/simd.rs; faer's GEMM and glibc's libm pick their own paths per CPU);
 #  2. aarch64: the tests of tensor, vio-data, vio-model and vio-tta, cross-compiled, under
-#     qemu-aarch64.
+#     qemu-aarch64: the NEON kernels against the plain-Rust level bit for bit
+#     (tensor/tests/simd.rs), the crate's own GEMM (tensor/tests/gemm_*.rs), and no
+#     allocation per warm frame or adaptation step.
 # Needs: apt-get install qemu-user gcc-aarch64-linux-gnu libc6-dev-arm64-cross;
 #        rustup target add aarch64-unknown-linux-gnu. Usage: scripts/any-cpu.sh [x86|arm|all]
 set -euo pipefail
