@@ -1,7 +1,7 @@
 //! SGD and Adam with PyTorch's update rules, over the parameters that require a gradient and
 //! have one.
 
-use crate::Params;
+use crate::{ParamId, Params};
 
 /// Plain SGD with optional momentum and weight decay, as `torch.optim.SGD`
 /// (`g += wd * p; buf = momentum * buf + g` (the first step `buf = g`); `p -= lr * buf`).
@@ -32,10 +32,14 @@ impl Sgd {
         if self.bufs.len() < params.len() {
             self.bufs.resize_with(params.len(), Vec::new);
         }
-        for (id, p) in params.iter_mut() {
-            if !p.requires_grad || !p.has_grad {
+        for id in (0..params.len()).map(ParamId) {
+            // Read first: a mutable access renews a parameter's version, and a frozen one
+            // (the convolutions' weights while BatchNorm adapts) must keep it, so that the
+            // kernels keep what they derived from its values.
+            if !params.get(id).requires_grad || !params.get(id).has_grad {
                 continue;
             }
+            let p = params.get_mut(id);
             let buf = &mut self.bufs[id.0];
             let first = buf.is_empty();
             if self.momentum != 0.0 && first {
@@ -111,10 +115,12 @@ impl Adam {
         if self.state.len() < params.len() {
             self.state.resize_with(params.len(), AdamState::default);
         }
-        for (id, p) in params.iter_mut() {
-            if !p.requires_grad || !p.has_grad {
+        for id in (0..params.len()).map(ParamId) {
+            // As in `Sgd::step`: only what it changes gets a new version.
+            if !params.get(id).requires_grad || !params.get(id).has_grad {
                 continue;
             }
+            let p = params.get_mut(id);
             let st = &mut self.state[id.0];
             if st.m.len() != p.value.numel() {
                 st.m = vec![0.0; p.value.numel()];
@@ -141,5 +147,40 @@ impl Adam {
                 *w -= step * *m / (v.sqrt() / bc2_sqrt + eps);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tensor::Tensor;
+
+    #[test]
+    fn a_step_renews_the_versions_of_what_it_changes_only() {
+        let mut p = Params::new();
+        let (frozen, trained, untouched) = (
+            p.add("w", Tensor::zeros([3])),
+            p.add("gamma", Tensor::zeros([3])),
+            p.add("beta", Tensor::zeros([3])),
+        );
+        p.set_requires_grad(frozen, false);
+        {
+            let t = p.get_mut(trained);
+            t.grad = Tensor::zeros([3]);
+            t.grad.data_mut().fill(1.0);
+            t.has_grad = true;
+        }
+        let versions = |p: &Params| [frozen, trained, untouched].map(|id| p.get(id).version());
+        let before = versions(&p);
+        Sgd::new(0.5).step(&mut p);
+        let sgd = versions(&p);
+        assert_eq!(sgd[0], before[0], "the frozen weights keep their version");
+        assert_ne!(sgd[1], before[1], "the stepped ones get a new one");
+        assert_eq!(sgd[2], before[2], "one without a gradient is not touched");
+        assert_eq!(p.get(trained).value.data(), &[-0.5; 3]);
+        Adam::new(0.1, 0.0).step(&mut p);
+        let adam = versions(&p);
+        assert_eq!((adam[0], adam[2]), (sgd[0], sgd[2]));
+        assert_ne!(adam[1], sgd[1]);
     }
 }
