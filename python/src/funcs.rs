@@ -115,7 +115,9 @@ fn to_f64(v: &[f32]) -> [f64; 6] {
 /// ``calib`` (Kalibr's ``camchain-imucam.yaml``; an EuRoC folder's own ``sensor.yaml`` files
 /// without it), the IMU rotated into the body frame onto the camera's clock, frames thinned to
 /// 10 Hz (``image_topic`` / ``imu_topic`` pick the topics when there are several); the
-/// trajectory has one pose per kept frame. With an :class:`Odometry` (calibrated beforehand),
+/// trajectory has one pose per kept frame, and what ``ulvio run`` would warn of (a camera that
+/// sees less than the network's view, a calibration without ``T_cam_imu``, a recording cut
+/// short) is issued as a :class:`UserWarning`. With an :class:`Odometry` (calibrated beforehand),
 /// the frames and IMU samples of a sequence are streamed
 /// through it instead, adapting as it goes (it is reset first; its own size applies).
 ///
@@ -160,7 +162,7 @@ pub fn run<'py>(
         let m = model.as_deref();
         let (net, threads) =
             py.detach(|| -> Res<_> { Ok((PyModel::build_or_embedded(m)?, pool(threads)?)) })?;
-        let (poses, _times) = interruptible(py, &threads, |stop| {
+        let (poses, _times, warnings) = interruptible(py, &threads, |stop| {
             crate::replay::replay(
                 &path,
                 calib.as_deref(),
@@ -170,6 +172,17 @@ pub fn run<'py>(
                 stop,
             )
         })?;
+        // What `ulvio run` prints once as a warning, Python's warnings machinery hears.
+        for w in warnings {
+            let msg = std::ffi::CString::new(w.replace('\0', " "))
+                .map_err(|e| Fail::input(e.to_string()))?;
+            PyErr::warn(
+                py,
+                &py.get_type::<pyo3::exceptions::PyUserWarning>(),
+                &msg,
+                1,
+            )?;
+        }
         return Ok(poses_to_array(py, &poses)?.into_any());
     }
     let (start, end) = frame_range(frames)?;

@@ -19,7 +19,9 @@ pub struct Topics {
 }
 
 /// Replays the recording at `path` through `model` at `(h, w)`: the trajectory (identity
-/// first) and the kept frames' stamps. `stop` is checked between events.
+/// first), the kept frames' stamps and the replay's warnings (a camera that sees less than the
+/// network's view, a calibration without `T_cam_imu`, a recording cut short). `stop` is checked
+/// between events.
 pub fn replay(
     path: &Path,
     calib: Option<&Path>,
@@ -27,7 +29,7 @@ pub fn replay(
     model: &UlVio,
     size: (usize, usize),
     stop: &AtomicBool,
-) -> Res<(Vec<Pose>, Vec<f64>)> {
+) -> Res<(Vec<Pose>, Vec<f64>, Vec<String>)> {
     if let Err(e) = std::fs::metadata(path) {
         return Err(Fail::io(path, &e));
     }
@@ -39,5 +41,5 @@ pub fn replay(
         !stop.load(Ordering::Relaxed)
     })
     .map_err(|e| Fail::from_source(&*e))?;
-    Ok((chain(&r.fused), r.times))
+    Ok((chain(&r.fused), r.times, r.warnings))
 }

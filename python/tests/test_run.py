@@ -190,3 +190,19 @@ def test_recording_arguments(tmp_path: Path) -> None:
         ulvio.run(bag, image_topic="/no/such/topic")
     with pytest.raises(ulvio.FileError):
         ulvio.run(tmp_path / "absent.bag")
+
+
+def test_recording_warnings_reach_python(tmp_path: Path) -> None:
+    bag = REC / "ros1.bag"
+    if not bag.exists():
+        pytest.skip(f"{bag} is absent")
+    # Kalibr's file without its T_cam_imu (and the timeshift that goes with it): the replay
+    # warns and takes the IMU as mounted like the training camera's.
+    lines = (REC / "camchain-imucam.yaml").read_text().splitlines()
+    start = lines.index("  T_cam_imu:")
+    kept = [ln for ln in lines[:start] + lines[start + 5 :] if "timeshift_cam_imu" not in ln]
+    calib = tmp_path / "no-extrinsics.yaml"
+    calib.write_text("\n".join(kept) + "\n")
+    with pytest.warns(UserWarning, match="no T_cam_imu"):
+        traj = ulvio.run(bag, calib=calib)
+    assert len(traj) >= 2

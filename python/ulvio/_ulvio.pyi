@@ -256,7 +256,8 @@ def run(
 ) -> npt.NDArray[np.float64]:
     """Runs a sequence or a recording (a ROS bag, an EuRoC folder; ``calib`` Kalibr's
     camchain) through the network and returns the trajectory ``(N, 4, 4)``: what ``ulvio run``
-    computes, or, with ``odometry``, the stream of a sequence through it (adapting)."""
+    computes, or, with ``odometry``, the stream of a sequence through it (adapting). A
+    recording's replay warnings (``ulvio run``'s) are issued as ``UserWarning``."""
 
 def eval(
     gt: _Poses,
