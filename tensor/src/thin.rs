@@ -280,6 +280,20 @@ struct Dst {
     row0: usize,
 }
 
+/// A band ready for the vector blocks: its output rows, filled slab (with [`SLACK`] floats
+/// past it) and tap offsets, where its outputs go, and the channel blocks to run.
+struct Ready<'a> {
+    g: &'a Conv2dGeom,
+    lay: &'a Layout,
+    wt: &'a [f32],
+    rows: (usize, usize),
+    slab: &'a [f32],
+    offs: &'a [usize],
+    dst: Dst,
+    ep: Option<&'a Epilogue<'a>>,
+    blks: std::ops::Range<usize>,
+}
+
 /// A band's slab: a buffer for [`band`] to fill, or one filled beforehand ([`fill_slabs`]).
 enum Slab<'a> {
     Fill(&'a mut [f32]),
@@ -325,15 +339,27 @@ unsafe fn band(
         }
     }
     let offs = &idx[..];
+    #[allow(unused_variables)]
+    let ready = Ready {
+        g,
+        lay,
+        wt,
+        rows: (oy0, oy1),
+        slab,
+        offs,
+        dst,
+        ep,
+        blks: blks.clone(),
+    };
     #[cfg(target_arch = "x86_64")]
     match crate::simd::level() {
-        Level::Avx512 => return band_wide(g, lay, wt, (oy0, oy1), slab, offs, dst, ep, blks),
-        Level::Avx2 => return band_avx2(g, lay, wt, (oy0, oy1), slab, offs, dst, ep, blks),
+        Level::Avx512 => return band_wide(&ready),
+        Level::Avx2 => return band_avx2(&ready),
         _ => {}
     }
     #[cfg(target_arch = "aarch64")]
     if crate::simd::level() == Level::Neon {
-        return band_neon(g, lay, wt, (oy0, oy1), slab, offs, dst, ep, blks);
+        return band_neon(&ready);
     }
     for oy in oy0..oy1 {
         for blk in blks.clone() {
@@ -629,18 +655,18 @@ impl Vectors {
 /// As [`band`]; the slab is filled and `offs` holds the tap offsets.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn band_wide(
-    g: &Conv2dGeom,
-    lay: &Layout,
-    wt: &[f32],
-    (oy0, oy1): (usize, usize),
-    slab: &[f32],
-    offs: &[usize],
-    dst: Dst,
-    ep: Option<&Epilogue>,
-    blks: std::ops::Range<usize>,
-) {
+unsafe fn band_wide(b: &Ready) {
+    let Ready {
+        g,
+        lay,
+        wt,
+        rows: (oy0, oy1),
+        slab,
+        offs,
+        dst,
+        ep,
+        ref blks,
+    } = *b;
     let k = g.k();
     let xs = slab.as_ptr();
     let pair = g.ow <= COLS / 2;
@@ -809,18 +835,18 @@ const AVX2_CH: usize = 4;
 /// tap offsets.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn band_avx2(
-    g: &Conv2dGeom,
-    lay: &Layout,
-    wt: &[f32],
-    (oy0, oy1): (usize, usize),
-    slab: &[f32],
-    offs: &[usize],
-    dst: Dst,
-    ep: Option<&Epilogue>,
-    blks: std::ops::Range<usize>,
-) {
+unsafe fn band_avx2(b: &Ready) {
+    let Ready {
+        g,
+        lay,
+        wt,
+        rows: (oy0, oy1),
+        slab,
+        offs,
+        dst,
+        ep,
+        ref blks,
+    } = *b;
     let xs = slab.as_ptr();
     // The group's slab stays in cache across the channel blocks (the other order, each
     // block's weights kept across the groups, measured the same).
@@ -1063,18 +1089,18 @@ unsafe fn epilogue_8(
 /// # Safety
 /// As [`band_avx2`].
 #[cfg(target_arch = "aarch64")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn band_neon(
-    g: &Conv2dGeom,
-    lay: &Layout,
-    wt: &[f32],
-    (oy0, oy1): (usize, usize),
-    slab: &[f32],
-    offs: &[usize],
-    dst: Dst,
-    ep: Option<&Epilogue>,
-    blks: std::ops::Range<usize>,
-) {
+unsafe fn band_neon(b: &Ready) {
+    let Ready {
+        g,
+        lay,
+        wt,
+        rows: (oy0, oy1),
+        slab,
+        offs,
+        dst,
+        ep,
+        ref blks,
+    } = *b;
     let k = g.k();
     let xs = slab.as_ptr();
     let mut at = (oy0, 0);
