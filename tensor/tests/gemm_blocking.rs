@@ -59,6 +59,17 @@ struct Case {
     pad: [usize; 3],
 }
 
+impl std::fmt::Display for Case {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let c = self;
+        write!(
+            f,
+            "({}, {}, {}) ta={} tb={} acc={}",
+            c.m, c.n, c.k, c.ta, c.tb, c.accumulate
+        )
+    }
+}
+
 struct Run {
     a: Stored,
     b: Stored,
@@ -119,13 +130,7 @@ fn check_f64(c: &Case, r: &Run) {
             let tol = (c.k + 2) as f64 * f32::EPSILON as f64 * mag + 1e-30;
             assert!(
                 (got - want).abs() <= tol,
-                "({}, {}, {}) ta={} tb={} acc={}: [{i}][{j}] = {got}, want {want}",
-                c.m,
-                c.n,
-                c.k,
-                c.ta,
-                c.tb,
-                c.accumulate
+                "{c}: [{i}][{j}] = {got}, want {want}"
             );
         }
     }
@@ -152,13 +157,7 @@ fn check_bits(c: &Case, r: &Run) {
             assert_eq!(
                 got.to_bits(),
                 want.to_bits(),
-                "({}, {}, {}) ta={} tb={} acc={}: [{i}][{j}] = {got}, chain gives {want}",
-                c.m,
-                c.n,
-                c.k,
-                c.ta,
-                c.tb,
-                c.accumulate
+                "{c}: [{i}][{j}] = {got}, chain gives {want}"
             );
         }
     }
