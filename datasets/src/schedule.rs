@@ -161,6 +161,26 @@ pub struct ScheduledFrames {
     pub times: Vec<f64>,
 }
 
+impl ScheduledFrames {
+    /// A sequence's frames with `schedule` applied on the sequence's own clock (its frame
+    /// times, else the frame index); a clean schedule leaves them as they are.
+    pub fn apply(
+        (seq, frames): crate::kitti::SequenceWithFrames,
+        schedule: Schedule,
+    ) -> crate::kitti::SequenceWithFrames {
+        if schedule == Schedule::Clean {
+            return (seq, frames);
+        }
+        let times = seq.times().map_or_else(Vec::new, <[f64]>::to_vec);
+        let inner = ScheduledFrames {
+            inner: frames,
+            schedule,
+            times,
+        };
+        (seq, Box::new(inner))
+    }
+}
+
 impl crate::kitti::FrameProvider for ScheduledFrames {
     fn frame(&mut self, i: usize) -> Result<crate::image::Image> {
         let img = self.inner.frame(i)?;

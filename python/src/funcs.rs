@@ -81,23 +81,6 @@ fn frame_range(obj: Option<&Bound<'_, PyAny>>) -> Res<(usize, Option<usize>)> {
         .map_err(|_| Fail::input("frames: (start, end) with end None for the last, or a slice"))
 }
 
-/// The sequence `path` names, with its frames corrupted as `schedule` says.
-fn scheduled(opened: SequenceWithFrames, schedule: Schedule) -> SequenceWithFrames {
-    match schedule {
-        Schedule::Clean => opened,
-        schedule => {
-            let (seq, frames) = opened;
-            let times = seq.times().map_or_else(Vec::new, <[f64]>::to_vec);
-            let inner = ScheduledFrames {
-                inner: frames,
-                schedule,
-                times,
-            };
-            (seq, Box::new(inner))
-        }
-    }
-}
-
 fn to_f64(v: &[f32]) -> [f64; 6] {
     std::array::from_fn(|k| f64::from(v[k]))
 }
@@ -208,7 +191,7 @@ pub fn run<'py>(
     };
     let opened = py.detach(|| open_path(&path, &o))?;
     let name = opened.seq.name().to_string();
-    let seq_frames = scheduled(opened.into_parts(), schedule);
+    let seq_frames = ScheduledFrames::apply(opened.into_parts(), schedule);
     let n = seq_frames.0.len();
     let end = end.unwrap_or(n);
     if end > n || start.saturating_add(2) > end {

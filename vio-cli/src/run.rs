@@ -184,18 +184,7 @@ fn run_kitti(a: &RunArgs, seq_name: &str) -> Result<(), Error> {
     }
     let schedule = Schedule::parse(&a.schedule, a.seed, false)?;
     let (seq, frames) = open_sequence(a, seq_name, range.end)?;
-    let seq_frames: SequenceWithFrames = match schedule {
-        Schedule::Clean => (seq, frames),
-        schedule => {
-            let times = seq.times().map_or_else(Vec::new, <[f64]>::to_vec);
-            let inner = ScheduledFrames {
-                inner: frames,
-                schedule,
-                times,
-            };
-            (seq, Box::new(inner))
-        }
-    };
+    let seq_frames: SequenceWithFrames = ScheduledFrames::apply((seq, frames), schedule);
     let seq = &seq_frames.0;
     let n = seq.len();
     let end = range.end.unwrap_or(n);
