@@ -3,7 +3,9 @@
 //! BN-only backward, SGD on the visual gamma/beta), and a training step at batch 16 (train-mode
 //! BatchNorm, dropout, Adam on everything), and the streaming `Odometry::push` on a shifted
 //! frame (ddf, matching, the step on the matched row and the speed teacher's source-row
-//! forward; the same without that forward, `source_every = 0`; and a clean frame, no step).
+//! forward; the same without that forward, `source_every = 0`; and a clean frame, no step),
+//! and the speed teacher's own share of a shifted pair: one `SpeedFilter::update`, the bank
+//! that learns the IMU's noise against a single filter.
 //! Trained weights (`ULVIO_WEIGHTS`, default the embedded ones) on rendered street frames, as
 //! users run it.
 //!
@@ -16,7 +18,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use tensor::Threads;
 use vio_model::infer::Session;
 use vio_model::train::{TrainConfig, Trainer};
-use vio_tta::{Adapter, Config, ImuSample, Odometry, Optimizer};
+use vio_tta::{Adapter, Config, ImuSample, Odometry, Optimizer, SpeedFilter, SpeedTeacher};
 
 fn bench(c: &mut Criterion) {
     let threads = bench_threads();
@@ -103,6 +105,22 @@ fn bench(c: &mut Criterion) {
         );
         c.bench_function(&format!("odometry_{name}_{h}x{w}_{threads}t"), |b| {
             b.iter(|| push(&mut odo))
+        });
+    }
+
+    // The speed teacher alone on a shifted pair, after 200 clean ones.
+    let window: vio_tta::ImuWindow =
+        std::array::from_fn(|j| std::array::from_fn(|c| data.imus[0][6 * j + c]));
+    for (name, learn_noise) in [("bank", true), ("single", false)] {
+        let mut f = SpeedFilter::new(SpeedTeacher::default().with_learn_noise(learn_noise));
+        for _ in 0..200 {
+            f.update(&window, 0.1, 0.8, 0);
+        }
+        c.bench_function(&format!("speed_teacher_{name}"), |b| {
+            b.iter(|| {
+                f.update(&window, 0.1, 0.8, 1);
+                f.predict(&window, 0.1)
+            })
         });
     }
 

@@ -255,10 +255,8 @@ fn demo(a: &DemoArgs, calib_seed: Option<u64>, tta: &TtaArgs, defaults: bool) ->
         .map(|(o, s)| per_pair_t_err(o, s))
         .collect();
     let matched = outs[2].matched.as_deref().unwrap_or(&[]);
-    let label_err = outs[2]
-        .labels
-        .as_deref()
-        .map_or(Vec::new(), |l| t_errs(l, &corrupted));
+    let labels = outs[2].labels.as_deref().unwrap_or(&[]);
+    let label_err = t_errs(labels, &corrupted);
     let per_pair: Vec<Vec<String>> = (0..corrupted.pairs())
         .map(|i| {
             let mut v = vec![
@@ -269,6 +267,12 @@ fn demo(a: &DemoArgs, calib_seed: Option<u64>, tta: &TtaArgs, defaults: bool) ->
             ];
             v.extend(errs.iter().map(|e| format!("{:.5}", e[i])));
             v.push(label_err.get(i).map_or("-".into(), |e| format!("{e:.5}")));
+            // Distances: the truth's, the corrupted runs' and the label's.
+            let dist =
+                |p: &[f64; 6]| format!("{:.4}", p[3..].iter().map(|x| x * x).sum::<f64>().sqrt());
+            v.push(dist(&corrupted.targets[i]));
+            v.extend(outs[1..].iter().map(|o| dist(&o.fused[i])));
+            v.push(labels.get(i).map_or("-".into(), dist));
             v
         })
         .collect();
@@ -285,6 +289,10 @@ fn demo(a: &DemoArgs, calib_seed: Option<u64>, tta: &TtaArgs, defaults: bool) ->
                 "corrupted source err (m)",
                 "corrupted tta err (m)",
                 "tta label err (m)",
+                "true distance (m)",
+                "corrupted source distance (m)",
+                "corrupted tta distance (m)",
+                "tta label distance (m)",
             ],
             &per_pair,
         ),

@@ -135,6 +135,18 @@ pub struct TeacherArgs {
     /// (`SpeedTeacher::learn_scale`), as `PRIOR_SD,WALK` (default: the library's, 0.1,0.002).
     #[arg(long, value_parser = two_numbers)]
     pub learn_scale: Option<(f64, f64)>,
+    /// With the speed teacher: how fast the speed may wander beyond what the accelerometer
+    /// says, m/s per sqrt(s) (`SpeedTeacher::accel_noise`).
+    #[arg(long, default_value_t = vio_tta::SpeedTeacher::default().accel_noise)]
+    pub accel_noise: f64,
+    /// With the speed teacher: how fast the forward offset (road grade, bias) may wander,
+    /// m/s^2 per sqrt(s) (`SpeedTeacher::offset_walk`).
+    #[arg(long, default_value_t = vio_tta::SpeedTeacher::default().offset_walk)]
+    pub offset_walk: f64,
+    /// With the speed teacher: the IMU's noise as `--accel-noise` and `--offset-walk` say,
+    /// not learnt from the clean pairs (`SpeedTeacher::learn_noise`).
+    #[arg(long)]
+    pub fixed_noise: bool,
     /// With the speed teacher: no distance scale learnt (each shifted domain's distances
     /// taken as they are).
     #[arg(long, conflicts_with = "learn_scale")]
@@ -212,6 +224,9 @@ impl TtaArgs {
             s.source_every = t.source_every;
             s.learn_sigma = !t.fixed_sigma;
             s.shifted_sigma = t.shifted_sigma;
+            s.accel_noise = t.accel_noise;
+            s.offset_walk = t.offset_walk;
+            s.learn_noise = !t.fixed_noise;
             s.learn_scale = if t.fixed_scale {
                 None
             } else {

@@ -7,7 +7,7 @@ import sys
 
 runs: dict[str, dict[int, float]] = {}
 for line in open(sys.argv[1]):
-    m = re.match(r"seed (\d+) (\w+) \|.*t_rmse ([+-][\d.]+) %", line)
+    m = re.match(r"seed (\d+) ([\w-]+) \|.*t_rmse ([+-][\d.]+) %", line)
     if m:
         runs.setdefault(m.group(2), {})[int(m.group(1))] = float(m.group(3))
 for variant, by_seed in runs.items():

@@ -757,6 +757,13 @@ impl Odometry {
         &self.cfg
     }
 
+    /// The speed teacher's filter ([`Config::speed`]; its state is kept even when off): what
+    /// it learnt of the IMU's noise ([`SpeedFilter::noise_factor`]), the speed, each domain's
+    /// distance error.
+    pub fn speed_filter(&self) -> &SpeedFilter {
+        &self.speed
+    }
+
     /// The latest frame's pose relative to the first frame's (identity before a pair).
     pub fn pose(&self) -> &Pose {
         &self.pose

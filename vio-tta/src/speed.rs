@@ -54,6 +54,11 @@ pub struct SpeedTeacher {
     /// pairs after a clean one) a shifted domain's distances tell their scale; so do the
     /// accelerations. `None`: no scale state. Default `Some((0.1, 0.002))`.
     pub learn_scale: Option<(f64, f64)>,
+    /// Learn how far the IMU's integration can be trusted: run a filter per factor of
+    /// [`NOISE_FACTORS`] on `accel_noise` and `offset_walk` and predict with the one whose
+    /// IMU-only predictions the clean pairs' distances make the most likely (see
+    /// [`SpeedFilter`]). Default on; until clean pairs are seen, the settings as given.
+    pub learn_noise: bool,
 }
 
 /// How a shifted domain distorts the source row's distances: a true distance `d`
@@ -112,6 +117,7 @@ impl Default for SpeedTeacher {
             learn_sigma: true,
             turn_sigma: None,
             learn_scale: Some((0.1, 0.002)),
+            learn_noise: true,
         }
     }
 }
@@ -132,6 +138,12 @@ impl SpeedTeacher {
     /// [`SpeedTeacher::learn_scale`] set to `scale`.
     pub fn with_learn_scale(mut self, scale: Option<(f64, f64)>) -> Self {
         self.learn_scale = scale;
+        self
+    }
+
+    /// [`SpeedTeacher::learn_noise`] set to `on`.
+    pub fn with_learn_noise(mut self, on: bool) -> Self {
+        self.learn_noise = on;
         self
     }
 
@@ -198,8 +210,39 @@ impl State {
 
 /// The filter: [`SpeedFilter::predict`] a pair's distance, then [`SpeedFilter::update`] with
 /// the fused distance, which also moves it to the pair's end.
+///
+/// With [`SpeedTeacher::learn_noise`] it is a bank of filters that differ only in how much
+/// they trust the IMU ([`NOISE_FACTORS`] times `accel_noise` and `offset_walk`), all moved by
+/// every pair. Each is scored on the clean pairs by what a corruption asks of it: its state at
+/// a clean pair, carried on by the IMU alone for up to 5 s, predicts the clean distances that
+/// follow, and the log-likelihood `-(r^2 / S + ln S) / 2` of each prediction (error `r`,
+/// variance `S` from the filter's own covariance) adds to its score. The predictions come from
+/// the best one so far, the settings as given until the clean pairs make another more likely
+/// by [`PRIOR_LOG_ODDS`]. How far
+/// an IMU's integration holds is the sensor's (and the mounting's) property, measurable where
+/// the camera is trusted and needed where it is not: a MEMS unit on a car carries the speed
+/// through seconds of corrupted frames, a coarse one does not. The finer filters learn no
+/// distance scale ([`SpeedTeacher::learn_scale`]): with the speed carried by the IMU, a
+/// domain's distance errors are noise to weigh, not a scale to believe.
 #[derive(Clone, Debug)]
 pub struct SpeedFilter {
+    tracks: Vec<Track>,
+    /// Shifted pairs seen since the last reset, for [`SpeedTeacher::source_every`].
+    shifted_pairs: u64,
+}
+
+/// The factors of `accel_noise` and `offset_walk` of the bank's filters
+/// ([`SpeedTeacher::learn_noise`]), the settings as given first.
+pub const NOISE_FACTORS: [f64; 6] = [1.0, 0.5, 0.25, 0.125, 0.0625, 0.03125];
+
+/// The prior log-odds of the settings as given against each other filter of the bank
+/// (1000 to 1): a few seconds of clean pairs that the IMU integrates well outweigh them, the
+/// handful of corrupted pairs a matching takes for clean do not.
+pub const PRIOR_LOG_ODDS: f64 = 6.9;
+
+/// One filter of the bank.
+#[derive(Clone, Debug)]
+struct Track {
     cfg: SpeedTeacher,
     state: Option<State>,
     /// Per shifted domain `k` (at `k - 1`): what its innovations told of its distances' error
@@ -211,13 +254,20 @@ pub struct SpeedFilter {
     /// Per shifted domain `k` (at `k - 1`): its learnt scale and the scale's variance, while
     /// it is not the active one ([`SpeedTeacher::learn_scale`]).
     learnt: Vec<(f64, f64)>,
-    /// Shifted pairs seen since the last reset, for [`SpeedTeacher::source_every`].
-    shifted_pairs: u64,
     /// Running mean of the lateral specific force the speed does not explain, `a_y - v w_z`
     /// (a road's camber, the sensor's mounting: about 0.1-0.3 m/s^2 on the KITTI drives), over
     /// the pairs that do not turn, and how many it weighs; taken off a turn's `a_y`.
     lateral: (f64, u32),
+    /// Log-likelihood of the clean distances under its open-loop predictions.
+    score: f64,
+    /// The open-loop prediction: the state at a clean pair moved on by the IMU alone, and its
+    /// age (s).
+    ghost: Option<(State, f64)>,
 }
+
+/// How far ahead (s) the bank's filters are scored on predicting the clean distances by the
+/// IMU alone ([`SpeedTeacher::learn_noise`]): about as long as a corruption lasts.
+const GHOST_HORIZON: f64 = 5.0;
 
 /// The most pairs the lateral offset's running mean weighs (30 s at 10 Hz).
 const LATERAL_COUNT: u32 = 300;
@@ -286,26 +336,57 @@ fn integrals(window: &ImuWindow, dt: f64) -> Integrals {
 }
 
 impl SpeedFilter {
-    /// A filter that knows no speed yet.
+    /// A filter that knows no speed yet: a bank of [`NOISE_FACTORS`] with
+    /// [`SpeedTeacher::learn_noise`], else one filter with `cfg` as it is.
     pub fn new(cfg: SpeedTeacher) -> Self {
+        let factors: &[f64] = if cfg.learn_noise {
+            &NOISE_FACTORS
+        } else {
+            &NOISE_FACTORS[..1]
+        };
+        let tracks = factors
+            .iter()
+            .map(|&f| {
+                Track::new(SpeedTeacher {
+                    accel_noise: cfg.accel_noise * f,
+                    offset_walk: cfg.offset_walk * f,
+                    // An IMU that carries the speed through a corruption needs no scale.
+                    learn_scale: cfg.learn_scale.filter(|_| f == 1.0),
+                    ..cfg
+                })
+            })
+            .collect();
         SpeedFilter {
-            cfg,
-            state: None,
-            noise: Vec::new(),
-            maps: Vec::new(),
-            learnt: Vec::new(),
+            tracks,
             shifted_pairs: 0,
-            lateral: (0.0, 0),
         }
     }
 
-    /// Forgets the speed (a new drive); what it learnt of each domain's error and of the
-    /// lateral offset stays.
-    pub fn reset(&mut self) {
-        if let Some(mut st) = self.state.take() {
-            // Park the active domain's learnt scale with the others.
-            self.activate(&mut st, 0);
+    /// The filter whose predictions count: the bank's best-scoring one, the settings as given
+    /// starting [`PRIOR_LOG_ODDS`] ahead (a few clean-looking pairs inside a corruption must
+    /// not move it).
+    fn best(&self) -> &Track {
+        let mut best = &self.tracks[0];
+        let mut top = best.score + PRIOR_LOG_ODDS;
+        for t in &self.tracks[1..] {
+            if t.score > top {
+                (best, top) = (t, t.score);
+            }
         }
+        best
+    }
+
+    /// The factor of `accel_noise` and `offset_walk` whose filter predicts
+    /// ([`SpeedTeacher::learn_noise`]; 1 without).
+    pub fn noise_factor(&self) -> f64 {
+        let b = self.best();
+        b.cfg.accel_noise / self.tracks[0].cfg.accel_noise
+    }
+
+    /// Forgets the speed (a new drive); what it learnt of each domain's error, of the
+    /// lateral offset and of the IMU's noise stays.
+    pub fn reset(&mut self) {
+        self.tracks.iter_mut().for_each(Track::reset);
         self.shifted_pairs = 0;
     }
 
@@ -321,7 +402,7 @@ impl SpeedFilter {
         fused: &[f32; 6],
         source: impl FnOnce() -> Result<[f32; 6], E>,
     ) -> Result<(), E> {
-        let every = self.cfg.source_every;
+        let every = self.tracks[0].cfg.source_every;
         if k == 0 || every == 0 {
             self.update_with_pose(window, dt, fused, k);
             return Ok(());
@@ -339,13 +420,7 @@ impl SpeedFilter {
     /// The distance error (m) assumed for domain `k`'s distances: `clean_sigma` for the
     /// source (0), else `shifted_sigma` or what [`SpeedTeacher::learn_sigma`] learnt.
     pub fn sigma(&self, k: usize) -> f64 {
-        match k {
-            0 => self.cfg.clean_sigma,
-            _ => self
-                .noise
-                .get(k - 1)
-                .map_or(self.cfg.shifted_sigma, |n| n.effective_var().sqrt()),
-        }
+        self.best().sigma(k)
     }
 
     /// Says that under shifted domain `k` a true distance `d` comes out of the
@@ -354,47 +429,31 @@ impl SpeedFilter {
     /// through the inverse. Kept in f32; ignored for `k = 0` or a map that is not
     /// [`DistanceMap::is_valid`].
     pub fn set_map(&mut self, k: usize, map: DistanceMap) {
-        if k == 0 || !map.is_valid() {
-            return;
-        }
-        if self.maps.len() < k {
-            self.maps.resize(k, DistanceMap::IDENTITY);
-        }
-        // In f32, as a dictionary file keeps it: a saved filter comes back to the bit.
-        let f = |v: f64| f64::from(v as f32);
-        self.maps[k - 1] = DistanceMap {
-            slope: f(map.slope),
-            offset: f(map.offset),
-        };
+        self.tracks.iter_mut().for_each(|t| t.set_map(k, map));
     }
 
     /// Replaces every shifted domain's map: `maps[k - 1]` is domain `k`'s (as a dictionary
     /// file holds them).
     pub(crate) fn set_maps(&mut self, maps: &[DistanceMap]) {
-        self.maps = maps.to_vec();
+        self.tracks.iter_mut().for_each(|t| t.maps = maps.to_vec());
     }
 
     /// Domain `k`'s distance map ([`SpeedFilter::set_map`]; the identity for the source and
     /// for a domain never fitted).
     pub fn map(&self, k: usize) -> DistanceMap {
-        k.checked_sub(1)
-            .and_then(|i| self.maps.get(i))
-            .copied()
-            .unwrap_or(DistanceMap::IDENTITY)
+        self.tracks[0].map(k)
     }
 
     /// The speed (m/s) at the end of the last updated pair, once one distance was seen.
     pub fn speed(&self) -> Option<f64> {
-        self.state.map(|s| s.v)
+        self.best().state.map(|s| s.v)
     }
 
     /// The distance (m) the filter expects over a pair of `dt` seconds with IMU `window`,
     /// `None` before the first [`SpeedFilter::update`]. Never negative: a car that has
     /// stopped, whose speed the filter puts a little below zero, has moved 0 m.
     pub fn predict(&self, window: &ImuWindow, dt: f64) -> Option<f64> {
-        let st = self.state?;
-        let d = st.distance(dt, integrals(window, dt).s);
-        d.is_finite().then_some(d.max(0.0))
+        self.best().predict(window, dt)
     }
 
     /// [`SpeedFilter::update`] with the pair's fused pose `[rx, ry, rz, tx, ty, tz]`: the
@@ -409,17 +468,86 @@ impl SpeedFilter {
     /// first finite one starts it. Domain `k`'s distances count through the inverse of its
     /// [`SpeedFilter::map`].
     pub fn update(&mut self, window: &ImuWindow, dt: f64, z: f64, k: usize) {
+        self.tracks
+            .iter_mut()
+            .for_each(|t| t.update(window, dt, z, k));
+    }
+}
+
+impl Track {
+    fn new(cfg: SpeedTeacher) -> Self {
+        Track {
+            cfg,
+            state: None,
+            noise: Vec::new(),
+            maps: Vec::new(),
+            learnt: Vec::new(),
+            lateral: (0.0, 0),
+            score: 0.0,
+            ghost: None,
+        }
+    }
+
+    fn reset(&mut self) {
+        self.ghost = None;
+        if let Some(mut st) = self.state.take() {
+            // Park the active domain's learnt scale with the others.
+            self.activate(&mut st, 0);
+        }
+    }
+
+    fn sigma(&self, k: usize) -> f64 {
+        match k {
+            0 => self.cfg.clean_sigma,
+            _ => self
+                .noise
+                .get(k - 1)
+                .map_or(self.cfg.shifted_sigma, |n| n.effective_var().sqrt()),
+        }
+    }
+
+    fn set_map(&mut self, k: usize, map: DistanceMap) {
+        if k == 0 || !map.is_valid() {
+            return;
+        }
+        if self.maps.len() < k {
+            self.maps.resize(k, DistanceMap::IDENTITY);
+        }
+        // In f32, as a dictionary file keeps it: a saved filter comes back to the bit.
+        let f = |v: f64| f64::from(v as f32);
+        self.maps[k - 1] = DistanceMap {
+            slope: f(map.slope),
+            offset: f(map.offset),
+        };
+    }
+
+    fn map(&self, k: usize) -> DistanceMap {
+        k.checked_sub(1)
+            .and_then(|i| self.maps.get(i))
+            .copied()
+            .unwrap_or(DistanceMap::IDENTITY)
+    }
+
+    fn predict(&self, window: &ImuWindow, dt: f64) -> Option<f64> {
+        let st = self.state?;
+        let d = st.distance(dt, integrals(window, dt).s);
+        d.is_finite().then_some(d.max(0.0))
+    }
+
+    fn update(&mut self, window: &ImuWindow, dt: f64, z: f64, k: usize) {
         if !(dt.is_finite() && dt > 0.0) {
             return;
         }
         let z = self.map(k).invert(z);
+        let ints = integrals(window, dt);
+        self.score_ghost(dt, &ints, z, k);
         let Integrals {
             dv,
             s,
             pitch,
             ay,
             wz,
-        } = integrals(window, dt);
+        } = ints;
         let sigma = self.sigma(k);
         let scaled = k > 0 && self.cfg.learn_scale.is_some();
         let (mut st, measure) = match self.state {
@@ -468,8 +596,25 @@ impl SpeedFilter {
                 *offset += (ay - st.v * wz) / f64::from(*n);
             }
         }
-        // Propagate: v' = v + dv - b dt, b' = b + g pitch (a grade's gravity follows the
-        // pitch the gyro measures), s' = s; F = [[1, -dt, 0], [0, 1, 0], [0, 0, 1]].
+        self.propagate(&mut st, dt, dv, pitch);
+        let finite = st.v.is_finite()
+            && st.b.is_finite()
+            && st.s.is_finite()
+            && st.p.iter().flatten().all(|x| x.is_finite());
+        self.state = finite.then_some(st);
+        // The next open-loop prediction starts here once the last is a horizon old, or
+        // after a pair that was not clean.
+        self.ghost = match self.ghost.take() {
+            Some((g, age)) if k == 0 && age < GHOST_HORIZON => Some((g, age)),
+            _ if k == 0 => self.state.map(|st| (st, 0.0)),
+            _ => None,
+        };
+    }
+
+    /// Moves `st` over a pair of `dt` seconds whose forward force integrates to `dv` and
+    /// whose pitch changes by `pitch`: v' = v + dv - b dt, b' = b + g pitch (a grade's gravity
+    /// follows the pitch the gyro measures), s' = s; F = [[1, -dt, 0], [0, 1, 0], [0, 0, 1]].
+    fn propagate(&self, st: &mut State, dt: f64, dv: f64, pitch: f64) {
         let p = st.p;
         let fp: [[f64; 3]; 3] = [std::array::from_fn(|j| p[0][j] - dt * p[1][j]), p[1], p[2]];
         st.p = fp.map(|r| [r[0] - dt * r[1], r[1], r[2]]);
@@ -480,11 +625,26 @@ impl SpeedFilter {
         }
         st.v += dv - st.b * dt;
         st.b += G * pitch;
-        let finite = st.v.is_finite()
-            && st.b.is_finite()
-            && st.s.is_finite()
-            && st.p.iter().flatten().all(|x| x.is_finite());
-        self.state = finite.then_some(st);
+    }
+
+    /// Scores a clean distance `z` against the open-loop prediction, then moves that on.
+    fn score_ghost(&mut self, dt: f64, i: &Integrals, z: f64, k: usize) {
+        let Some((mut g, age)) = self.ghost else {
+            return;
+        };
+        if k == 0 && z.is_finite() && age > 0.0 {
+            let hm = [dt, -dt * dt / 2.0];
+            let hph: f64 = (0..2)
+                .map(|a| (0..2).map(|b| hm[a] * g.p[a][b] * hm[b]).sum::<f64>())
+                .sum();
+            let var = hph + self.cfg.clean_sigma.powi(2);
+            let r = z - g.distance(dt, i.s);
+            if r.is_finite() && var > 0.0 {
+                self.score -= 0.5 * (r * r / var + var.ln());
+            }
+        }
+        self.propagate(&mut g, dt, i.dv, i.pitch);
+        self.ghost = Some((g, age + dt));
     }
 
     /// A scale not yet learnt and its variance: 1 give or take the prior's `prior_sd`.
@@ -624,6 +784,96 @@ mod tests {
         assert!((d / dist(v) - 1.3).abs() < 0.03, "{}", d / dist(v));
     }
 
+    /// A drive at 8 m/s that speeds up and slows down (forward acceleration `1.5 sin(0.3 t)`):
+    /// per pair, its IMU window (the forward force plus `accel_error(pair)`, constant over
+    /// the pair) and its true distance.
+    fn wavy_drive(pairs: usize, accel_error: impl Fn(usize) -> f32) -> Vec<(ImuWindow, f64)> {
+        let dt = 0.1;
+        let a = |t: f64| 1.5 * (0.3 * t).sin();
+        let mut v = 8.0;
+        (0..pairs)
+            .map(|i| {
+                let t0 = i as f64 * dt;
+                let w = window(|j| a(t0 + j as f64 * dt / 10.0) as f32 + accel_error(i));
+                // The true distance by fine steps (the window's trapezoid is the filter's).
+                let (mut d, h) = (0.0, dt / 100.0);
+                for n in 0..100 {
+                    let t = t0 + (n as f64 + 0.5) * h;
+                    d += (v + a(t) * h / 2.0) * h;
+                    v += a(t) * h;
+                }
+                (w, d)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_fine_imu_carries_the_speed_through_a_corruption() {
+        // 30 s of clean distances (3 cm noise) with an exact accelerometer, then 20 s of a
+        // domain whose distances are 0.15 m long (an offset no scale describes). The bank
+        // learns from the clean pairs that the IMU integrates well and keeps the true speed;
+        // the given settings alone follow the corrupted distances.
+        let drive = wavy_drive(500, |_| 0.0);
+        let mut noise = tensor::dropout::SplitMix64(7);
+        let dt = 0.1;
+        let run = |learn_noise: bool, noise: &mut tensor::dropout::SplitMix64| {
+            let mut f = SpeedFilter::new(SpeedTeacher {
+                learn_noise,
+                ..SpeedTeacher::default()
+            });
+            let mut err = 0.0;
+            for (i, (w, d)) in drive.iter().enumerate() {
+                let k = usize::from(i >= 300);
+                if k == 1 {
+                    err += (f.predict(w, dt).unwrap() / d - 1.0).abs() / 200.0;
+                }
+                let z = d + 0.03 * f64::from(noise.normal()) + if k == 1 { 0.15 } else { 0.0 };
+                f.update(w, dt, z, k);
+            }
+            (err, f.noise_factor())
+        };
+        let (given, factor_given) = run(false, &mut noise.clone());
+        let (bank, factor) = run(true, &mut noise);
+        assert_eq!(factor_given, 1.0);
+        assert!(factor <= 0.125, "factor {factor}");
+        assert!(bank < 0.03, "bank's mean error {bank}");
+        assert!(given > 1.5 * bank, "given {given}, bank {bank}");
+    }
+
+    #[test]
+    fn a_coarse_imu_keeps_the_given_noise() {
+        // The accelerometer is off by 1.3 m/s^2 (sd) on each pair: its speed wanders by
+        // 0.4 m/s per sqrt(s), as much as the default `accel_noise` allows. The clean
+        // distances say so, and the bank keeps the given settings.
+        let mut e = tensor::dropout::SplitMix64(3);
+        let errors: Vec<f32> = (0..300).map(|_| 1.3 * e.normal()).collect();
+        let drive = wavy_drive(300, |i| errors[i]);
+        let mut noise = tensor::dropout::SplitMix64(5);
+        let mut f = SpeedFilter::new(SpeedTeacher::default());
+        for (w, d) in &drive {
+            f.update(w, 0.1, d + 0.03 * f64::from(noise.normal()), 0);
+        }
+        assert!(f.noise_factor() >= 0.5, "factor {}", f.noise_factor());
+    }
+
+    #[test]
+    fn without_clean_pairs_the_bank_predicts_as_the_given_settings() {
+        let drive = wavy_drive(200, |_| 0.0);
+        let mut a = SpeedFilter::new(SpeedTeacher::default());
+        let mut b = SpeedFilter::new(SpeedTeacher {
+            learn_noise: false,
+            ..SpeedTeacher::default()
+        });
+        for (i, (w, d)) in drive.iter().enumerate() {
+            assert_eq!(a.predict(w, 0.1), b.predict(w, 0.1), "pair {i}");
+            let k = 1 + i / 100;
+            a.update(w, 0.1, 1.2 * d, k);
+            b.update(w, 0.1, 1.2 * d, k);
+        }
+        assert_eq!(a.noise_factor(), 1.0);
+        assert_eq!(a.sigma(2), b.sigma(2));
+    }
+
     #[test]
     fn learns_a_constant_offset_from_clean_distances() {
         // The road climbs: the accelerometer reads 0.3 m/s^2 forward while the speed holds at
@@ -700,8 +950,10 @@ mod tests {
         // distances are believed.
         let (dt, w) = (0.1, window(|_| 0.0));
         let run = |learn_scale: Option<(f64, f64)>| {
+            // One filter: the bank's finer ones learn no scale.
             let mut f = SpeedFilter::new(SpeedTeacher {
                 learn_scale,
+                learn_noise: false,
                 ..SpeedTeacher::default()
             });
             for _ in 0..300 {
@@ -715,7 +967,7 @@ mod tests {
         let (loose, mut f) = run(Some((0.3, 0.01)));
         assert!((loose - 0.8).abs() < 0.03, "{loose}");
         f.reset();
-        let (s, var) = f.scale_of(1);
+        let (s, var) = f.tracks[0].scale_of(1);
         assert!((s - 0.8).abs() < 0.04 && var < 0.3 * 0.3, "{s} {var}");
         let (tight, _) = run(SpeedTeacher::default().learn_scale);
         assert!((tight - 0.8).abs() < 0.08, "{tight}");
