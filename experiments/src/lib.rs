@@ -147,6 +147,15 @@ pub struct TeacherArgs {
     /// not learnt from the clean pairs (`SpeedTeacher::learn_noise`).
     #[arg(long)]
     pub fixed_noise: bool,
+    /// With the speed teacher: the prior and walk of the pitch gyro's bias that the bank's
+    /// finer filters learn, as `PRIOR_SD,WALK` (rad/s, rad/s per sqrt(s);
+    /// `SpeedTeacher::gyro_bias`; default the library's, 3e-4,3e-6).
+    #[arg(long, value_parser = two_numbers, conflicts_with = "no_gyro_bias")]
+    pub gyro_bias: Option<(f64, f64)>,
+    /// With the speed teacher: no gyro bias state (the offset follows the gyro's pitch as it
+    /// is).
+    #[arg(long)]
+    pub no_gyro_bias: bool,
     /// With the speed teacher: no distance scale learnt (each shifted domain's distances
     /// taken as they are).
     #[arg(long, conflicts_with = "learn_scale")]
@@ -227,6 +236,11 @@ impl TtaArgs {
             s.accel_noise = t.accel_noise;
             s.offset_walk = t.offset_walk;
             s.learn_noise = !t.fixed_noise;
+            s.gyro_bias = if t.no_gyro_bias {
+                None
+            } else {
+                t.gyro_bias.or(s.gyro_bias)
+            };
             s.learn_scale = if t.fixed_scale {
                 None
             } else {

@@ -59,6 +59,20 @@ pub struct SpeedTeacher {
     /// IMU-only predictions the clean pairs' distances make the most likely (see
     /// [`SpeedFilter`]). Default on; until clean pairs are seen, the settings as given.
     pub learn_noise: bool,
+    /// Learn the pitch gyro's bias as a fourth state, in the bank's finer filters
+    /// ([`SpeedTeacher::learn_noise`]): `(prior_sd, walk)`, rad/s and rad/s per sqrt(s). The
+    /// offset follows the pitch the gyro integrates (a grade's gravity), so a filter that
+    /// carries the speed for seconds on its IMU carries the gyro's bias into the offset and
+    /// the speed with it: 3e-4 rad/s (60 deg/h) over 30 s is 0.09 m/s^2. `None`: no such
+    /// state. Default `Some((3e-4, 3e-6))`, a MEMS unit's (chosen on the procedural tuning
+    /// drives: `docs/adaptation.md`).
+    pub gyro_bias: Option<(f64, f64)>,
+    /// Learn the IMU's own states (the offset and the gyro's bias) from source pairs only: on
+    /// shifted ones they are considered states (Schmidt), whose uncertainty weighs the
+    /// correction while their values stay. Set for the bank's finer filters: a shifted
+    /// domain's lasting distance error would otherwise be read as an offset, which they
+    /// then integrate for seconds.
+    pub(crate) hold_imu_states: bool,
 }
 
 /// How a shifted domain distorts the source row's distances: a true distance `d`
@@ -118,6 +132,8 @@ impl Default for SpeedTeacher {
             turn_sigma: None,
             learn_scale: Some((0.1, 0.002)),
             learn_noise: true,
+            gyro_bias: Some((3e-4, 3e-6)),
+            hold_imu_states: false,
         }
     }
 }
@@ -158,6 +174,7 @@ impl SpeedTeacher {
         .iter()
         .chain(&self.turn_sigma)
         .chain(self.learn_scale.iter().flat_map(|(a, b)| [a, b]))
+        .chain(self.gyro_bias.iter().flat_map(|(a, b)| [a, b]))
         .all(|v| v.is_finite() && *v > 0.0)
     }
 }
@@ -172,8 +189,14 @@ struct State {
     s: f64,
     /// The domain whose scale `s` is (0: none).
     active: usize,
-    p: [[f64; 3]; 3],
+    /// The pitch gyro's bias (rad/s), which the grade's offset would integrate
+    /// ([`SpeedTeacher::gyro_bias`]; 0 with no variance unless learnt).
+    beta: f64,
+    p: [[f64; N]; N],
 }
+
+/// The filter's states: speed, offset, scale, the pitch gyro's bias.
+const N: usize = 4;
 
 impl State {
     /// The distance over a pair of `dt` seconds whose forward specific force integrates
@@ -185,25 +208,53 @@ impl State {
     /// The Kalman update by a measured distance `z` with error `sigma`, of the true distance
     /// (`scaled` false: H = [dt, -dt^2 / 2, 0]) or of the active scale times it (extended:
     /// H = [s dt, -s dt^2 / 2, d]); returns the innovation and the prediction's own variance
-    /// `H P H^T`.
-    fn correct(&mut self, dt: f64, s: f64, z: f64, sigma: f64, scaled: bool) -> (f64, f64) {
+    /// `H P H^T`. With `imu` false the IMU's states (offset, gyro bias) are considered
+    /// (Schmidt): their uncertainty weighs the update, their values stay.
+    fn correct(
+        &mut self,
+        dt: f64,
+        s: f64,
+        z: f64,
+        sigma: f64,
+        scaled: bool,
+        imu: bool,
+    ) -> (f64, f64) {
         let d = self.distance(dt, s);
         let (k, ds) = if scaled { (self.s, d) } else { (1.0, 0.0) };
-        let hm = [k * dt, -k * dt * dt / 2.0, ds];
+        let hm = [k * dt, -k * dt * dt / 2.0, ds, 0.0];
         let p = self.p;
-        let ph: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| p[i][j] * hm[j]).sum());
-        let hph: f64 = (0..3).map(|i| hm[i] * ph[i]).sum();
+        let ph: [f64; N] = std::array::from_fn(|i| (0..N).map(|j| p[i][j] * hm[j]).sum());
+        let hph: f64 = (0..N).map(|i| hm[i] * ph[i]).sum();
         let innov = hph + sigma * sigma;
-        let gain = ph.map(|x| x / innov);
+        let mut gain = ph.map(|x| x / innov);
         let r = z - k * d;
+        if imu {
+            for (i, row) in self.p.iter_mut().enumerate() {
+                for (j, p) in row.iter_mut().enumerate() {
+                    *p -= gain[i] * ph[j];
+                }
+            }
+        } else {
+            gain[1] = 0.0;
+            gain[3] = 0.0;
+            // Joseph form, P' = (I - K H) P (I - K H)^T + K K^T sigma^2: right for any gain.
+            let a: [[f64; N]; N] = std::array::from_fn(|i| {
+                std::array::from_fn(|j| f64::from(u8::from(i == j)) - gain[i] * hm[j])
+            });
+            let ap: [[f64; N]; N] = std::array::from_fn(|i| {
+                std::array::from_fn(|j| (0..N).map(|m| a[i][m] * p[m][j]).sum())
+            });
+            self.p = std::array::from_fn(|i| {
+                std::array::from_fn(|j| {
+                    (0..N).map(|m| ap[i][m] * a[j][m]).sum::<f64>()
+                        + gain[i] * gain[j] * sigma * sigma
+                })
+            });
+        }
         self.v += gain[0] * r;
         self.b += gain[1] * r;
         self.s += gain[2] * r;
-        for (i, row) in self.p.iter_mut().enumerate() {
-            for (j, p) in row.iter_mut().enumerate() {
-                *p -= gain[i] * ph[j];
-            }
-        }
+        self.beta += gain[3] * r;
         (r, hph)
     }
 }
@@ -218,12 +269,13 @@ impl State {
 /// follow, and the log-likelihood `-(r^2 / S + ln S) / 2` of each prediction (error `r`,
 /// variance `S` from the filter's own covariance) adds to its score. The predictions come from
 /// the best one so far, the settings as given until the clean pairs make another more likely
-/// by [`PRIOR_LOG_ODDS`]. How far
-/// an IMU's integration holds is the sensor's (and the mounting's) property, measurable where
-/// the camera is trusted and needed where it is not: a MEMS unit on a car carries the speed
-/// through seconds of corrupted frames, a coarse one does not. The finer filters learn no
-/// distance scale ([`SpeedTeacher::learn_scale`]): with the speed carried by the IMU, a
-/// domain's distance errors are noise to weigh, not a scale to believe.
+/// by [`PRIOR_LOG_ODDS`]. How far an IMU's integration holds is the sensor's (and the
+/// mounting's) property, measurable where the camera is trusted and needed where it is not: a
+/// MEMS unit on a car carries the speed through seconds of corrupted frames, a coarse one does
+/// not. The finer filters learn no distance scale ([`SpeedTeacher::learn_scale`]), and learn
+/// the IMU's own states (the offset, the gyro's bias) from clean pairs only: with the speed
+/// carried by the IMU, a domain's distance errors are noise to weigh, not a scale or an
+/// offset to believe.
 #[derive(Clone, Debug)]
 pub struct SpeedFilter {
     tracks: Vec<Track>,
@@ -266,7 +318,9 @@ struct Track {
 }
 
 /// How far ahead (s) the bank's filters are scored on predicting the clean distances by the
-/// IMU alone ([`SpeedTeacher::learn_noise`]): about as long as a corruption lasts.
+/// IMU alone ([`SpeedTeacher::learn_noise`]): about as long as a corruption lasts. (10 s made
+/// the finer filters win on 22 s of a KITTI drive's clean frames and then carry its IMU
+/// through 66 s of blur: `docs/adaptation.md`.)
 const GHOST_HORIZON: f64 = 5.0;
 
 /// The most pairs the lateral offset's running mean weighs (30 s at 10 Hz).
@@ -352,6 +406,8 @@ impl SpeedFilter {
                     offset_walk: cfg.offset_walk * f,
                     // An IMU that carries the speed through a corruption needs no scale.
                     learn_scale: cfg.learn_scale.filter(|_| f == 1.0),
+                    hold_imu_states: f < 1.0,
+                    gyro_bias: cfg.gyro_bias.filter(|_| f < 1.0),
                     ..cfg
                 })
             })
@@ -560,8 +616,11 @@ impl Track {
                     b: 0.0,
                     s: 1.0,
                     active: 0,
-                    p: [[0.0; 3], [0.0, 0.04, 0.0], [0.0; 3]],
+                    beta: 0.0,
+                    p: [[0.0; N]; N],
                 };
+                st.p[1][1] = 0.04;
+                st.p[3][3] = self.cfg.gyro_bias.map_or(0.0, |(sd, _)| sd * sd);
                 if scaled {
                     self.activate(&mut st, k);
                 }
@@ -575,7 +634,8 @@ impl Track {
             self.activate(&mut st, k);
         }
         if measure {
-            let (r, prior_var) = st.correct(dt, s, z, sigma, scaled);
+            let (r, prior_var) =
+                st.correct(dt, s, z, sigma, scaled, k == 0 || !self.cfg.hold_imu_states);
             // A scale the distances alone cannot hold sane (a stop, a bad pair) stays in reach.
             st.s = st.s.clamp(MIN_SCALE, 1.0 / MIN_SCALE);
             if k > 0 && self.cfg.learn_sigma {
@@ -589,7 +649,7 @@ impl Track {
                 // In a turn the mean speed is a_y / w_z, give or take sa / |w_z|: a distance
                 // of dt times that, of the true distance.
                 if ay / wz > 0.0 {
-                    st.correct(dt, s, dt * ay / wz, dt * sa / wz.abs(), false);
+                    st.correct(dt, s, dt * ay / wz, dt * sa / wz.abs(), false, true);
                 }
             } else if (ay - st.v * wz).is_finite() {
                 *n = (*n + 1).min(LATERAL_COUNT);
@@ -612,19 +672,32 @@ impl Track {
     }
 
     /// Moves `st` over a pair of `dt` seconds whose forward force integrates to `dv` and
-    /// whose pitch changes by `pitch`: v' = v + dv - b dt, b' = b + g pitch (a grade's gravity
-    /// follows the pitch the gyro measures), s' = s; F = [[1, -dt, 0], [0, 1, 0], [0, 0, 1]].
+    /// whose pitch, as the gyro integrates it, changes by `pitch`: v' = v + dv - b dt,
+    /// b' = b + g (pitch + beta dt) (a grade's gravity follows the pitch; the gyro reads it
+    /// `beta` too low per second), s' = s, beta' = beta; F is the identity but for
+    /// F[v][b] = -dt and F[b][beta] = g dt.
     fn propagate(&self, st: &mut State, dt: f64, dv: f64, pitch: f64) {
+        let mut f = [[0.0; N]; N];
+        (0..N).for_each(|i| f[i][i] = 1.0);
+        f[0][1] = -dt;
+        f[1][3] = G * dt;
         let p = st.p;
-        let fp: [[f64; 3]; 3] = [std::array::from_fn(|j| p[0][j] - dt * p[1][j]), p[1], p[2]];
-        st.p = fp.map(|r| [r[0] - dt * r[1], r[1], r[2]]);
+        let fp: [[f64; N]; N] = std::array::from_fn(|i| {
+            std::array::from_fn(|j| (0..N).map(|m| f[i][m] * p[m][j]).sum())
+        });
+        st.p = std::array::from_fn(|i| {
+            std::array::from_fn(|j| (0..N).map(|m| fp[i][m] * f[j][m]).sum())
+        });
         st.p[0][0] += self.cfg.accel_noise.powi(2) * dt;
         st.p[1][1] += self.cfg.offset_walk.powi(2) * dt;
         if let (Some((_, walk)), true) = (self.cfg.learn_scale, st.active > 0) {
             st.p[2][2] += walk * walk * dt;
         }
+        if let Some((_, walk)) = self.cfg.gyro_bias {
+            st.p[3][3] += walk * walk * dt;
+        }
         st.v += dv - st.b * dt;
-        st.b += G * pitch;
+        st.b += G * (pitch + st.beta * dt);
     }
 
     /// Scores a clean distance `z` against the open-loop prediction, then moves that on.
@@ -674,7 +747,7 @@ impl Track {
         }
         let (sc, var) = if k > 0 { self.scale_of(k) } else { (1.0, 0.0) };
         (st.s, st.active) = (sc, k);
-        for i in 0..2 {
+        for i in [0, 1, 3] {
             st.p[i][2] = 0.0;
             st.p[2][i] = 0.0;
         }
@@ -838,6 +911,86 @@ mod tests {
         assert!(factor <= 0.125, "factor {factor}");
         assert!(bank < 0.03, "bank's mean error {bank}");
         assert!(given > 1.5 * bank, "given {given}, bank {bank}");
+    }
+
+    #[test]
+    fn a_fine_imu_holds_its_offset_under_a_corruption() {
+        // 30 s of clean distances, 10 s of a domain whose distances grow longer by 1 cm a pair
+        // each second (a misjudged scene, which looks like a falling offset), then 10 s
+        // without distances. The bank's finer filters learn the offset from the clean pairs
+        // only, so what the corrupted distances pulled does not grow afterwards; learnt from
+        // them, the offset's error is integrated into the speed.
+        let drive = wavy_drive(500, |_| 0.0);
+        let dt = 0.1;
+        let run = |hold: bool| {
+            let mut noise = tensor::dropout::SplitMix64(11);
+            let mut f = SpeedFilter::new(SpeedTeacher::default());
+            f.tracks[1..]
+                .iter_mut()
+                .for_each(|t| t.cfg.hold_imu_states = hold);
+            let mut err = 0.0;
+            for (i, (w, d)) in drive.iter().enumerate() {
+                let z = match i {
+                    ..300 => d + 0.03 * f64::from(noise.normal()),
+                    300..400 => d + 0.03 * f64::from(noise.normal()) + 0.001 * (i - 300) as f64,
+                    _ => {
+                        err += (f.predict(w, dt).unwrap() / d - 1.0).abs() / 100.0;
+                        f64::NAN
+                    }
+                };
+                f.update(w, dt, z, usize::from(i >= 300));
+            }
+            (err, f.noise_factor())
+        };
+        let ((held, factor), (learnt, _)) = (run(true), run(false));
+        assert!(factor <= 0.125, "factor {factor}");
+        // What the corrupted distances pulled the speed by stays (6 % here); learnt from
+        // them, the offset adds more than half as much again (10 %).
+        assert!(
+            held < 0.75 * learnt,
+            "mean error {held} held, {learnt} learnt"
+        );
+    }
+
+    #[test]
+    fn learns_the_pitch_gyros_bias_on_clean_pairs() {
+        // A flat road and an exact accelerometer, but the pitch gyro reads 5e-4 rad/s off:
+        // integrated into the grade, 0.1 m/s^2 of offset after 20 s. 30 s of clean distances
+        // teach the bias; 20 s without distances follow.
+        let bias = 5e-4;
+        let drive: Vec<(ImuWindow, f64)> = wavy_drive(500, |_| 0.0)
+            .into_iter()
+            .map(|(mut w, d)| {
+                w.iter_mut().for_each(|s| s[4] = bias as f32);
+                (w, d)
+            })
+            .collect();
+        let dt = 0.1;
+        let run = |gyro_bias: Option<(f64, f64)>| {
+            let mut noise = tensor::dropout::SplitMix64(13);
+            let mut f = SpeedFilter::new(SpeedTeacher {
+                gyro_bias,
+                ..SpeedTeacher::default()
+            });
+            let mut err = 0.0;
+            for (i, (w, d)) in drive.iter().enumerate() {
+                if i < 300 {
+                    f.update(w, dt, d + 0.03 * f64::from(noise.normal()), 0);
+                } else {
+                    err += (f.predict(w, dt).unwrap() / d - 1.0).abs() / 200.0;
+                    f.update(w, dt, f64::NAN, 1);
+                }
+            }
+            (err, f.best().state.unwrap().beta, f.noise_factor())
+        };
+        let (with, beta, factor) = run(Some((3e-4, 3e-6)));
+        let (without, _, _) = run(None);
+        assert!(factor < 1.0, "factor {factor}");
+        assert!((beta - bias).abs() < 0.3 * bias, "learnt bias {beta}");
+        assert!(
+            with < 0.5 * without,
+            "error {with} with the state, {without} without"
+        );
     }
 
     #[test]
