@@ -319,7 +319,6 @@ unsafe fn band(
     ep: Option<&Epilogue>,
     blks: std::ops::Range<usize>,
 ) {
-    let k = g.k();
     let rows = lay.slab_rows(g, oy1 - oy0);
     let len = g.cin * rows * g.sw * lay.wq;
     let slab: &[f32] = match slab {
@@ -338,18 +337,16 @@ unsafe fn band(
             }
         }
     }
-    let offs = &idx[..];
-    #[allow(unused_variables)]
     let ready = Ready {
         g,
         lay,
         wt,
         rows: (oy0, oy1),
         slab,
-        offs,
+        offs: &idx[..],
         dst,
         ep,
-        blks: blks.clone(),
+        blks,
     };
     #[cfg(target_arch = "x86_64")]
     match crate::simd::level() {
@@ -361,6 +358,27 @@ unsafe fn band(
     if crate::simd::level() == Level::Neon {
         return band_neon(&ready);
     }
+    band_plain(&ready)
+}
+
+/// As [`band`] in plain Rust (the baseline level); the slab is filled and `offs` holds the
+/// tap offsets.
+///
+/// # Safety
+/// As [`band`].
+unsafe fn band_plain(b: &Ready) {
+    let Ready {
+        g,
+        lay,
+        wt,
+        rows: (oy0, oy1),
+        slab,
+        offs,
+        dst,
+        ep,
+        ref blks,
+    } = *b;
+    let k = g.k();
     for oy in oy0..oy1 {
         for blk in blks.clone() {
             let wb = &wt[blk * k * LANES..][..k * LANES];

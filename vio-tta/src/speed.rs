@@ -279,6 +279,9 @@ impl State {
 #[derive(Clone, Debug)]
 pub struct SpeedFilter {
     tracks: Vec<Track>,
+    /// Per shifted domain `k` (at `k - 1`): the source row's distance under it as a function of
+    /// the clean one ([`SpeedFilter::set_map`]); the identity until set.
+    maps: Vec<DistanceMap>,
     /// Shifted pairs seen since the last reset, for [`SpeedTeacher::source_every`].
     shifted_pairs: u64,
 }
@@ -300,9 +303,6 @@ struct Track {
     /// Per shifted domain `k` (at `k - 1`): what its innovations told of its distances' error
     /// ([`SpeedTeacher::learn_sigma`]).
     noise: Vec<Noise>,
-    /// Per shifted domain `k` (at `k - 1`): the source row's distance under it as a function of
-    /// the clean one ([`SpeedFilter::set_map`]); the identity until set.
-    maps: Vec<DistanceMap>,
     /// Per shifted domain `k` (at `k - 1`): its learnt scale and the scale's variance, while
     /// it is not the active one ([`SpeedTeacher::learn_scale`]).
     learnt: Vec<(f64, f64)>,
@@ -414,6 +414,7 @@ impl SpeedFilter {
             .collect();
         SpeedFilter {
             tracks,
+            maps: Vec::new(),
             shifted_pairs: 0,
         }
     }
@@ -485,19 +486,33 @@ impl SpeedFilter {
     /// through the inverse. Kept in f32; ignored for `k = 0` or a map that is not
     /// [`DistanceMap::is_valid`].
     pub fn set_map(&mut self, k: usize, map: DistanceMap) {
-        self.tracks.iter_mut().for_each(|t| t.set_map(k, map));
+        if k == 0 || !map.is_valid() {
+            return;
+        }
+        if self.maps.len() < k {
+            self.maps.resize(k, DistanceMap::IDENTITY);
+        }
+        // In f32, as a dictionary file keeps it: a saved filter comes back to the bit.
+        let f = |v: f64| f64::from(v as f32);
+        self.maps[k - 1] = DistanceMap {
+            slope: f(map.slope),
+            offset: f(map.offset),
+        };
     }
 
     /// Replaces every shifted domain's map: `maps[k - 1]` is domain `k`'s (as a dictionary
     /// file holds them).
     pub(crate) fn set_maps(&mut self, maps: &[DistanceMap]) {
-        self.tracks.iter_mut().for_each(|t| t.maps = maps.to_vec());
+        self.maps = maps.to_vec();
     }
 
     /// Domain `k`'s distance map ([`SpeedFilter::set_map`]; the identity for the source and
     /// for a domain never fitted).
     pub fn map(&self, k: usize) -> DistanceMap {
-        self.tracks[0].map(k)
+        k.checked_sub(1)
+            .and_then(|i| self.maps.get(i))
+            .copied()
+            .unwrap_or(DistanceMap::IDENTITY)
     }
 
     /// The speed (m/s) at the end of the last updated pair, once one distance was seen.
@@ -524,9 +539,13 @@ impl SpeedFilter {
     /// first finite one starts it. Domain `k`'s distances count through the inverse of its
     /// [`SpeedFilter::map`].
     pub fn update(&mut self, window: &ImuWindow, dt: f64, z: f64, k: usize) {
+        if !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
+        let (z, ints) = (self.map(k).invert(z), integrals(window, dt));
         self.tracks
             .iter_mut()
-            .for_each(|t| t.update(window, dt, z, k));
+            .for_each(|t| t.update(&ints, dt, z, k));
     }
 }
 
@@ -536,7 +555,6 @@ impl Track {
             cfg,
             state: None,
             noise: Vec::new(),
-            maps: Vec::new(),
             learnt: Vec::new(),
             lateral: (0.0, 0),
             score: 0.0,
@@ -562,42 +580,17 @@ impl Track {
         }
     }
 
-    fn set_map(&mut self, k: usize, map: DistanceMap) {
-        if k == 0 || !map.is_valid() {
-            return;
-        }
-        if self.maps.len() < k {
-            self.maps.resize(k, DistanceMap::IDENTITY);
-        }
-        // In f32, as a dictionary file keeps it: a saved filter comes back to the bit.
-        let f = |v: f64| f64::from(v as f32);
-        self.maps[k - 1] = DistanceMap {
-            slope: f(map.slope),
-            offset: f(map.offset),
-        };
-    }
-
-    fn map(&self, k: usize) -> DistanceMap {
-        k.checked_sub(1)
-            .and_then(|i| self.maps.get(i))
-            .copied()
-            .unwrap_or(DistanceMap::IDENTITY)
-    }
-
     fn predict(&self, window: &ImuWindow, dt: f64) -> Option<f64> {
         let st = self.state?;
         let d = st.distance(dt, integrals(window, dt).s);
         d.is_finite().then_some(d.max(0.0))
     }
 
-    fn update(&mut self, window: &ImuWindow, dt: f64, z: f64, k: usize) {
-        if !(dt.is_finite() && dt > 0.0) {
-            return;
-        }
-        let z = self.map(k).invert(z);
-        let ints = integrals(window, dt);
-        self.score_ghost(dt, &ints, z, k);
-        let Integrals {
+    /// [`SpeedFilter::update`] for this filter: `ints` of the pair's IMU window, `z` the true
+    /// distance the fused one stands for (through domain `k`'s map), `dt` positive.
+    fn update(&mut self, ints: &Integrals, dt: f64, z: f64, k: usize) {
+        self.score_ghost(dt, ints, z, k);
+        let &Integrals {
             dv,
             s,
             pitch,
