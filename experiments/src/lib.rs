@@ -156,6 +156,14 @@ pub struct TeacherArgs {
     /// is).
     #[arg(long)]
     pub no_gyro_bias: bool,
+    /// With the speed teacher: no standstill check (the speed is never taken for zero where
+    /// the IMU stands still; `SpeedTeacher::standstill`).
+    #[arg(long)]
+    pub no_standstill: bool,
+    /// With the speed teacher: the standstill check's most accelerometer and gyroscope
+    /// spread, as `ACCEL,GYRO` (m/s^2, rad/s; default the library's, 0.025,0.004).
+    #[arg(long, value_parser = two_numbers, conflicts_with = "no_standstill")]
+    pub standstill: Option<(f64, f64)>,
     /// With the speed teacher: no distance scale learnt (each shifted domain's distances
     /// taken as they are).
     #[arg(long, conflicts_with = "learn_scale")]
@@ -241,6 +249,11 @@ impl TtaArgs {
             } else {
                 t.gyro_bias.or(s.gyro_bias)
             };
+            if t.no_standstill {
+                s.standstill = None;
+            } else if let (Some((a, g)), Some(z)) = (t.standstill, s.standstill.as_mut()) {
+                (z.accel, z.gyro) = (a, g);
+            }
             s.learn_scale = if t.fixed_scale {
                 None
             } else {

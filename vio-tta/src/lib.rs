@@ -59,7 +59,7 @@ pub use matching::{Domains, Match, Metric, OpenSet, Origin, Proxy, CALIBRATION_F
 pub use odometry::{
     Config, Estimate, LossGuard, Odometry, DEFAULT_BETA, DEFAULT_LR, MAX_IMU_KEPT, MIN_SPREAD,
 };
-pub use speed::{SpeedFilter, SpeedTeacher};
+pub use speed::{SpeedFilter, SpeedTeacher, Standstill};
 pub use vio_data::pose::{self, Pose, RelativePose};
 pub use vio_data::ImuSample;
 pub use vio_data::{Frame, FrameError, PixelFormat};

@@ -73,6 +73,69 @@ pub struct SpeedTeacher {
     /// domain's lasting distance error would otherwise be read as an offset, which they
     /// then integrate for seconds.
     pub(crate) hold_imu_states: bool,
+    /// Take the speed for zero where the IMU stands still ([`Standstill`]): a stop under a
+    /// corruption, where the source row reads 0.1-0.16 m a pair and the accelerometer alone
+    /// cannot tell a standstill from a crawl. `None`: no such check.
+    pub standstill: Option<Standstill>,
+}
+
+/// When the IMU says the vehicle stands: a car's vibration (the engine, the road) fades as it
+/// stops. On KITTI's recordings the accelerometer's 3D spread over a 0.1 s window about its
+/// mean is 0.013 m/s^2 standing and 0.1-0.2 m/s^2 on the move (`docs/adaptation.md`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub struct Standstill {
+    /// The most accelerometer spread (m/s^2) of a still pair.
+    pub accel: f64,
+    /// The most gyroscope spread (rad/s) of a still pair.
+    pub gyro: f64,
+    /// Still pairs in a row before the speed is taken for zero.
+    pub pairs: u32,
+    /// The fastest (m/s) the filter may think it goes for a still IMU to stop it: a car at
+    /// speed does not stop within a few pairs, and a still-looking window there is a gap the
+    /// recording interpolated across (KITTI's training drives have some above 3 m/s).
+    pub max_speed: f64,
+    /// The speed's error at a standstill (m/s).
+    pub sigma: f64,
+}
+
+impl Standstill {
+    /// The accelerometer's and the gyroscope's 3D spread about their means over `window`
+    /// (root mean square; m/s^2, rad/s): a moving car's vibration.
+    pub fn spread(window: &ImuWindow) -> (f64, f64) {
+        let n = window.len() as f64;
+        let mut mean = [0f64; 6];
+        for w in window {
+            for (m, &v) in mean.iter_mut().zip(w) {
+                *m += v as f64 / n;
+            }
+        }
+        let mut sq = [0f64; 2];
+        for w in window {
+            for (c, (&v, m)) in w.iter().zip(mean).enumerate() {
+                sq[c / 3] += (v as f64 - m).powi(2) / n;
+            }
+        }
+        (sq[0].sqrt(), sq[1].sqrt())
+    }
+
+    /// Whether a window of this spread looks still (one pair; the speed is taken for zero
+    /// after [`Standstill::pairs`] of them).
+    pub fn looks_still(&self, (accel, gyro): (f64, f64)) -> bool {
+        accel <= self.accel && gyro <= self.gyro
+    }
+}
+
+impl Default for Standstill {
+    fn default() -> Self {
+        Standstill {
+            accel: 0.025,
+            gyro: 0.004,
+            pairs: 3,
+            max_speed: 2.5,
+            sigma: 0.05,
+        }
+    }
 }
 
 /// How a shifted domain distorts the source row's distances: a true distance `d`
@@ -134,6 +197,7 @@ impl Default for SpeedTeacher {
             learn_noise: true,
             gyro_bias: Some((3e-4, 3e-6)),
             hold_imu_states: false,
+            standstill: Some(Standstill::default()),
         }
     }
 }
@@ -315,6 +379,8 @@ struct Track {
     /// The open-loop prediction: the state at a clean pair moved on by the IMU alone, and its
     /// age (s).
     ghost: Option<(State, f64)>,
+    /// Still pairs in a row ([`SpeedTeacher::standstill`]).
+    still: u32,
 }
 
 /// How far ahead (s) the bank's filters are scored on predicting the clean distances by the
@@ -366,6 +432,9 @@ struct Integrals {
     /// Means of the lateral specific force (m/s^2) and of the yaw rate (rad/s).
     ay: f64,
     wz: f64,
+    /// The accelerometer's and the gyroscope's 3D spread about their means over the window
+    /// (root mean square): a moving car's vibration ([`Standstill`]).
+    spread: (f64, f64),
 }
 
 fn integrals(window: &ImuWindow, dt: f64) -> Integrals {
@@ -376,6 +445,7 @@ fn integrals(window: &ImuWindow, dt: f64) -> Integrals {
         pitch: 0.0,
         ay: 0.0,
         wz: 0.0,
+        spread: Standstill::spread(window),
     };
     let trapezoid = |w: &[[f32; 6]], c: usize| 0.5 * (w[0][c] as f64 + w[1][c] as f64) * h;
     for w in window.windows(2) {
@@ -559,11 +629,13 @@ impl Track {
             lateral: (0.0, 0),
             score: 0.0,
             ghost: None,
+            still: 0,
         }
     }
 
     fn reset(&mut self) {
         self.ghost = None;
+        self.still = 0;
         if let Some(mut st) = self.state.take() {
             // Park the active domain's learnt scale with the others.
             self.activate(&mut st, 0);
@@ -596,8 +668,11 @@ impl Track {
             pitch,
             ay,
             wz,
+            spread,
         } = ints;
         let sigma = self.sigma(k);
+        let still = self.cfg.standstill.filter(|z| z.looks_still(spread));
+        self.still = if still.is_some() { self.still + 1 } else { 0 };
         let scaled = k > 0 && self.cfg.learn_scale.is_some();
         let (mut st, measure) = match self.state {
             Some(st) => (st, z.is_finite()),
@@ -625,6 +700,10 @@ impl Track {
         };
         if scaled {
             self.activate(&mut st, k);
+        }
+        if let Some(z) = still.filter(|z| self.still >= z.pairs && st.v.abs() < z.max_speed) {
+            // Standing: no distance, whatever the camera says; the IMU's states are learnt.
+            st.correct(dt, s, 0.0, z.sigma * dt, false, true);
         }
         if measure {
             let (r, prior_var) =
@@ -790,6 +869,92 @@ mod tests {
 
     fn window(a: impl Fn(usize) -> f32) -> ImuWindow {
         std::array::from_fn(|j| [a(j), 0.0, 9.81, 0.0, 0.0, 0.0])
+    }
+
+    /// [`window`] with a moving car's vibration on every axis: about 0.12 m/s^2 and
+    /// 0.006 rad/s of 3D spread about the mean (KITTI's on the move: 0.1-0.2 and 0.008).
+    fn shaking(pair: usize, a: f32) -> ImuWindow {
+        std::array::from_fn(|j| {
+            let ph = (pair * 11 + j) as f32;
+            let v = |k: f32| (ph * k).sin();
+            [
+                a + 0.07 * v(1.3),
+                0.07 * v(2.1),
+                9.81 + 0.07 * v(0.7),
+                0.0035 * v(1.7),
+                0.0035 * v(2.9),
+                0.0035 * v(0.5),
+            ]
+        })
+    }
+
+    #[test]
+    fn a_still_imu_stops_the_speed_where_the_camera_does_not() {
+        // 5 m/s with clean distances, braking at 1 m/s^2 to a stop under a corruption whose
+        // distances read 0.12 m a pair long, 10 s standing (the corruption still reading
+        // 0.12 m), then away at 1 m/s^2 under it. The accelerometer over-reads the braking
+        // by 0.1 m/s^2, so alone it ends the stop at a crawl.
+        let dt = 0.1;
+        let run = |standstill: Option<Standstill>| {
+            let mut f = SpeedFilter::new(SpeedTeacher {
+                standstill,
+                ..SpeedTeacher::default()
+            });
+            let mut v = 5.0f64;
+            let mut errs = (Vec::new(), Vec::new());
+            // (pairs, the accelerometer's forward reading, the true acceleration, domain,
+            // the distances' error, shaking)
+            let phases = [
+                (100, 0.0, 0.0, 0, 0.0, true),
+                (50, -1.1, -1.0, 1, 0.12, true),
+                (100, 0.0, 0.0, 1, 0.12, false),
+                (50, 1.0, 1.0, 1, 0.12, true),
+            ];
+            let mut pair = 0;
+            for (n, read, a, k, bias, moving) in phases {
+                for _ in 0..n {
+                    let w = match moving {
+                        true => shaking(pair, read),
+                        false => window(|_| read),
+                    };
+                    let d = (v + 0.5 * a * dt).max(0.0) * dt;
+                    if k > 0 {
+                        let p = f.predict(&w, dt).unwrap();
+                        let e = if moving { &mut errs.1 } else { &mut errs.0 };
+                        e.push((p - d).abs());
+                    }
+                    f.update(&w, dt, d + bias, k);
+                    v = (v + a * dt).max(0.0);
+                    pair += 1;
+                }
+            }
+            let mean = |e: &[f64]| e.iter().sum::<f64>() / e.len() as f64;
+            (mean(&errs.0), mean(&errs.1))
+        };
+        let (still, moving) = run(Some(Standstill::default()));
+        let (still_without, moving_without) = run(None);
+        // Standing, the distance it teaches is within 5 mm of none; without the check the
+        // corruption's 0.12 m pulls it (and the speed it drives off with).
+        assert!(still < 0.005, "{still} (without {still_without})");
+        assert!(still_without > 4.0 * still, "{still_without} vs {still}");
+        assert!(moving < moving_without, "{moving} vs {moving_without}");
+    }
+
+    #[test]
+    fn a_still_looking_window_at_speed_does_not_stop_it() {
+        // A recording's gap bridged by flat samples at 10 m/s (KITTI's bridge theirs with
+        // straight lines, which look as still): the filter believes it moves too fast to
+        // have stopped.
+        let dt = 0.1;
+        let mut f = SpeedFilter::new(SpeedTeacher::default());
+        for pair in 0..100 {
+            f.update(&shaking(pair, 0.0), dt, 1.0, 0);
+        }
+        for _ in 0..20 {
+            f.update(&window(|_| 0.0), dt, f64::NAN, 1);
+        }
+        let v = f.speed().unwrap();
+        assert!((v - 10.0).abs() < 0.1, "{v}");
     }
 
     #[test]
@@ -1272,7 +1437,11 @@ mod tests {
         // distance it predicts is 0, not negative (a negative label would be refused and the
         // decoder's translation taken instead).
         let dt = 0.1;
-        let mut f = SpeedFilter::new(SpeedTeacher::default());
+        // The flat windows here would read as a standstill and stop the speed at zero.
+        let mut f = SpeedFilter::new(SpeedTeacher {
+            standstill: None,
+            ..SpeedTeacher::default()
+        });
         let mut v = 5.0;
         for _ in 0..50 {
             f.update(&window(|_| 0.0), dt, v * dt, 0);

@@ -200,9 +200,11 @@ fn integrate_car(c: &CarControls, frames: usize, noise: &ImuNoise, seed: u64) ->
     let mut times = Vec::with_capacity(frames);
     let mut poses = Vec::with_capacity(frames);
     let mut truth = Vec::with_capacity(n_imu);
+    let mut speed = Vec::with_capacity(n_imu);
     for k in 0..n_imu {
         let t = (k * STEPS_PER_IMU) as f64 * H;
         let (v, dv, kap, th, dth) = c.at(t);
+        speed.push(v);
         let psi = state[0];
         let (thb, dthb, _) = c.pitch.eval(t);
         let (phi, dphi, _) = c.roll.eval(t);
@@ -256,7 +258,7 @@ fn integrate_car(c: &CarControls, frames: usize, noise: &ImuNoise, seed: u64) ->
     Drive {
         times,
         poses,
-        imu: imu::add_noise(&truth, noise, seed),
+        imu: imu::add_noise(&truth, &speed, noise, seed),
         camera_in_imu: Pose {
             r: R_BODY_CAM,
             t: [0.0; 3],
@@ -445,7 +447,7 @@ pub fn drone_flight(seed: u64, frames: usize, noise: &ImuNoise) -> Drive {
     Drive {
         times,
         poses,
-        imu: imu::add_noise(&truth, noise, seed),
+        imu: imu::add_noise(&truth, &[], noise, seed),
         camera_in_imu: cam,
     }
 }

@@ -23,7 +23,16 @@ pub struct ImuNoise {
     pub accel_walk: f64,
     /// Random-walk step of the gyroscope bias per sample, rad/s.
     pub gyro_walk: f64,
+    /// A ground vehicle's vibration on the move (engine, road), m/s^2 per accelerometer
+    /// sample: white noise of `vibration * (1 - exp(-speed / VIBRATION_SPEED))` added to
+    /// `accel_sigma`, so that it fades as the vehicle stops. 0: none.
+    pub vibration: f64,
+    /// The vibration's share on the gyroscope, rad/s per sample at speed.
+    pub gyro_vibration: f64,
 }
+
+/// The speed (m/s) by which a vehicle's vibration reaches 63 % of its full level.
+pub const VIBRATION_SPEED: f64 = 1.5;
 
 impl ImuNoise {
     /// A perfect sensor.
@@ -34,6 +43,8 @@ impl ImuNoise {
         gyro_bias: 0.0,
         accel_walk: 0.0,
         gyro_walk: 0.0,
+        vibration: 0.0,
+        gyro_vibration: 0.0,
     };
 
     /// A MEMS-grade unit like KITTI's OXTS or EuRoC's ADIS16448: 0.02 m/s^2 and 0.001 rad/s
@@ -46,6 +57,19 @@ impl ImuNoise {
         gyro_bias: 2e-4,
         accel_walk: 1e-4,
         gyro_walk: 2e-6,
+        vibration: 0.0,
+        gyro_vibration: 0.0,
+    };
+
+    /// A car's unit, as KITTI's OXTS reads in its recordings (100 Hz, 3D spread of each 0.1 s
+    /// window about its mean, `docs/adaptation.md`): standing, 0.013 m/s^2 and 8e-4 rad/s
+    /// (0.008 m/s^2 a sample and axis); on the move 0.1-0.2 m/s^2 and 0.008 rad/s, the
+    /// vibration of 0.09 m/s^2 and 0.0045 rad/s a sample and axis. Biases as [`Self::DEFAULT`].
+    pub const CAR: ImuNoise = ImuNoise {
+        accel_sigma: 0.008,
+        vibration: 0.09,
+        gyro_vibration: 0.0045,
+        ..ImuNoise::DEFAULT
     };
 }
 
@@ -63,10 +87,13 @@ pub fn sample(r_wb: &Mat3, acc: &[f64; 3], w_b: &[f64; 3]) -> [f64; 6] {
     [f[0], f[1], f[2], w_b[0], w_b[1], w_b[2]]
 }
 
-/// Adds the error model to true samples, reproducibly from `seed`.
-pub fn add_noise(truth: &[[f64; 6]], noise: &ImuNoise, seed: u64) -> Vec<[f64; 6]> {
+/// Adds the error model to true samples, reproducibly from `seed`; `speed` (m/s, one per
+/// sample, or empty for none) sets the vibration's level.
+pub fn add_noise(truth: &[[f64; 6]], speed: &[f64], noise: &ImuNoise, seed: u64) -> Vec<[f64; 6]> {
     let mut rng = SplitMix64(seed ^ 0x1a2b_3c4d_5e6f_7788);
     let mut n = move || rng.normal() as f64;
+    // The vibration draws from a stream of its own: without it the other draws are as before.
+    let mut shake = SplitMix64(seed ^ 0x5a5a_1234_9876_abcd);
     let mut bias = [0.0; 6];
     for (k, b) in bias.iter_mut().enumerate() {
         *b = n()
@@ -78,15 +105,22 @@ pub fn add_noise(truth: &[[f64; 6]], noise: &ImuNoise, seed: u64) -> Vec<[f64; 6
     }
     truth
         .iter()
-        .map(|s| {
+        .enumerate()
+        .map(|(i, s)| {
+            let level = speed
+                .get(i)
+                .map_or(0.0, |v| 1.0 - (-v.abs() / VIBRATION_SPEED).exp());
             let mut out = [0.0; 6];
             for k in 0..6 {
-                let (sig, walk) = if k < 3 {
-                    (noise.accel_sigma, noise.accel_walk)
+                let (sig, walk, vib) = if k < 3 {
+                    (noise.accel_sigma, noise.accel_walk, noise.vibration)
                 } else {
-                    (noise.gyro_sigma, noise.gyro_walk)
+                    (noise.gyro_sigma, noise.gyro_walk, noise.gyro_vibration)
                 };
                 out[k] = s[k] + bias[k] + sig * n();
+                if vib > 0.0 {
+                    out[k] += vib * level * shake.normal() as f64;
+                }
                 bias[k] += walk * n();
             }
             out
@@ -135,6 +169,50 @@ mod tests {
     }
 
     #[test]
+    fn a_car_shakes_on_the_move_and_not_standing() {
+        // The 3D spread of 0.1 s windows (11 samples at 100 Hz) about their mean, as KITTI's
+        // OXTS reads: 0.013 m/s^2 standing (drives 05 and 07), 0.1-0.2 m/s^2 at speed.
+        let truth = vec![[0.0; 6]; 20001];
+        let speed: Vec<f64> = (0..truth.len())
+            .map(|i| if i < 10000 { 0.0 } else { 10.0 })
+            .collect();
+        let out = add_noise(&truth, &speed, &ImuNoise::CAR, 5);
+        let spread = |w: &[[f64; 6]], axes: std::ops::Range<usize>| {
+            let n = w.len() as f64;
+            let mut sq = 0.0;
+            for c in axes {
+                let m = w.iter().map(|s| s[c]).sum::<f64>() / n;
+                sq += w.iter().map(|s| (s[c] - m).powi(2)).sum::<f64>() / n;
+            }
+            sq.sqrt()
+        };
+        let median = |from: usize, axes: std::ops::Range<usize>| {
+            let mut v: Vec<f64> = (0..900)
+                .map(|k| spread(&out[from + 10 * k..][..11], axes.clone()))
+                .collect();
+            v.sort_by(f64::total_cmp);
+            v[450]
+        };
+        let (still, moving) = (median(0, 0..3), median(10000, 0..3));
+        assert!((0.008..0.02).contains(&still), "{still}");
+        assert!((0.1..0.2).contains(&moving), "{moving}");
+        let (still, moving) = (median(0, 3..6), median(10000, 3..6));
+        assert!(
+            still < 0.002 && (0.005..0.01).contains(&moving),
+            "{still} {moving}"
+        );
+        // Without the speeds, no vibration: the other draws are as without it.
+        let calm = add_noise(&truth, &[], &ImuNoise::CAR, 5);
+        let quiet = ImuNoise {
+            vibration: 0.0,
+            gyro_vibration: 0.0,
+            ..ImuNoise::CAR
+        };
+        assert_eq!(calm, add_noise(&truth, &speed, &quiet, 5));
+        assert_eq!(&calm[..10000], &out[..10000]);
+    }
+
+    #[test]
     fn noise_statistics_match_the_model() {
         let truth = vec![[0.0; 6]; 20000];
         let noise = ImuNoise {
@@ -144,12 +222,12 @@ mod tests {
             gyro_walk: 0.0,
             ..ImuNoise::DEFAULT
         };
-        let out = add_noise(&truth, &noise, 3);
+        let out = add_noise(&truth, &[], &noise, 3);
         let sd =
             |k: usize| (out.iter().map(|s| s[k] * s[k]).sum::<f64>() / out.len() as f64).sqrt();
         assert!((sd(0) - 0.02).abs() < 0.001 && (sd(4) - 0.001).abs() < 5e-5);
-        assert_eq!(add_noise(&truth, &ImuNoise::NONE, 3), truth);
-        assert_eq!(out, add_noise(&truth, &noise, 3));
-        assert_ne!(out, add_noise(&truth, &noise, 4));
+        assert_eq!(add_noise(&truth, &[], &ImuNoise::NONE, 3), truth);
+        assert_eq!(out, add_noise(&truth, &[], &noise, 3));
+        assert_ne!(out, add_noise(&truth, &[], &noise, 4));
     }
 }

@@ -127,7 +127,8 @@ pub struct SynthOptions {
 }
 
 impl SynthOptions {
-    /// Options with defaults: 512 x 256 streets, seed 0, default IMU noise.
+    /// Options with defaults: 512 x 256 streets, seed 0, the world's IMU noise (a car's
+    /// [`ImuNoise::CAR`] in the street world, [`ImuNoise::DEFAULT`] on the drone).
     pub fn new(world: World, drive: DriveSpec, out: impl Into<PathBuf>) -> SynthOptions {
         SynthOptions {
             world,
@@ -138,7 +139,10 @@ impl SynthOptions {
             height: None,
             frames: None,
             seed: 0,
-            imu_noise: ImuNoise::DEFAULT,
+            imu_noise: match world {
+                World::Street => ImuNoise::CAR,
+                World::Drone => ImuNoise::DEFAULT,
+            },
             seq: None,
         }
     }
