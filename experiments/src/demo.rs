@@ -245,7 +245,7 @@ fn demo(a: &DemoArgs, calib_seed: Option<u64>, tta: &TtaArgs, defaults: bool) ->
     outln!(
         "Errors against the drive's ground truth, per pair (t_rmse, r_rmse) and over 100 m \
          segments (t_rel, r_rel). One drive: the change varies from drive to drive; \
-         results/demo-seeds/ has it for twenty (mean -13.7 %, better on 17, worst +20.1 %)."
+         results/demo-seeds/ has it for twenty (mean -26.2 %, better on 19, worst -0.04 %)."
     )?;
     write(&a.out, "demo.csv", &csv(&header, &table))?;
     // Per pair: time, true domain, matched row, each run's translation error, the label's.

@@ -98,7 +98,9 @@ pub use vio_data::{Frame, FrameError, ImuSample, PixelFormat, Pose, RelativePose
 pub use vio_model as model;
 pub use vio_model::{infer::Session, ModelError, UlVio};
 pub use vio_tta as tta;
-pub use vio_tta::{Config, Estimate, Match, Odometry, Optimizer, SpeedTeacher, TtaError, Update};
+pub use vio_tta::{
+    Config, Estimate, Match, Odometry, Optimizer, SpeedTeacher, Standstill, TtaError, Update,
+};
 
 /// The types an application uses: `use ulvio::prelude::*;`.
 pub mod prelude {

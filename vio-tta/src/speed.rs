@@ -433,7 +433,8 @@ struct Integrals {
     ay: f64,
     wz: f64,
     /// The accelerometer's and the gyroscope's 3D spread about their means over the window
-    /// (root mean square): a moving car's vibration ([`Standstill`]).
+    /// (root mean square): a moving car's vibration ([`Standstill`]); infinite until
+    /// measured ([`SpeedFilter::update`] does, once for the bank), which never looks still.
     spread: (f64, f64),
 }
 
@@ -445,7 +446,7 @@ fn integrals(window: &ImuWindow, dt: f64) -> Integrals {
         pitch: 0.0,
         ay: 0.0,
         wz: 0.0,
-        spread: Standstill::spread(window),
+        spread: (f64::INFINITY, f64::INFINITY),
     };
     let trapezoid = |w: &[[f32; 6]], c: usize| 0.5 * (w[0][c] as f64 + w[1][c] as f64) * h;
     for w in window.windows(2) {
@@ -612,7 +613,10 @@ impl SpeedFilter {
         if !(dt.is_finite() && dt > 0.0) {
             return;
         }
-        let (z, ints) = (self.map(k).invert(z), integrals(window, dt));
+        let (z, mut ints) = (self.map(k).invert(z), integrals(window, dt));
+        if self.tracks[0].cfg.standstill.is_some() {
+            ints.spread = Standstill::spread(window);
+        }
         self.tracks
             .iter_mut()
             .for_each(|t| t.update(&ints, dt, z, k));
