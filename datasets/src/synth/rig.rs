@@ -754,7 +754,8 @@ pub fn synth_rig(
 
 /// Kalibr's `imu.yaml` of the rig: its rate, and as noise the densities of `opts.imu_noise`
 /// (the model of the synthesised IMU, MEMS-grade like KITTI's OXTS) from its per-sample
-/// values at the drive's 10 samples per frame interval.
+/// values at the drive's 10 samples per frame interval: the sensor's white noise, as Kalibr
+/// calibrates it at rest (a car's vibration on the move, `ImuNoise::vibration`, is not in it).
 fn kalibr_imu(opts: &SynthOptions, rig: &SensorRig, drive: &Drive) -> KalibrImu {
     let n = drive.times.len();
     let drive_rate =
