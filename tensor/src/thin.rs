@@ -367,33 +367,23 @@ unsafe fn band(
 /// # Safety
 /// As [`band`].
 unsafe fn band_plain(b: &Ready) {
-    let Ready {
-        g,
-        lay,
-        wt,
-        rows: (oy0, oy1),
-        slab,
-        offs,
-        dst,
-        ep,
-        ref blks,
-    } = *b;
+    let (g, dst, (oy0, oy1)) = (b.g, b.dst, b.rows);
     let k = g.k();
     for oy in oy0..oy1 {
-        for blk in blks.clone() {
-            let wb = &wt[blk * k * LANES..][..k * LANES];
+        for blk in b.blks.clone() {
+            let wb = &b.wt[blk * k * LANES..][..k * LANES];
             let co0 = blk * LANES;
             let nco = (g.cout - co0).min(LANES);
-            let row0 = (oy - oy0) * g.sh * g.sw * lay.wq;
+            let row0 = (oy - oy0) * g.sh * g.sw * b.lay.wq;
             let mut ox0 = 0;
             while ox0 < g.ow {
                 let width = (g.ow - ox0).min(LANES);
                 // Every tap reads `width` floats at a column below ow + (kw - 1) / sw = wq.
-                let xs = &slab[row0 + ox0..];
+                let xs = &b.slab[row0 + ox0..];
                 let mut acc = [[0f32; LANES]; LANES];
-                block_scalar(offs, xs, wb, width, &mut acc);
+                block_scalar(b.offs, xs, wb, width, &mut acc);
                 for (c, a) in acc.iter_mut().enumerate().take(nco) {
-                    if let Some(ep) = ep {
+                    if let Some(ep) = b.ep {
                         ep.apply(co0 + c, &mut a[..width]);
                     }
                     let at = (co0 + c) * dst.cstride + (oy - dst.row0) * g.ow + ox0;
@@ -674,27 +664,17 @@ impl Vectors {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn band_wide(b: &Ready) {
-    let Ready {
-        g,
-        lay,
-        wt,
-        rows: (oy0, oy1),
-        slab,
-        offs,
-        dst,
-        ep,
-        ref blks,
-    } = *b;
+    let (g, dst, (oy0, oy1)) = (b.g, b.dst, b.rows);
     let k = g.k();
-    let xs = slab.as_ptr();
+    let xs = b.slab.as_ptr();
     let pair = g.ow <= COLS / 2;
     let mut at = (oy0, 0);
     while at.0 < oy1 {
-        let v = Vectors::next(g, lay, (oy0, oy1), &dst, (COLS, pair), &mut at);
+        let v = Vectors::next(g, b.lay, (oy0, oy1), &dst, (COLS, pair), &mut at);
         // The group's slab stays in cache across the channel blocks (the other order, each
         // block's weights kept across the groups, measured the same).
-        for blk in blks.clone() {
-            let wb = wt[blk * k * LANES..][..k * LANES].as_ptr();
+        for blk in b.blks.clone() {
+            let wb = b.wt[blk * k * LANES..][..k * LANES].as_ptr();
             let co0 = blk * LANES;
             let nco = (g.cout - co0).min(LANES);
             let out = dst.base.get().add(co0 * dst.cstride);
@@ -704,12 +684,12 @@ unsafe fn band_wide(b: &Ready) {
             macro_rules! block {
                 ($n:literal, $pair:literal) => {
                     store_8xv(
-                        block_8xv::<$n, $pair>(offs, xs, v, wb),
+                        block_8xv::<$n, $pair>(b.offs, xs, v, wb),
                         v,
                         out,
                         c,
                         nco,
-                        ep,
+                        b.ep,
                         co0,
                     )
                 };
@@ -854,26 +834,16 @@ const AVX2_CH: usize = 4;
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn band_avx2(b: &Ready) {
-    let Ready {
-        g,
-        lay,
-        wt,
-        rows: (oy0, oy1),
-        slab,
-        offs,
-        dst,
-        ep,
-        ref blks,
-    } = *b;
-    let xs = slab.as_ptr();
+    let (g, dst, (oy0, oy1)) = (b.g, b.dst, b.rows);
+    let xs = b.slab.as_ptr();
     // The group's slab stays in cache across the channel blocks (the other order, each
     // block's weights kept across the groups, measured the same).
     let mut at = (oy0, 0);
     while at.0 < oy1 {
-        let v = Vectors::next(g, lay, (oy0, oy1), &dst, (8, false), &mut at);
-        for blk in blks.clone() {
+        let v = Vectors::next(g, b.lay, (oy0, oy1), &dst, (8, false), &mut at);
+        for blk in b.blks.clone() {
             for c0 in (0..(g.cout - blk * LANES).min(LANES)).step_by(AVX2_CH) {
-                part_avx2(g, wt, xs, offs, &v, &dst, ep, (blk, c0));
+                part_avx2(g, b.wt, xs, b.offs, &v, &dst, b.ep, (blk, c0));
             }
         }
     }
@@ -1108,31 +1078,29 @@ unsafe fn epilogue_8(
 /// As [`band_avx2`].
 #[cfg(target_arch = "aarch64")]
 unsafe fn band_neon(b: &Ready) {
-    let Ready {
-        g,
-        lay,
-        wt,
-        rows: (oy0, oy1),
-        slab,
-        offs,
-        dst,
-        ep,
-        ref blks,
-    } = *b;
+    let (g, dst, (oy0, oy1)) = (b.g, b.dst, b.rows);
     let k = g.k();
-    let xs = slab.as_ptr();
+    let xs = b.slab.as_ptr();
     let mut at = (oy0, 0);
     while at.0 < oy1 {
-        let v = Vectors::next(g, lay, (oy0, oy1), &dst, (4, false), &mut at);
-        for blk in blks.clone() {
-            let wb = wt[blk * k * LANES..][..k * LANES].as_ptr();
+        let v = Vectors::next(g, b.lay, (oy0, oy1), &dst, (4, false), &mut at);
+        for blk in b.blks.clone() {
+            let wb = b.wt[blk * k * LANES..][..k * LANES].as_ptr();
             let co0 = blk * LANES;
             let nco = (g.cout - co0).min(LANES);
             let out = dst.base.get().add(co0 * dst.cstride);
             let (c, v) = (dst.cstride, &v);
             macro_rules! block {
                 ($n:literal) => {
-                    store_neon(block_neon::<$n>(offs, xs, v, wb), v, out, c, nco, ep, co0)
+                    store_neon(
+                        block_neon::<$n>(b.offs, xs, v, wb),
+                        v,
+                        out,
+                        c,
+                        nco,
+                        b.ep,
+                        co0,
+                    )
                 };
             }
             match v.n {
