@@ -239,6 +239,11 @@ impl SpeedTeacher {
         .chain(&self.turn_sigma)
         .chain(self.learn_scale.iter().flat_map(|(a, b)| [a, b]))
         .chain(self.gyro_bias.iter().flat_map(|(a, b)| [a, b]))
+        .chain(
+            self.standstill
+                .iter()
+                .flat_map(|z| [&z.accel, &z.gyro, &z.max_speed, &z.sigma]),
+        )
         .all(|v| v.is_finite() && *v > 0.0)
     }
 }
@@ -348,6 +353,8 @@ pub struct SpeedFilter {
     maps: Vec<DistanceMap>,
     /// Shifted pairs seen since the last reset, for [`SpeedTeacher::source_every`].
     shifted_pairs: u64,
+    /// Still-looking pairs in a row ([`SpeedTeacher::standstill`]): the same for every filter.
+    still: u32,
 }
 
 /// The factors of `accel_noise` and `offset_walk` of the bank's filters
@@ -379,8 +386,6 @@ struct Track {
     /// The open-loop prediction: the state at a clean pair moved on by the IMU alone, and its
     /// age (s).
     ghost: Option<(State, f64)>,
-    /// Still pairs in a row ([`SpeedTeacher::standstill`]).
-    still: u32,
 }
 
 /// How far ahead (s) the bank's filters are scored on predicting the clean distances by the
@@ -432,10 +437,6 @@ struct Integrals {
     /// Means of the lateral specific force (m/s^2) and of the yaw rate (rad/s).
     ay: f64,
     wz: f64,
-    /// The accelerometer's and the gyroscope's 3D spread about their means over the window
-    /// (root mean square): a moving car's vibration ([`Standstill`]); infinite until
-    /// measured ([`SpeedFilter::update`] does, once for the bank), which never looks still.
-    spread: (f64, f64),
 }
 
 fn integrals(window: &ImuWindow, dt: f64) -> Integrals {
@@ -446,7 +447,6 @@ fn integrals(window: &ImuWindow, dt: f64) -> Integrals {
         pitch: 0.0,
         ay: 0.0,
         wz: 0.0,
-        spread: (f64::INFINITY, f64::INFINITY),
     };
     let trapezoid = |w: &[[f32; 6]], c: usize| 0.5 * (w[0][c] as f64 + w[1][c] as f64) * h;
     for w in window.windows(2) {
@@ -487,6 +487,7 @@ impl SpeedFilter {
             tracks,
             maps: Vec::new(),
             shifted_pairs: 0,
+            still: 0,
         }
     }
 
@@ -516,6 +517,7 @@ impl SpeedFilter {
     pub fn reset(&mut self) {
         self.tracks.iter_mut().for_each(Track::reset);
         self.shifted_pairs = 0;
+        self.still = 0;
     }
 
     /// Moves the filter over a pair matched to domain `k` whose fused pose is `fused`,
@@ -613,13 +615,15 @@ impl SpeedFilter {
         if !(dt.is_finite() && dt > 0.0) {
             return;
         }
-        let (z, mut ints) = (self.map(k).invert(z), integrals(window, dt));
-        if self.tracks[0].cfg.standstill.is_some() {
-            ints.spread = Standstill::spread(window);
-        }
+        let (z, ints) = (self.map(k).invert(z), integrals(window, dt));
+        // Every filter has the same check; the window's spread is measured once for the bank.
+        let check = self.tracks[0].cfg.standstill;
+        let still = check.filter(|c| c.looks_still(Standstill::spread(window)));
+        self.still = if still.is_some() { self.still + 1 } else { 0 };
+        let standing = still.filter(|c| self.still >= c.pairs);
         self.tracks
             .iter_mut()
-            .for_each(|t| t.update(&ints, dt, z, k));
+            .for_each(|t| t.update(&ints, dt, z, k, standing));
     }
 }
 
@@ -633,13 +637,11 @@ impl Track {
             lateral: (0.0, 0),
             score: 0.0,
             ghost: None,
-            still: 0,
         }
     }
 
     fn reset(&mut self) {
         self.ghost = None;
-        self.still = 0;
         if let Some(mut st) = self.state.take() {
             // Park the active domain's learnt scale with the others.
             self.activate(&mut st, 0);
@@ -663,8 +665,16 @@ impl Track {
     }
 
     /// [`SpeedFilter::update`] for this filter: `ints` of the pair's IMU window, `z` the true
-    /// distance the fused one stands for (through domain `k`'s map), `dt` positive.
-    fn update(&mut self, ints: &Integrals, dt: f64, z: f64, k: usize) {
+    /// distance the fused one stands for (through domain `k`'s map), `dt` positive;
+    /// `standing` the standstill check when the IMU has looked still long enough.
+    fn update(
+        &mut self,
+        ints: &Integrals,
+        dt: f64,
+        z: f64,
+        k: usize,
+        standing: Option<Standstill>,
+    ) {
         self.score_ghost(dt, ints, z, k);
         let &Integrals {
             dv,
@@ -672,11 +682,8 @@ impl Track {
             pitch,
             ay,
             wz,
-            spread,
         } = ints;
         let sigma = self.sigma(k);
-        let still = self.cfg.standstill.filter(|z| z.looks_still(spread));
-        self.still = if still.is_some() { self.still + 1 } else { 0 };
         let scaled = k > 0 && self.cfg.learn_scale.is_some();
         let (mut st, measure) = match self.state {
             Some(st) => (st, z.is_finite()),
@@ -705,7 +712,7 @@ impl Track {
         if scaled {
             self.activate(&mut st, k);
         }
-        if let Some(z) = still.filter(|z| self.still >= z.pairs && st.v.abs() < z.max_speed) {
+        if let Some(z) = standing.filter(|z| st.v.abs() < z.max_speed) {
             // Standing: no distance, whatever the camera says; the IMU's states are learnt.
             st.correct(dt, s, 0.0, z.sigma * dt, false, true);
         }
@@ -942,6 +949,31 @@ mod tests {
         assert!(still < 0.005, "{still} (without {still_without})");
         assert!(still_without > 4.0 * still, "{still_without} vs {still}");
         assert!(moving < moving_without, "{moving} vs {moving_without}");
+    }
+
+    #[test]
+    fn spread_is_the_rms_about_the_mean() {
+        // x alternates +0.1, -0.1 over 11 samples (mean 0.1 / 11), gravity and a turn are
+        // constant: the spread is sqrt(0.01 - (0.1 / 11)^2) = 0.1 sqrt(120 / 121), and 0 for
+        // the gyroscope.
+        let w: ImuWindow = std::array::from_fn(|j| {
+            let x = if j % 2 == 0 { 0.1 } else { -0.1 };
+            [x, 0.0, 9.81, 0.0, 0.0, 0.5]
+        });
+        let (a, g) = Standstill::spread(&w);
+        assert!((a - 0.1 * (120.0f64 / 121.0).sqrt()).abs() < 1e-7, "{a}");
+        assert!(g.abs() < 1e-9, "{g}");
+        let check = Standstill::default();
+        assert!(!check.looks_still((a, g)) && check.looks_still((0.01, 0.001)));
+        let bad = Standstill {
+            sigma: f64::NAN,
+            ..Standstill::default()
+        };
+        assert!(!SpeedTeacher {
+            standstill: Some(bad),
+            ..SpeedTeacher::default()
+        }
+        .is_valid());
     }
 
     #[test]
