@@ -9,6 +9,7 @@
 
 use datasets::kitti::KittiSequence;
 use datasets::synth::{street_drive, ImuNoise, IMU_PER_FRAME};
+use vio_data::pose::relative_targets;
 use vio_tta::Standstill;
 
 /// Per pair: (true distance in m, accelerometer spread, gyroscope spread).
@@ -18,27 +19,29 @@ fn window_of(samples: &[[f64; 6]]) -> vio_tta::imu::ImuWindow {
     std::array::from_fn(|j| samples[j].map(|v| v as f32))
 }
 
-fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
+/// A pair's distance from its relative-pose target `[rx, ry, rz, tx, ty, tz]`.
+fn distance(target: &[f64; 6]) -> f64 {
+    target[3..].iter().map(|v| v * v).sum::<f64>().sqrt()
 }
 
 fn kitti(root: &std::path::Path, seq: &str) -> Result<Pairs, Box<dyn std::error::Error>> {
     let s = KittiSequence::open(root, seq)?;
     let mut out = Vec::new();
-    for i in 0..s.pairs() {
+    for (i, target) in s.targets().iter().enumerate() {
         let (a, g) = Standstill::spread(&window_of(&s.imu_window(i)?));
-        out.push((dist(&s.poses()[i].t, &s.poses()[i + 1].t), a, g));
+        out.push((distance(target), a, g));
     }
     Ok(out)
 }
 
 fn procedural(seed: u64) -> Pairs {
     let d = street_drive(seed, 1000, &ImuNoise::CAR);
-    (0..d.poses.len() - 1)
-        .map(|i| {
-            let w = window_of(&d.imu[i * IMU_PER_FRAME..]);
-            let (a, g) = Standstill::spread(&w);
-            (dist(&d.poses[i].t, &d.poses[i + 1].t), a, g)
+    relative_targets(&d.poses)
+        .iter()
+        .enumerate()
+        .map(|(i, target)| {
+            let (a, g) = Standstill::spread(&window_of(&d.imu[i * IMU_PER_FRAME..]));
+            (distance(target), a, g)
         })
         .collect()
 }
