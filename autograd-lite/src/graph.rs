@@ -7,9 +7,10 @@
 
 use crate::{ParamId, Params};
 use std::mem::take;
-use tensor::batchnorm::{batch_norm_backward, batch_norm_eval, batch_norm_train};
+use tensor::batchnorm::{batch_norm_backward, batch_norm_eval, batch_norm_train, eval_affine};
 use tensor::conv::{
-    conv2d_backward_input, conv2d_backward_weight, conv2d_forward_keyed, Conv2dGeom,
+    conv2d_backward_input, conv2d_backward_weight, conv2d_forward_fused_raw, conv2d_forward_keyed,
+    Conv2dGeom, Epilogue,
 };
 use tensor::{dropout, elementwise as ew, layout, linear, reduce};
 use tensor::{Result, Scratch, Shape, Tensor, TensorError, WeightKey};
@@ -303,15 +304,7 @@ impl Graph {
     }
 
     fn conv(&mut self, x: Var, w: Var, g: Conv2dGeom) -> Result<Var> {
-        // A parameter's weights are named by its slot and version, so that the direct
-        // kernel's reordered copy is kept while they do not change (adaptation, inference).
-        let key = match w {
-            Var::Param(p) => Some(WeightKey {
-                slot: p.0,
-                version: self.params.get(p).version(),
-            }),
-            Var::Node(_) => None,
-        };
+        let key = self.weight_key(w);
         self.push(Op::Conv { x, w, g }, g.out_shape(), &[x, w], |gr, n, s| {
             conv2d_forward_keyed(
                 &g,
@@ -369,6 +362,70 @@ impl Graph {
         self.batch_norm_act(x, bn, mode, None)
     }
 
+    /// A convolution (as [`Graph::conv2d`]) followed by [`Graph::batch_norm_act`]: the same
+    /// two nodes, values and backward, to the bit. In [`BnMode::Eval`] the convolution applies
+    /// the BatchNorm and activation as it stores its output (and keeps its own output for the
+    /// backward), instead of a pass of their own over it.
+    #[allow(clippy::too_many_arguments)]
+    pub fn conv2d_bn_act(
+        &mut self,
+        x: Var,
+        w: Var,
+        (stride, pad): (usize, usize),
+        bn: BnParams,
+        mode: BnMode,
+        slope: Option<f32>,
+    ) -> Result<Var> {
+        if mode != BnMode::Eval {
+            let h = self.conv2d(x, w, stride, pad)?;
+            return self.batch_norm_act(h, bn, mode, slope);
+        }
+        let g = Conv2dGeom::new(self.shape(x), self.shape(w), [stride, stride], [pad, pad])?;
+        let key = self.weight_key(w);
+        let c = g.cout;
+        let conv = self.push(Op::Conv { x, w, g }, g.out_shape(), &[x, w], |gr, n, s| {
+            let p = |id: ParamId| gr.params.get(id).value.data();
+            let (gamma, beta, rm, rv) = (
+                p(bn.gamma),
+                p(bn.beta),
+                p(bn.running_mean),
+                p(bn.running_var),
+            );
+            // The epilogue's scale and shift, then the activation, held in the node's spare
+            // buffers until the BatchNorm node takes the activation as its value.
+            n.aux2.reset_for_overwrite(Shape::from([2 * c]));
+            let (scale, shift) = n.aux2.data_mut().split_at_mut(c);
+            eval_affine(gamma, beta, rm, rv, bn.eps, scale, shift)?;
+            n.aux.reset_for_overwrite(g.out_shape());
+            let ep = Epilogue {
+                scale,
+                shift,
+                slope,
+            };
+            conv2d_forward_fused_raw(
+                &g,
+                gr.value(x).data(),
+                (gr.value(w).data(), key),
+                (n.value.data_mut(), n.aux.data_mut()),
+                s,
+                &ep,
+            )
+        })?;
+        self.batch_norm_node(conv, bn, mode, slope, true)
+    }
+
+    /// The name of a parameter's weights for the direct kernel's kept copy (by slot and
+    /// version, so that the copy is kept while they do not change: adaptation, inference).
+    fn weight_key(&self, w: Var) -> Option<WeightKey> {
+        match w {
+            Var::Param(p) => Some(WeightKey {
+                slot: p.0,
+                version: self.params.get(p).version(),
+            }),
+            Var::Node(_) => None,
+        }
+    }
+
     /// BatchNorm followed, when `slope` is given, by LeakyReLU of that slope: one node, one
     /// pass forward, and the activation's backward folded into BatchNorm's.
     pub fn batch_norm_act(
@@ -377,6 +434,19 @@ impl Graph {
         bn: BnParams,
         mode: BnMode,
         slope: Option<f32>,
+    ) -> Result<Var> {
+        self.batch_norm_node(x, bn, mode, slope, false)
+    }
+
+    /// [`Graph::batch_norm_act`]; with `computed`, `x` is a convolution node of
+    /// [`Graph::conv2d_bn_act`] that has computed the eval-mode values already.
+    fn batch_norm_node(
+        &mut self,
+        x: Var,
+        bn: BnParams,
+        mode: BnMode,
+        slope: Option<f32>,
+        computed: bool,
     ) -> Result<Var> {
         let shape = self.shape(x);
         let (_, c, _) = shape.ncs("batch_norm")?;
@@ -430,6 +500,9 @@ impl Graph {
                             .iter_mut()
                             .zip(rv.data())
                             .for_each(|(o, &v)| *o = 1.0 / (v + bn.eps).sqrt());
+                        if computed {
+                            return Ok(());
+                        }
                         batch_norm_eval(
                             xv,
                             shape,
@@ -447,6 +520,12 @@ impl Graph {
         );
         self.params.get_mut(bn.running_mean).value = rm;
         self.params.get_mut(bn.running_var).value = rv;
+        if let (true, Ok(Var::Node(i)), Var::Node(from)) = (computed, &r, x) {
+            // The convolution's epilogue wrote this node's values: take them (a swap of
+            // buffers, no copy; the convolution's spare buffer gets this one's for the next run).
+            let (lo, hi) = self.nodes.split_at_mut(*i);
+            std::mem::swap(&mut hi[0].value, &mut lo[from].aux);
+        }
         r
     }
 

@@ -3,8 +3,8 @@
 //! the batch mean and the *unbiased* variance; eval mode normalises with the running statistics.
 
 use crate::error::ensure;
+use crate::team::{for_each_chunk_mut, for_each_task, Disjoint};
 use crate::{Result, Shape, TensorError};
-use rayon::prelude::*;
 
 /// Below this many elements the per-channel loops stay on one thread.
 const PAR_MIN: usize = 1 << 15;
@@ -15,9 +15,7 @@ where
     F: Fn(usize) -> f64 + Sync,
 {
     if total >= PAR_MIN {
-        out.par_iter_mut()
-            .enumerate()
-            .for_each(|(ci, o)| *o = f(ci));
+        for_each_chunk_mut(&mut out[..c], 1, |ci, o| o[0] = f(ci));
     } else {
         for (ci, o) in out.iter_mut().enumerate().take(c) {
             *o = f(ci);
@@ -31,9 +29,7 @@ where
     F: Fn(usize, usize, &mut [f32]) + Sync + Send,
 {
     if y.len() >= PAR_MIN {
-        y.par_chunks_exact_mut(s)
-            .enumerate()
-            .for_each(|(i, p)| f(i, i % c, p));
+        for_each_chunk_mut(y, s, |i, p| f(i, i % c, p));
     } else {
         y.chunks_exact_mut(s)
             .enumerate()
@@ -425,10 +421,12 @@ pub fn batch_norm_backward(
                 (a, b)
             };
             if x.len() >= PAR_MIN {
-                sdy.par_iter_mut()
-                    .zip(sdyx.par_iter_mut())
-                    .enumerate()
-                    .for_each(|(ci, (a, b))| (*a, *b) = sums(ci));
+                let (pa, pb) = (Disjoint(sdy.as_mut_ptr()), Disjoint(sdyx.as_mut_ptr()));
+                for_each_task(c, |ci| {
+                    let v = sums(ci);
+                    // SAFETY: task ci alone writes element ci of each, both `c` long.
+                    unsafe { (*pa.get().add(ci), *pb.get().add(ci)) = v };
+                });
             } else {
                 for ci in 0..c {
                     (sdy[ci], sdyx[ci]) = sums(ci);
@@ -470,9 +468,7 @@ pub fn batch_norm_backward(
             });
         };
         if x.len() >= PAR_MIN {
-            dx.par_chunks_exact_mut(s)
-                .enumerate()
-                .for_each(|(i, p)| body(i, p));
+            for_each_chunk_mut(dx, s, body);
         } else {
             dx.chunks_exact_mut(s)
                 .enumerate()

@@ -424,6 +424,12 @@ impl Epilogue<'_> {
     pub(crate) fn apply(&self, c: usize, v: &mut [f32]) {
         crate::batchnorm::affine_act(None, v, self.scale[c], self.shift[c], self.slope);
     }
+
+    /// Channel `c`'s map of `x` into `y`.
+    #[inline]
+    pub(crate) fn apply_from(&self, c: usize, x: &[f32], y: &mut [f32]) {
+        crate::batchnorm::affine_act(Some(x), y, self.scale[c], self.shift[c], self.slope);
+    }
 }
 
 /// `y [N, Cout, OH, OW] = conv(x [N, Cin, H, W], w [Cout, Cin, kh, kw])`; `y` is overwritten.
@@ -434,7 +440,7 @@ pub fn conv2d_forward(
     y: &mut [f32],
     scratch: &mut Scratch,
 ) -> Result<()> {
-    forward(g, x, (w, None), y, scratch, None)
+    forward(g, x, (w, None), (y, None), scratch, None)
 }
 
 /// [`conv2d_forward`] with a `key` naming `w`'s values: the direct kernel keeps its reordered
@@ -448,7 +454,7 @@ pub fn conv2d_forward_keyed(
     y: &mut [f32],
     scratch: &mut Scratch,
 ) -> Result<()> {
-    forward(g, x, (w, key), y, scratch, None)
+    forward(g, x, (w, key), (y, None), scratch, None)
 }
 
 /// [`conv2d_forward`] with `ep` applied to every output value as it is stored (eval-mode
@@ -476,7 +482,26 @@ pub fn conv2d_forward_fused(
         ep.shift.len(),
         g.cout,
     )?;
-    forward(g, x, (w, key), y, scratch, Some(ep))
+    forward(g, x, (w, key), (y, None), scratch, Some(ep))
+}
+
+/// [`conv2d_forward_fused`] that also stores the convolution's own output, before `ep`, into
+/// `raw`: for a graph's forward, whose backward needs the BatchNorm's input beside the
+/// activation. Both are written from registers in one pass, the same bits as
+/// [`conv2d_forward_keyed`] into `raw` followed by eval-mode BatchNorm and LeakyReLU into `y`.
+pub fn conv2d_forward_fused_raw(
+    g: &Conv2dGeom,
+    x: &[f32],
+    (w, key): (&[f32], Option<WeightKey>),
+    (raw, y): (&mut [f32], &mut [f32]),
+    scratch: &mut Scratch,
+    ep: &Epilogue,
+) -> Result<()> {
+    const OP: &str = "conv2d_forward_fused_raw";
+    check_len(OP, "epilogue scale", ep.scale.len(), g.cout)?;
+    check_len(OP, "epilogue shift", ep.shift.len(), g.cout)?;
+    check_len(OP, "raw output", raw.len(), y.len())?;
+    forward(g, x, (w, key), (y, Some(raw)), scratch, Some(ep))
 }
 
 /// Whether [`conv2d_chain_forward_fused`] can run `g1` then `g2`.
@@ -526,7 +551,7 @@ fn forward(
     g: &Conv2dGeom,
     x: &[f32],
     (w, key): (&[f32], Option<WeightKey>),
-    y: &mut [f32],
+    (y, raw): (&mut [f32], Option<&mut [f32]>),
     scratch: &mut Scratch,
     ep: Option<&Epilogue>,
 ) -> Result<()> {
@@ -536,7 +561,7 @@ fn forward(
     check_len(OP, "weight", w.len(), g.cout * k)?;
     check_len(OP, "output", y.len(), g.n * g.cout * ohw)?;
     if crate::thin::takes(g) {
-        crate::thin::thin_forward(g, x, (w, key), y, scratch, ep);
+        crate::thin::thin_forward(g, x, (w, key), y, raw, scratch, ep);
         return Ok(());
     }
     let bands = g.bands();
@@ -545,6 +570,7 @@ fn forward(
     let co_chunks = channel_parts(spatial, g.cout.div_ceil(8), 1);
     let co_per = g.cout.div_ceil(co_chunks);
     let yp = SyncPtr(y.as_mut_ptr());
+    let rawp = raw.map(|r| SyncPtr(r.as_mut_ptr()));
     let col_len = k * g.band_rows() * g.ow;
     let slab_len = if g.sw > 1 { phased_slab_len(g) } else { 0 };
     scratch.run_dynamic(spatial * co_chunks, col_len, slab_len, |t, buf| {
@@ -571,12 +597,21 @@ fn forward(
         };
         // SAFETY: task (ni, b, cc) writes only rows co0..co1, pixels of band b, of image ni.
         unsafe {
-            let dst = yp.get().add(ni * g.cout * ohw + co0 * ohw + oy0 * g.ow);
-            gemm_raw(dst, ohw, wv, false, View::new(col, k, p), false, false);
+            let at = ni * g.cout * ohw + co0 * ohw + oy0 * g.ow;
+            let dst = yp.get().add(at);
+            // With `raw`, the product goes there and the epilogue reads it from there.
+            let prod = rawp.map_or(dst, |r| r.get().add(at));
+            gemm_raw(prod, ohw, wv, false, View::new(col, k, p), false, false);
             if let Some(ep) = ep {
                 for co in co0..co1 {
                     let row = std::slice::from_raw_parts_mut(dst.add((co - co0) * ohw), p);
-                    ep.apply(co, row);
+                    match rawp {
+                        Some(_) => {
+                            let src = std::slice::from_raw_parts(prod.add((co - co0) * ohw), p);
+                            ep.apply_from(co, src, row)
+                        }
+                        None => ep.apply(co, row),
+                    }
                 }
             }
         }

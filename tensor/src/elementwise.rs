@@ -2,8 +2,8 @@
 //! `*_backward` kernels add into their gradient buffers.
 
 use crate::error::ensure;
+use crate::team::for_each_chunk_mut;
 use crate::Result;
-use rayon::prelude::*;
 
 /// Below this many values a kernel stays on one thread; above, chunks of [`CHUNK`] go to the
 /// pool (the batch-16 training activations run to millions of values).
@@ -13,9 +13,10 @@ const CHUNK: usize = 1 << 14;
 /// `f(&mut y[i], x[i])` for every i, in parallel chunks when large.
 fn map1(y: &mut [f32], x: &[f32], f: impl Fn(&mut f32, f32) + Sync + Send) {
     if y.len() >= PAR_MIN {
-        y.par_chunks_mut(CHUNK)
-            .zip(x.par_chunks(CHUNK))
-            .for_each(|(ys, xs)| ys.iter_mut().zip(xs).for_each(|(o, &v)| f(o, v)));
+        for_each_chunk_mut(y, CHUNK, |i, ys| {
+            let xs = &x[i * CHUNK..];
+            ys.iter_mut().zip(xs).for_each(|(o, &v)| f(o, v))
+        });
     } else {
         y.iter_mut().zip(x).for_each(|(o, &v)| f(o, v));
     }
@@ -24,13 +25,12 @@ fn map1(y: &mut [f32], x: &[f32], f: impl Fn(&mut f32, f32) + Sync + Send) {
 /// `f(&mut y[i], a[i], b[i])` for every i, in parallel chunks when large.
 fn map2(y: &mut [f32], a: &[f32], b: &[f32], f: impl Fn(&mut f32, f32, f32) + Sync + Send) {
     if y.len() >= PAR_MIN {
-        y.par_chunks_mut(CHUNK)
-            .zip(a.par_chunks(CHUNK).zip(b.par_chunks(CHUNK)))
-            .for_each(|(ys, (as_, bs))| {
-                ys.iter_mut()
-                    .zip(as_.iter().zip(bs))
-                    .for_each(|(o, (&p, &q))| f(o, p, q))
-            });
+        for_each_chunk_mut(y, CHUNK, |i, ys| {
+            let (as_, bs) = (&a[i * CHUNK..], &b[i * CHUNK..]);
+            ys.iter_mut()
+                .zip(as_.iter().zip(bs))
+                .for_each(|(o, (&p, &q))| f(o, p, q))
+        });
     } else {
         y.iter_mut()
             .zip(a.iter().zip(b))
@@ -40,6 +40,15 @@ fn map2(y: &mut [f32], a: &[f32], b: &[f32], f: impl Fn(&mut f32, f32, f32) + Sy
 
 fn same(op: &'static str, a: usize, b: usize) -> Result<()> {
     ensure(a == b, op, || format!("lengths differ: {a} and {b}"))
+}
+
+/// `y = 0`, in parallel chunks when large (a frame's gradients, zeroed before its backward).
+pub(crate) fn zero(y: &mut [f32]) {
+    if y.len() >= PAR_MIN {
+        for_each_chunk_mut(y, CHUNK, |_, c| c.fill(0.0));
+    } else {
+        y.fill(0.0);
+    }
 }
 
 /// `y = x if x > 0 else slope * x`.
@@ -53,8 +62,7 @@ pub fn leaky_relu(x: &[f32], slope: f32, y: &mut [f32]) -> Result<()> {
 pub fn leaky_relu_inplace(y: &mut [f32], slope: f32) {
     let f = |v: &mut f32| *v = if *v > 0.0 { *v } else { slope * *v };
     if y.len() >= PAR_MIN {
-        y.par_chunks_mut(CHUNK)
-            .for_each(|c| c.iter_mut().for_each(f));
+        for_each_chunk_mut(y, CHUNK, |_, c| c.iter_mut().for_each(f));
     } else {
         y.iter_mut().for_each(f);
     }

@@ -253,6 +253,55 @@ fn side_result<R>(r: Slot<std::thread::Result<R>>) -> R {
     }
 }
 
+/// Runs `f(i)` for every `i` in `0..n`, in parallel: on the calling thread's team when it
+/// leads one (a rayon op there would run on the leader alone while the others spin), inline
+/// inside one side of a [`join`], else on the current rayon pool. For tasks that write
+/// disjoint outputs, so that which thread runs a task changes no bit.
+pub(crate) fn for_each_task(n: usize, f: impl Fn(usize) + Sync + Send) {
+    if n <= 1 || solo() {
+        return (0..n).for_each(f);
+    }
+    match leading() {
+        Some(team) if n <= MAX_TASKS => team.run(n, team.threads(), &|t, _| f(t)),
+        _ => {
+            use rayon::prelude::*;
+            (0..n).into_par_iter().for_each(f)
+        }
+    }
+}
+
+/// `f(i, chunk)` for each `chunk`-long piece `i` of `y` (the last may be shorter), in
+/// parallel as [`for_each_task`].
+pub(crate) fn for_each_chunk_mut<T: Send>(
+    y: &mut [T],
+    chunk: usize,
+    f: impl Fn(usize, &mut [T]) + Sync + Send,
+) {
+    let (len, chunk) = (y.len(), chunk.max(1));
+    let base = Disjoint(y.as_mut_ptr());
+    for_each_task(len.div_ceil(chunk), |i| {
+        let at = i * chunk;
+        // SAFETY: task i alone touches elements at..at + chunk (clipped to y), inside `y`,
+        // which is borrowed exclusively for the call.
+        let piece =
+            unsafe { std::slice::from_raw_parts_mut(base.get().add(at), chunk.min(len - at)) };
+        f(i, piece)
+    });
+}
+
+/// A pointer tasks writing disjoint parts of one buffer share.
+pub(crate) struct Disjoint<T>(pub(crate) *mut T);
+// SAFETY: only used where each task touches its own elements.
+unsafe impl<T: Send> Send for Disjoint<T> {}
+unsafe impl<T: Send> Sync for Disjoint<T> {}
+
+impl<T> Disjoint<T> {
+    /// The pointer (a method, so closures capture the whole `Sync` wrapper).
+    pub(crate) fn get(&self) -> *mut T {
+        self.0
+    }
+}
+
 /// The team the calling thread leads, if any.
 pub(crate) fn leading() -> Option<&'static Team> {
     let p = LEADING.with(Cell::get);

@@ -99,8 +99,10 @@ impl Tensor {
     /// suffices this never allocates, which is what lets a graph re-run without allocating.
     pub fn reset_zeroed(&mut self, shape: Shape) {
         self.shape = shape;
-        self.data.clear();
-        self.data.resize(shape.numel(), 0.0);
+        let n = shape.numel();
+        self.data.truncate(n);
+        crate::elementwise::zero(&mut self.data);
+        self.data.resize(n, 0.0);
     }
 
     /// Makes this tensor `shape` without clearing what the storage held; for outputs that the

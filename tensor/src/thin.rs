@@ -272,12 +272,14 @@ fn reorder_blocks(g: &Conv2dGeom, w: &[f32], wt: &mut [f32], first: usize) {
 }
 
 /// Where a band's output goes: channel `c`, row `oy`, column `ox` at
-/// `base + c * cstride + (oy - row0) * ow + ox`.
+/// `base + c * cstride + (oy - row0) * ow + ox`; with `raw`, the values before the epilogue
+/// go to the same place from `raw` too.
 #[derive(Clone, Copy)]
 struct Dst {
     base: SyncPtr,
     cstride: usize,
     row0: usize,
+    raw: Option<SyncPtr>,
 }
 
 /// A band ready for the vector blocks: its output rows, filled slab (with [`SLACK`] floats
@@ -383,10 +385,13 @@ unsafe fn band_plain(b: &Ready) {
                 let mut acc = [[0f32; LANES]; LANES];
                 block_scalar(b.offs, xs, wb, width, &mut acc);
                 for (c, a) in acc.iter_mut().enumerate().take(nco) {
+                    let at = (co0 + c) * dst.cstride + (oy - dst.row0) * g.ow + ox0;
+                    if let Some(raw) = dst.raw {
+                        std::ptr::copy_nonoverlapping(a.as_ptr(), raw.get().add(at), width);
+                    }
                     if let Some(ep) = b.ep {
                         ep.apply(co0 + c, &mut a[..width]);
                     }
-                    let at = (co0 + c) * dst.cstride + (oy - dst.row0) * g.ow + ox0;
                     // A constant length for the full blocks: a vector move, not a memcpy call.
                     match width {
                         LANES => {
@@ -403,12 +408,14 @@ unsafe fn band_plain(b: &Ready) {
     }
 }
 
-/// `y = conv(x, w)` for the geometries [`takes`] picks; lengths were checked by the caller.
+/// `y = conv(x, w)` for the geometries [`takes`] picks, with `ep` applied as it is stored,
+/// and with `raw` the values before it stored there too; lengths were checked by the caller.
 pub(crate) fn thin_forward(
     g: &Conv2dGeom,
     x: &[f32],
     (w, key): (&[f32], Option<WeightKey>),
     y: &mut [f32],
+    raw: Option<&mut [f32]>,
     scratch: &mut Scratch,
     ep: Option<&Epilogue>,
 ) {
@@ -419,6 +426,7 @@ pub(crate) fn thin_forward(
     // The reordered weights, shared by the workers (taken out of the scratch meanwhile).
     let wt = take_reordered(g, w, key, 0, scratch);
     let (wt_ref, yp) = (&wt, SyncPtr(y.as_mut_ptr()));
+    let rawp = raw.map(|r| SyncPtr(r.as_mut_ptr()));
     // Too few bands to keep every thread busy twice over (the small late layers): split the
     // channel blocks too. The parts of a band then share its slab, filled once beforehand
     // (each filling it for itself copied the deep layers' inputs 4-6 times over).
@@ -446,6 +454,8 @@ pub(crate) fn thin_forward(
             base: SyncPtr(unsafe { yp.get().add(ni * g.cout * ohw) }),
             cstride: ohw,
             row0: 0,
+            // SAFETY: as `base`, in `raw`, which is as long as `y`.
+            raw: rawp.map(|r| SyncPtr(unsafe { r.get().add(ni * g.cout * ohw) })),
         };
         // SAFETY: task (ni, b) alone writes output rows oy0..oy1 of image ni.
         unsafe {
@@ -551,6 +561,7 @@ pub(crate) fn thin_chain_forward(
                 base: SyncPtr(t1.as_mut_ptr()),
                 cstride: (r1 - r0) * g1.ow,
                 row0: r0,
+                raw: None,
             };
             let x1 = &x[ni * chw..][..chw];
             band(
@@ -580,6 +591,7 @@ pub(crate) fn thin_chain_forward(
                 base: SyncPtr(yp.get().add(ni * g2.cout * ohw)),
                 cstride: ohw,
                 row0: 0,
+                raw: None,
             };
             band(
                 &g2t,
@@ -678,6 +690,7 @@ unsafe fn band_wide(b: &Ready) {
             let co0 = blk * LANES;
             let nco = (g.cout - co0).min(LANES);
             let out = dst.base.get().add(co0 * dst.cstride);
+            let raw = dst.raw.map(|r| r.get().add(co0 * dst.cstride));
             let c = dst.cstride;
             let v = &v;
             // One block shape per vector count and row pairing (const parameters).
@@ -686,7 +699,7 @@ unsafe fn band_wide(b: &Ready) {
                     store_8xv(
                         block_8xv::<$n, $pair>(b.offs, xs, v, wb),
                         v,
-                        out,
+                        (out, raw),
                         c,
                         nco,
                         b.ep,
@@ -771,23 +784,32 @@ unsafe fn block_8xv<const V: usize, const PAIR: bool>(
 unsafe fn store_8xv<const V: usize>(
     a: [[std::arch::x86_64::__m512; V]; LANES],
     v: &Vectors,
-    out: *mut f32,
+    (out, raw): (*mut f32, Option<*mut f32>),
     cstride: usize,
     nco: usize,
     ep: Option<&Epilogue>,
     co0: usize,
 ) {
     use std::arch::x86_64::*;
-    for (c, ac) in a.iter().enumerate().take(nco) {
-        for (j, &a) in ac.iter().enumerate() {
-            let r = epilogue_16(a, ep, co0 + c);
-            _mm512_mask_storeu_ps(out.add(c * cstride + v.y[j]), mask16(v.width[j], 0), r);
+    // One vector (and its second row's half) at `to` (a macro: the intrinsics stay inline).
+    macro_rules! put {
+        ($to:expr, $c:expr, $j:expr, $r:expr) => {{
+            let (to, c, j, r) = ($to, $c, $j, $r);
+            _mm512_mask_storeu_ps(to.add(c * cstride + v.y[j]), mask16(v.width[j], 0), r);
             if v.width2[j] != 0 {
-                let at = out
+                let at = to
                     .wrapping_add(c * cstride + v.y2[j])
                     .wrapping_sub(COLS / 2);
                 _mm512_mask_storeu_ps(at, mask16(v.width2[j], COLS / 2), r);
             }
+        }};
+    }
+    for (c, ac) in a.iter().enumerate().take(nco) {
+        for (j, &a) in ac.iter().enumerate() {
+            if let Some(raw) = raw {
+                put!(raw, c, j, a);
+            }
+            put!(out, c, j, epilogue_16(a, ep, co0 + c));
         }
     }
 }
@@ -872,13 +894,14 @@ unsafe fn part_avx2(
     let nco = (g.cout - co0).min(LANES);
     let wb = wt[blk * k * LANES + c0..][..(k - 1) * LANES + AVX2_CH].as_ptr();
     let out = dst.base.get().add((co0 + c0) * dst.cstride);
+    let raw = dst.raw.map(|r| r.get().add((co0 + c0) * dst.cstride));
     let (c, n) = (dst.cstride, (nco - c0).min(AVX2_CH));
     macro_rules! block {
         ($n:literal) => {
             store_avx2(
                 block_avx2::<$n>(offs, xs, v, wb),
                 v,
-                out,
+                (out, raw),
                 c,
                 n,
                 ep,
@@ -1021,7 +1044,7 @@ unsafe fn block_avx2_4x3(
 unsafe fn store_avx2<const V: usize>(
     a: [[std::arch::x86_64::__m256; V]; AVX2_CH],
     v: &Vectors,
-    out: *mut f32,
+    (out, raw): (*mut f32, Option<*mut f32>),
     cstride: usize,
     n: usize,
     ep: Option<&Epilogue>,
@@ -1029,16 +1052,26 @@ unsafe fn store_avx2<const V: usize>(
 ) {
     use std::arch::x86_64::*;
     let lanes = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-    for (c, ac) in a.iter().enumerate().take(n) {
-        for (j, &a) in ac.iter().enumerate() {
-            let r = epilogue_8(a, ep, co0 + c);
-            let at = out.add(c * cstride + v.y[j]);
+    // One vector at `to`, its lanes past the row's width masked off (a macro: the
+    // intrinsics stay inline).
+    macro_rules! put {
+        ($to:expr, $c:expr, $j:expr, $r:expr) => {{
+            let (to, c, j, r): (*mut f32, usize, usize, __m256) = ($to, $c, $j, $r);
+            let at = to.add(c * cstride + v.y[j]);
             if v.width[j] == 8 {
                 _mm256_storeu_ps(at, r);
             } else {
                 let mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(v.width[j] as i32), lanes);
                 _mm256_maskstore_ps(at, mask, r);
             }
+        }};
+    }
+    for (c, ac) in a.iter().enumerate().take(n) {
+        for (j, &a) in ac.iter().enumerate() {
+            if let Some(raw) = raw {
+                put!(raw, c, j, a);
+            }
+            put!(out, c, j, epilogue_8(a, ep, co0 + c));
         }
     }
 }
@@ -1089,13 +1122,14 @@ unsafe fn band_neon(b: &Ready) {
             let co0 = blk * LANES;
             let nco = (g.cout - co0).min(LANES);
             let out = dst.base.get().add(co0 * dst.cstride);
+            let raw = dst.raw.map(|r| r.get().add(co0 * dst.cstride));
             let (c, v) = (dst.cstride, &v);
             macro_rules! block {
                 ($n:literal) => {
                     store_neon(
                         block_neon::<$n>(b.offs, xs, v, wb),
                         v,
-                        out,
+                        (out, raw),
                         c,
                         nco,
                         b.ep,
@@ -1163,15 +1197,29 @@ unsafe fn block_neon<const V: usize>(
 unsafe fn store_neon<const V: usize>(
     a: [[std::arch::aarch64::float32x4_t; V]; LANES],
     v: &Vectors,
-    out: *mut f32,
+    (out, raw): (*mut f32, Option<*mut f32>),
     cstride: usize,
     nco: usize,
     ep: Option<&Epilogue>,
     co0: usize,
 ) {
     use std::arch::aarch64::*;
+    // One vector at `to`; one narrower than 4 through a copy.
+    let put = |to: *mut f32, c: usize, j: usize, r: float32x4_t| {
+        let at = to.add(c * cstride + v.y[j]);
+        if v.width[j] == 4 {
+            vst1q_f32(at, r);
+        } else {
+            let mut tmp = [0f32; 4];
+            vst1q_f32(tmp.as_mut_ptr(), r);
+            std::ptr::copy_nonoverlapping(tmp.as_ptr(), at, v.width[j]);
+        }
+    };
     for (c, ac) in a.iter().enumerate().take(nco) {
         for (j, &a) in ac.iter().enumerate() {
+            if let Some(raw) = raw {
+                put(raw, c, j, a);
+            }
             let mut r = a;
             if let Some(ep) = ep {
                 let (k, b) = (ep.scale[co0 + c], ep.shift[co0 + c]);
@@ -1182,14 +1230,7 @@ unsafe fn store_neon<const V: usize>(
                     r = vbslq_f32(pos, r, vmulq_f32(r, vdupq_n_f32(s)));
                 }
             }
-            let at = out.add(c * cstride + v.y[j]);
-            if v.width[j] == 4 {
-                vst1q_f32(at, r);
-            } else {
-                let mut tmp = [0f32; 4];
-                vst1q_f32(tmp.as_mut_ptr(), r);
-                std::ptr::copy_nonoverlapping(tmp.as_ptr(), at, v.width[j]);
-            }
+            put(out, c, j, r);
         }
     }
 }

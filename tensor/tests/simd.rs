@@ -1,13 +1,14 @@
 //! The run-time SIMD levels give the same bits: the convolutions (direct kernel, chained pair,
-//! im2col at strides 1 and 2, both gradients) and BatchNorm (train forward, backward) under
+//! im2col at strides 1 and 2, both gradients, the fused forward that keeps its own output) and
+//! BatchNorm (train forward, backward) under
 //! each cap of `tensor::simd::set_max_level` against the uncapped run. (The uncapped kernels
 //! are checked against an f64 direct convolution in `conv_vs_direct.rs`.) One test: the cap
 //! is process-wide.
 
-use tensor::batchnorm::{batch_norm_backward, batch_norm_train};
+use tensor::batchnorm::{batch_norm_backward, batch_norm_eval, batch_norm_train, eval_affine};
 use tensor::conv::{
     conv2d_backward_input, conv2d_backward_weight, conv2d_chain_forward_fused, conv2d_forward,
-    Conv2dGeom, Epilogue,
+    conv2d_forward_fused_raw, Conv2dGeom, Epilogue,
 };
 use tensor::dropout::SplitMix64;
 use tensor::simd::{level, set_max_level, Level};
@@ -82,7 +83,50 @@ fn outputs() -> Vec<f32> {
         conv2d_backward_input(&g, &w, &dy, &mut dx, &mut s).unwrap();
         let mut dw = vec![0.0; w.len()];
         conv2d_backward_weight(&g, &x, &dy, &mut dw, false, &mut s).unwrap();
-        all.extend(y.into_iter().chain(dx).chain(dw));
+        // The fused forward that keeps its own output: that output is the plain forward's,
+        // and the activation eval-mode BatchNorm + LeakyReLU's of it, to the bit.
+        let c = g.cout;
+        let (gamma, beta, rm) = (
+            rand_vec(c, seed + 4),
+            rand_vec(c, seed + 5),
+            rand_vec(c, seed + 6),
+        );
+        let rv: Vec<f32> = rand_vec(c, seed + 7)
+            .iter()
+            .map(|v| v.abs() + 0.1)
+            .collect();
+        let (mut scale, mut shift) = (vec![0.0; c], vec![0.0; c]);
+        eval_affine(&gamma, &beta, &rm, &rv, 1e-5, &mut scale, &mut shift).unwrap();
+        let ep = Epilogue {
+            scale: &scale,
+            shift: &shift,
+            slope: Some(0.1),
+        };
+        let (mut raw, mut act) = (vec![0.0; y.len()], vec![0.0; y.len()]);
+        conv2d_forward_fused_raw(&g, &x, (&w, None), (&mut raw, &mut act), &mut s, &ep).unwrap();
+        let mut want = vec![0.0; y.len()];
+        let shape = Shape::from([1, c, g.oh, g.ow]);
+        batch_norm_eval(
+            &y,
+            shape,
+            &gamma,
+            &beta,
+            &rm,
+            &rv,
+            1e-5,
+            Some(0.1),
+            &mut want,
+        )
+        .unwrap();
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&raw), bits(&y), "raw output of {g:?} at {:?}", level());
+        assert_eq!(
+            bits(&act),
+            bits(&want),
+            "activation of {g:?} at {:?}",
+            level()
+        );
+        all.extend(y.into_iter().chain(dx).chain(dw).chain(act));
     }
     // BatchNorm in training mode with LeakyReLU, and its backward.
     let (c, hw) = (12, 37 * 19);

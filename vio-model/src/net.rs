@@ -560,8 +560,9 @@ impl UlVio {
         for i in 1..self.visual.layers.len() {
             let l = self.visual.layers[i];
             let w = self.graph.param(l.w);
-            h = self.graph.conv2d(h, w, l.stride, l.pad)?;
-            h = self.bn_act(h, l.bn, mode)?;
+            h = self
+                .graph
+                .conv2d_bn_act(h, w, (l.stride, l.pad), l.bn, mode, Some(LEAKY))?;
         }
         let h = self.graph.avg_pool(h)?;
         let (w, b) = (
