@@ -402,20 +402,40 @@ pub fn batch_norm_backward(
     }
     let m = (n * s) as f64;
     let need_sums = dgamma.is_some() || dbeta.is_some() || (training && dx.is_some());
+    let mut dx = dx;
+    if let Some(d) = &dx {
+        ensure(d.len() == x.len(), OP, || "input gradient length".into())?;
+    }
+    // In eval mode the input gradient needs none of the sums: it is added in their pass, each
+    // chunk while it is in cache, instead of in a second pass over dy and y.
+    let eval_dx = match (&mut dx, training, need_sums) {
+        (Some(d), false, true) => Some(Disjoint(d.as_mut_ptr())),
+        _ => None,
+    };
     with_sums(c, |sdy, sdyx| {
         // sum(g) and sum(g * xhat) per channel, in one pass over the channel's planes.
         if need_sums {
             let sums = |ci: usize| {
                 let (mu, is) = (mean[ci], invstd[ci]);
+                let k = gamma[ci] * invstd[ci];
                 let (mut a, mut b) = (0f64, 0f64);
                 for ni in 0..n {
                     let r = (ni * c + ci) * s..(ni * c + ci + 1) * s;
                     let (xp, yp) = (&x[r.clone()], act.map(|(sl, y)| (sl, &y[r.clone()])));
+                    let start = r.start;
                     // f32 lanes within a chunk, f64 across chunks: accurate and vectorised.
                     grad_chunks(&dy[r], yp, |off, g| {
                         let (sa, sb) = lane_sums(g, &xp[off..off + g.len()], mu, is);
                         a += sa as f64;
                         b += sb as f64;
+                        if let Some(p) = &eval_dx {
+                            // SAFETY: this channel's task alone touches its planes of dx,
+                            // whose length was checked against x's.
+                            let d = unsafe {
+                                std::slice::from_raw_parts_mut(p.get().add(start + off), g.len())
+                            };
+                            d.iter_mut().zip(g).for_each(|(o, &gv)| *o += k * gv);
+                        }
                     });
                 }
                 (a, b)
@@ -445,8 +465,9 @@ pub fn batch_norm_backward(
                 .zip(sdy.iter())
                 .for_each(|(d, v)| *d += *v as f32);
         }
-        let Some(dx) = dx else { return Ok(()) };
-        ensure(dx.len() == x.len(), OP, || "input gradient length".into())?;
+        let Some(dx) = dx.filter(|_| eval_dx.is_none()) else {
+            return Ok(());
+        };
         let (sdy, sdyx) = (&*sdy, &*sdyx);
         let body = |i: usize, dxp: &mut [f32]| {
             let ci = i % c;
