@@ -133,6 +133,9 @@ struct Node {
     /// BatchNorm invstd, MeanStd std.
     aux2: Tensor,
     needs_grad: bool,
+    /// During a backward: `grad` is sized but holds nothing yet (zeroed only when its first
+    /// writer adds rather than stores).
+    unwritten: bool,
 }
 
 /// Parameters plus the tape of the current forward.
@@ -234,6 +237,7 @@ impl Graph {
                 aux: Tensor::default(),
                 aux2: Tensor::default(),
                 needs_grad,
+                unwritten: false,
             });
         }
         let mut node = take(&mut self.nodes[i]);
@@ -752,25 +756,43 @@ impl Default for Node {
             aux: Tensor::default(),
             aux2: Tensor::default(),
             needs_grad: false,
+            unwritten: false,
         }
     }
 }
 
 /// Where a gradient goes: a node's or a parameter's buffer, moved out while it is written.
 impl Graph {
+    /// `v`'s gradient buffer, to add into.
     fn take_grad(&mut self, v: Var) -> Option<Tensor> {
+        let (mut g, unwritten) = self.take_grad_unwritten(v)?;
+        if unwritten {
+            g.reset_zeroed(g.shape());
+        }
+        Some(g)
+    }
+
+    /// `v`'s gradient buffer, and whether nothing has been written to it yet in this backward
+    /// (then the caller stores all of it instead of adding).
+    fn take_grad_unwritten(&mut self, v: Var) -> Option<(Tensor, bool)> {
         if !self.needs_grad(v) {
             return None;
         }
         Some(match v {
-            Var::Node(i) => take(&mut self.nodes[i].grad),
+            Var::Node(i) => {
+                let n = &mut self.nodes[i];
+                (
+                    take(&mut n.grad),
+                    std::mem::replace(&mut n.unwritten, false),
+                )
+            }
             Var::Param(p) => {
                 let prm = self.params.get_mut(p);
                 if prm.grad.shape() != prm.value.shape() {
                     prm.grad.reset_zeroed(prm.value.shape());
                 }
                 prm.has_grad = true;
-                take(&mut prm.grad)
+                (take(&mut prm.grad), false)
             }
         })
     }
@@ -817,17 +839,25 @@ impl Graph {
                 ),
             );
         }
+        // Sized, not zeroed: a buffer is zeroed when its first writer adds into it, or when no
+        // one has written it by the time its node's turn comes.
         for n in &mut self.nodes[..=top] {
             if n.needs_grad {
-                n.grad.reset_zeroed(n.value.shape());
+                n.grad.reset_for_overwrite(n.value.shape());
+                n.unwritten = true;
             }
         }
         if !self.nodes[top].needs_grad {
             return Ok(());
         }
         self.nodes[top].grad.data_mut()[0] = 1.0;
+        self.nodes[top].unwritten = false;
         for i in (0..=top).rev() {
             if self.nodes[i].needs_grad {
+                let n = &mut self.nodes[i];
+                if std::mem::replace(&mut n.unwritten, false) {
+                    n.grad.reset_zeroed(n.value.shape());
+                }
                 // The node's own output gradient is read while inputs' gradients are written.
                 let dy = take(&mut self.nodes[i].grad);
                 let r = self.backward_node(i, dy.data());
@@ -882,8 +912,11 @@ impl Graph {
             Op::BatchNorm { x, bn, mode, act } => {
                 // One call for all three gradients: the per-channel sums are shared.
                 let (g, b) = (Var::Param(bn.gamma), Var::Param(bn.beta));
-                let (mut dg, mut db, mut dx) =
-                    (self.take_grad(g), self.take_grad(b), self.take_grad(x));
+                let (mut dg, mut db, mut dx) = (
+                    self.take_grad(g),
+                    self.take_grad(b),
+                    self.take_grad_unwritten(x),
+                );
                 let n = &self.nodes[i];
                 let r = batch_norm_backward(
                     self.value(x).data(),
@@ -894,10 +927,11 @@ impl Graph {
                     n.aux2.data(),
                     mode == BnMode::Train,
                     act.map(|a| (a, n.value.data())),
-                    dx.as_mut().map(|t| t.data_mut()),
+                    dx.as_mut().map(|(t, unwritten)| (t.data_mut(), *unwritten)),
                     dg.as_mut().map(|t| t.data_mut()),
                     db.as_mut().map(|t| t.data_mut()),
                 );
+                let dx = dx.map(|(t, _)| t);
                 for (v, t) in [(g, dg), (b, db), (x, dx)] {
                     if let Some(t) = t {
                         self.put_grad(v, t);

@@ -370,7 +370,8 @@ fn lane_sums(g: &[f32], x: &[f32], mu: f32, is: f32) -> (f32, f32) {
 /// saved batch statistics in training mode; the running ones, `1/sqrt(var+eps)`, in eval mode).
 /// With `act = Some((slope, y))` the forward ended in LeakyReLU with output `y`, and `dy` is the
 /// gradient of `y` (the sign of `y` is the sign of the BatchNorm output). Each of `dx`,
-/// `dgamma`, `dbeta` that is given is added to; skipped ones cost nothing.
+/// `dgamma`, `dbeta` that is given is added to (`dx = Some((dx, true))` is overwritten
+/// instead, its old values never read: a gradient's first writer); skipped ones cost nothing.
 #[allow(clippy::too_many_arguments)]
 pub fn batch_norm_backward(
     x: &[f32],
@@ -381,11 +382,16 @@ pub fn batch_norm_backward(
     invstd: &[f32],
     training: bool,
     act: Option<(f32, &[f32])>,
-    dx: Option<&mut [f32]>,
+    dx: Option<(&mut [f32], bool)>,
     dgamma: Option<&mut [f32]>,
     dbeta: Option<&mut [f32]>,
 ) -> Result<()> {
     const OP: &str = "batch_norm_backward";
+    // With `store`, dx's old contents are never read: overwritten, not added to.
+    let (dx, store) = match dx {
+        Some((d, store)) => (Some(d), store),
+        None => (None, false),
+    };
     let lens = [
         ("gamma", gamma.len()),
         ("mean", mean.len()),
@@ -434,7 +440,11 @@ pub fn batch_norm_backward(
                             let d = unsafe {
                                 std::slice::from_raw_parts_mut(p.get().add(start + off), g.len())
                             };
-                            d.iter_mut().zip(g).for_each(|(o, &gv)| *o += k * gv);
+                            if store {
+                                d.iter_mut().zip(g).for_each(|(o, &gv)| *o = k * gv);
+                            } else {
+                                d.iter_mut().zip(g).for_each(|(o, &gv)| *o += k * gv);
+                            }
                         }
                     });
                 }
@@ -478,13 +488,14 @@ pub fn batch_norm_backward(
             let (mu, is) = (mean[ci], invstd[ci]);
             grad_chunks(&dy[r], yp, |off, g| {
                 let d = &mut dxp[off..off + g.len()];
-                if training {
-                    let xs = &xp[off..off + g.len()];
-                    for ((o, &gv), &v) in d.iter_mut().zip(g).zip(xs) {
-                        *o += k * (gv - mdy - (v - mu) * is * mdyx);
-                    }
-                } else {
-                    d.iter_mut().zip(g).for_each(|(o, &gv)| *o += k * gv);
+                let xs = &xp[off..off + g.len()];
+                let train = |gv: f32, v: f32| k * (gv - mdy - (v - mu) * is * mdyx);
+                let pairs = d.iter_mut().zip(g);
+                match (training, store) {
+                    (true, true) => pairs.zip(xs).for_each(|((o, &gv), &v)| *o = train(gv, v)),
+                    (true, false) => pairs.zip(xs).for_each(|((o, &gv), &v)| *o += train(gv, v)),
+                    (false, true) => pairs.for_each(|(o, &gv)| *o = k * gv),
+                    (false, false) => pairs.for_each(|(o, &gv)| *o += k * gv),
                 }
             });
         };

@@ -161,7 +161,7 @@ fn outputs() -> Vec<f32> {
         &invstd,
         true,
         Some((0.1, &y)),
-        Some(&mut dx),
+        Some((&mut dx, false)),
         Some(&mut dg),
         Some(&mut db),
     )
