@@ -9,8 +9,8 @@ use crate::{ParamId, Params};
 use std::mem::take;
 use tensor::batchnorm::{batch_norm_backward, batch_norm_eval, batch_norm_train, eval_affine};
 use tensor::conv::{
-    conv2d_backward_input, conv2d_backward_weight, conv2d_forward_fused_raw, conv2d_forward_keyed,
-    Conv2dGeom, Epilogue,
+    conv2d_backward_input, conv2d_backward_input_overwrite, conv2d_backward_weight,
+    conv2d_forward_fused_raw, conv2d_forward_keyed, Conv2dGeom, Epilogue,
 };
 use tensor::{dropout, elementwise as ew, layout, linear, reduce};
 use tensor::{Result, Scratch, Shape, Tensor, TensorError, WeightKey};
@@ -820,6 +820,23 @@ impl Graph {
         r
     }
 
+    /// [`Graph::accumulate`] for ops that can also store: `f(graph, grad_of_v, store, ..)`
+    /// overwrites the whole buffer when `store` (nothing has been written to it yet), else adds.
+    fn accumulate_or_store(
+        &mut self,
+        v: Var,
+        f: impl FnOnce(&Self, &mut [f32], bool, &mut Scratch) -> Result<()>,
+    ) -> Result<()> {
+        let Some((mut g, unwritten)) = self.take_grad_unwritten(v) else {
+            return Ok(());
+        };
+        let mut scratch = take(&mut self.scratch);
+        let r = f(self, g.data_mut(), unwritten, &mut scratch);
+        self.scratch = scratch;
+        self.put_grad(v, g);
+        r
+    }
+
     /// Back-propagates from the scalar `loss`: fills the gradient of every node on a path from
     /// a value that wants one, and adds into the gradients of parameters that require them.
     /// Conv weight gradients of frozen weights, and input gradients no one wants, are skipped.
@@ -876,8 +893,12 @@ impl Graph {
                 self.accumulate(w, |gr, dw, s| {
                     conv2d_backward_weight(&g, gr.value(x).data(), dy, dw, true, s)
                 })?;
-                self.accumulate(x, |gr, dx, s| {
-                    conv2d_backward_input(&g, gr.value(w).data(), dy, dx, s)
+                self.accumulate_or_store(x, |gr, dx, store, s| {
+                    let w = gr.value(w).data();
+                    match store {
+                        true => conv2d_backward_input_overwrite(&g, w, dy, dx, s),
+                        false => conv2d_backward_input(&g, w, dy, dx, s),
+                    }
                 })
             }
             Op::Linear {

@@ -713,6 +713,48 @@ pub fn conv2d_backward_input(
     dx: &mut [f32],
     scratch: &mut Scratch,
 ) -> Result<()> {
+    backward_input(g, w, dy, dx, false, scratch)
+}
+
+/// `dx = col2im(W^T x dY)`: [`conv2d_backward_input`] into a buffer whose old contents are
+/// never read (a gradient's first writer), each band's rows zeroed by its own task just
+/// before they are summed into, instead of the whole buffer beforehand. The same bits as
+/// zeroing `dx` and adding.
+pub fn conv2d_backward_input_overwrite(
+    g: &Conv2dGeom,
+    w: &[f32],
+    dy: &[f32],
+    dx: &mut [f32],
+    scratch: &mut Scratch,
+) -> Result<()> {
+    backward_input(g, w, dy, dx, true, scratch)
+}
+
+/// The input rows `r0..r1` that output rows `oy0..oy1` reach.
+fn reach(g: &Conv2dGeom, (oy0, oy1): (usize, usize)) -> (usize, usize) {
+    let r0 = (oy0 * g.sh).saturating_sub(g.ph).min(g.h);
+    let r1 = ((oy1 - 1) * g.sh + g.kh).saturating_sub(g.ph).min(g.h);
+    (r0, r1.max(r0))
+}
+
+/// Zeroes rows `r0..r1` of every one of the `cin` planes at `dx` (`h x w` each).
+///
+/// # Safety
+/// `dx` must point to `cin` whole planes, and no other thread may touch those rows meanwhile.
+unsafe fn zero_rows(dx: *mut f32, (cin, h, w): (usize, usize, usize), (r0, r1): (usize, usize)) {
+    for ci in 0..cin {
+        std::slice::from_raw_parts_mut(dx.add((ci * h + r0) * w), (r1 - r0) * w).fill(0.0);
+    }
+}
+
+fn backward_input(
+    g: &Conv2dGeom,
+    w: &[f32],
+    dy: &[f32],
+    dx: &mut [f32],
+    store: bool,
+    scratch: &mut Scratch,
+) -> Result<()> {
     const OP: &str = "conv2d_backward_input";
     let (k, ohw, chw) = (g.k(), g.oh * g.ow, g.cin * g.h * g.w);
     check_len(OP, "weight", w.len(), g.cout * k)?;
@@ -737,6 +779,13 @@ pub fn conv2d_backward_input(
                 return;
             }
             let gc = Conv2dGeom { cin: c1 - c0, ..*g };
+            if store {
+                // SAFETY: task (ni, c) alone touches channels c0..c1 of image ni.
+                unsafe {
+                    let planes = dxp.get().add(ni * chw + c0 * g.h * g.w);
+                    zero_rows(planes, (c1 - c0, g.h, g.w), (0, g.h));
+                }
+            }
             let kc = (c1 - c0) * taps;
             // Columns c0 * taps.. of W: the weights these channels' taps see.
             let wv = View {
@@ -755,6 +804,28 @@ pub fn conv2d_backward_input(
         });
         return Ok(());
     }
+    if store {
+        // Rows no band reaches (none where the kernel is at least the stride) are zero.
+        let mut next = 0;
+        for b in 0..=bands {
+            let (r0, r1) = if b < bands {
+                reach(g, g.band(b))
+            } else {
+                (g.h, g.h)
+            };
+            for ni in 0..g.n {
+                // SAFETY: no task runs yet; inside image ni's planes.
+                unsafe {
+                    zero_rows(
+                        dxp.get().add(ni * chw),
+                        (g.cin, g.h, g.w),
+                        (next.min(r0), r0),
+                    )
+                };
+            }
+            next = next.max(r1);
+        }
+    }
     // Even bands first, then odd: bands two apart touch disjoint input rows.
     for phase in 0..2 {
         let per_image = (bands + 1 - phase) / 2;
@@ -764,6 +835,20 @@ pub fn conv2d_backward_input(
             // SAFETY: within a phase, tasks reach disjoint input rows of their image.
             unsafe {
                 let dxi = dxp.get().add(ni * chw);
+                if store {
+                    // The rows of this band's reach that nothing has written: all of it for an
+                    // even band; for an odd one, what its even neighbours do not reach.
+                    let (mut r0, mut r1) = reach(g, g.band(b));
+                    if phase == 1 {
+                        r0 = r0.max(reach(g, g.band(b - 1)).1);
+                        if b + 1 < bands {
+                            r1 = r1.min(reach(g, g.band(b + 1)).0);
+                        }
+                    }
+                    if r0 < r1 {
+                        zero_rows(dxi, (g.cin, g.h, g.w), (r0, r1));
+                    }
+                }
                 input_grad_band(g, g, View::new(w, g.cout, k), dy, (ni, b), buf, dxi);
             }
         });
