@@ -3,7 +3,8 @@
 //! the batch mean and the *unbiased* variance; eval mode normalises with the running statistics.
 
 use crate::error::ensure;
-use crate::team::{for_each_chunk_mut, for_each_task, Disjoint};
+use crate::scratch::SyncPtr;
+use crate::team::{for_each_chunk_mut, for_each_task};
 use crate::{Result, Shape, TensorError};
 
 /// Below this many elements the per-channel loops stay on one thread.
@@ -415,7 +416,7 @@ pub fn batch_norm_backward(
     // In eval mode the input gradient needs none of the sums: it is added in their pass, each
     // chunk while it is in cache, instead of in a second pass over dy and y.
     let eval_dx = match (&mut dx, training, need_sums) {
-        (Some(d), false, true) => Some(Disjoint(d.as_mut_ptr())),
+        (Some(d), false, true) => Some(SyncPtr(d.as_mut_ptr())),
         _ => None,
     };
     with_sums(c, |sdy, sdyx| {
@@ -451,7 +452,7 @@ pub fn batch_norm_backward(
                 (a, b)
             };
             if x.len() >= PAR_MIN {
-                let (pa, pb) = (Disjoint(sdy.as_mut_ptr()), Disjoint(sdyx.as_mut_ptr()));
+                let (pa, pb) = (SyncPtr(sdy.as_mut_ptr()), SyncPtr(sdyx.as_mut_ptr()));
                 for_each_task(c, |ci| {
                     let v = sums(ci);
                     // SAFETY: task ci alone writes element ci of each, both `c` long.

@@ -2,7 +2,7 @@
 //! for the duration of its closure, and each parallel kernel inside hands its tasks to them
 //! through a shared counter, instead of a rayon fork (and a wake-up of sleeping workers) per
 //! layer. The other threads spin between kernels (a rayon op the leader starts meanwhile runs
-//! on the leader alone: keep such ops small inside a team).
+//! on the leader alone: the kernels' parallel loops go through [`for_each_task`] instead).
 //!
 //! Tasks go first come, first served, so a thread the OS has descheduled holds up no one: the
 //! leader waits for the tasks to be done, not for every thread to check in. A task is claimed
@@ -12,6 +12,8 @@
 use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
 use std::sync::Mutex;
+
+use crate::scratch::SyncPtr;
 
 /// A job's body: task index, participant index.
 type Body<'a> = dyn Fn(usize, usize) + Sync + 'a;
@@ -278,7 +280,7 @@ pub(crate) fn for_each_chunk_mut<T: Send>(
     f: impl Fn(usize, &mut [T]) + Sync + Send,
 ) {
     let (len, chunk) = (y.len(), chunk.max(1));
-    let base = Disjoint(y.as_mut_ptr());
+    let base = SyncPtr(y.as_mut_ptr());
     for_each_task(len.div_ceil(chunk), |i| {
         let at = i * chunk;
         // SAFETY: task i alone touches elements at..at + chunk (clipped to y), inside `y`,
@@ -287,19 +289,6 @@ pub(crate) fn for_each_chunk_mut<T: Send>(
             unsafe { std::slice::from_raw_parts_mut(base.get().add(at), chunk.min(len - at)) };
         f(i, piece)
     });
-}
-
-/// A pointer tasks writing disjoint parts of one buffer share.
-pub(crate) struct Disjoint<T>(pub(crate) *mut T);
-// SAFETY: only used where each task touches its own elements.
-unsafe impl<T: Send> Send for Disjoint<T> {}
-unsafe impl<T: Send> Sync for Disjoint<T> {}
-
-impl<T> Disjoint<T> {
-    /// The pointer (a method, so closures capture the whole `Sync` wrapper).
-    pub(crate) fn get(&self) -> *mut T {
-        self.0
-    }
 }
 
 /// The team the calling thread leads, if any.
