@@ -9,8 +9,8 @@ use crate::{ParamId, Params};
 use std::mem::take;
 use tensor::batchnorm::{batch_norm_backward, batch_norm_eval, batch_norm_train, eval_affine};
 use tensor::conv::{
-    conv2d_backward_input, conv2d_backward_input_overwrite, conv2d_backward_weight,
-    conv2d_forward_fused_raw, conv2d_forward_keyed, Conv2dGeom, Epilogue,
+    conv2d_backward_input, conv2d_backward_weight, conv2d_forward_fused_raw, conv2d_forward_keyed,
+    Conv2dGeom, Epilogue,
 };
 use tensor::{dropout, elementwise as ew, layout, linear, reduce};
 use tensor::{Result, Scratch, Shape, Tensor, TensorError, WeightKey};
@@ -810,14 +810,7 @@ impl Graph {
         v: Var,
         f: impl FnOnce(&Self, &mut [f32], &mut Scratch) -> Result<()>,
     ) -> Result<()> {
-        let Some(mut g) = self.take_grad(v) else {
-            return Ok(());
-        };
-        let mut scratch = take(&mut self.scratch);
-        let r = f(self, g.data_mut(), &mut scratch);
-        self.scratch = scratch;
-        self.put_grad(v, g);
-        r
+        self.with_grad(v, false, |gr, g, _, s| f(gr, g, s))
     }
 
     /// [`Graph::accumulate`] for ops that can also store: `f(graph, grad_of_v, store, ..)`
@@ -827,11 +820,26 @@ impl Graph {
         v: Var,
         f: impl FnOnce(&Self, &mut [f32], bool, &mut Scratch) -> Result<()>,
     ) -> Result<()> {
+        self.with_grad(v, true, f)
+    }
+
+    /// `f(graph, grad_of_v, store, scratch)` if `v` wants a gradient, `store` telling that
+    /// nothing has been written to the buffer yet; unless `can_store`, such a buffer is zeroed
+    /// first and `store` is false.
+    fn with_grad(
+        &mut self,
+        v: Var,
+        can_store: bool,
+        f: impl FnOnce(&Self, &mut [f32], bool, &mut Scratch) -> Result<()>,
+    ) -> Result<()> {
         let Some((mut g, unwritten)) = self.take_grad_unwritten(v) else {
             return Ok(());
         };
+        if unwritten && !can_store {
+            g.reset_zeroed(g.shape());
+        }
         let mut scratch = take(&mut self.scratch);
-        let r = f(self, g.data_mut(), unwritten, &mut scratch);
+        let r = f(self, g.data_mut(), unwritten && can_store, &mut scratch);
         self.scratch = scratch;
         self.put_grad(v, g);
         r
@@ -894,11 +902,7 @@ impl Graph {
                     conv2d_backward_weight(&g, gr.value(x).data(), dy, dw, true, s)
                 })?;
                 self.accumulate_or_store(x, |gr, dx, store, s| {
-                    let w = gr.value(w).data();
-                    match store {
-                        true => conv2d_backward_input_overwrite(&g, w, dy, dx, s),
-                        false => conv2d_backward_input(&g, w, dy, dx, s),
-                    }
+                    conv2d_backward_input(&g, gr.value(w).data(), dy, (dx, store), s)
                 })
             }
             Op::Linear {

@@ -132,8 +132,9 @@ fn bench(c: &mut Criterion) {
         for l in ls.iter_mut() {
             let gf = 2.0 * l.g.macs() as f64 / 1e9;
             let f = median_ms(|| conv2d_forward(&l.g, &l.x, &l.w, &mut l.y, &mut s).unwrap());
-            let di =
-                median_ms(|| conv2d_backward_input(&l.g, &l.w, &l.y, &mut l.dx, &mut s).unwrap());
+            let di = median_ms(|| {
+                conv2d_backward_input(&l.g, &l.w, &l.y, (&mut l.dx, false), &mut s).unwrap()
+            });
             let dw = median_ms(|| {
                 conv2d_backward_weight(&l.g, &l.x, &l.y, &mut l.dw, false, &mut s).unwrap()
             });
@@ -161,7 +162,9 @@ fn bench(c: &mut Criterion) {
         });
         group.bench_function(format!("{}/input_grad", l.name), |b| {
             b.iter(|| {
-                pool.install(|| conv2d_backward_input(&l.g, &l.w, &l.y, &mut l.dx, &mut s).unwrap())
+                pool.install(|| {
+                    conv2d_backward_input(&l.g, &l.w, &l.y, (&mut l.dx, false), &mut s).unwrap()
+                })
             })
         });
         group.bench_function(format!("{}/weight_grad", l.name), |b| {

@@ -367,6 +367,16 @@ fn lane_sums(g: &[f32], x: &[f32], mu: f32, is: f32) -> (f32, f32) {
 }
 }
 
+/// `d = k g`, or `d += k g` unless `store`: eval mode's input gradient of a chunk.
+#[inline(always)]
+fn put_scaled(d: &mut [f32], g: &[f32], k: f32, store: bool) {
+    let pairs = d.iter_mut().zip(g);
+    match store {
+        true => pairs.for_each(|(o, &gv)| *o = k * gv),
+        false => pairs.for_each(|(o, &gv)| *o += k * gv),
+    }
+}
+
 /// Gradients of either mode. `mean` and `invstd` are the ones the forward normalised with (the
 /// saved batch statistics in training mode; the running ones, `1/sqrt(var+eps)`, in eval mode).
 /// With `act = Some((slope, y))` the forward ended in LeakyReLU with output `y`, and `dy` is the
@@ -389,7 +399,7 @@ pub fn batch_norm_backward(
 ) -> Result<()> {
     const OP: &str = "batch_norm_backward";
     // With `store`, dx's old contents are never read: overwritten, not added to.
-    let (dx, store) = match dx {
+    let (mut dx, store) = match dx {
         Some((d, store)) => (Some(d), store),
         None => (None, false),
     };
@@ -409,7 +419,6 @@ pub fn batch_norm_backward(
     }
     let m = (n * s) as f64;
     let need_sums = dgamma.is_some() || dbeta.is_some() || (training && dx.is_some());
-    let mut dx = dx;
     if let Some(d) = &dx {
         ensure(d.len() == x.len(), OP, || "input gradient length".into())?;
     }
@@ -441,11 +450,7 @@ pub fn batch_norm_backward(
                             let d = unsafe {
                                 std::slice::from_raw_parts_mut(p.get().add(start + off), g.len())
                             };
-                            if store {
-                                d.iter_mut().zip(g).for_each(|(o, &gv)| *o = k * gv);
-                            } else {
-                                d.iter_mut().zip(g).for_each(|(o, &gv)| *o += k * gv);
-                            }
+                            put_scaled(d, g, k, store);
                         }
                     });
                 }
@@ -495,8 +500,7 @@ pub fn batch_norm_backward(
                 match (training, store) {
                     (true, true) => pairs.zip(xs).for_each(|((o, &gv), &v)| *o = train(gv, v)),
                     (true, false) => pairs.zip(xs).for_each(|((o, &gv), &v)| *o += train(gv, v)),
-                    (false, true) => pairs.for_each(|(o, &gv)| *o = k * gv),
-                    (false, false) => pairs.for_each(|(o, &gv)| *o += k * gv),
+                    (false, _) => put_scaled(d, g, k, store),
                 }
             });
         };

@@ -153,6 +153,15 @@ impl Conv2dGeom {
         self.oh.div_ceil(self.band_rows())
     }
 
+    /// The input rows `r0..r1` (inside the image) that output rows `oy0..oy1` reach.
+    pub(crate) fn reach(&self, (oy0, oy1): (usize, usize)) -> (usize, usize) {
+        let r0 = (oy0 * self.sh).saturating_sub(self.ph).min(self.h);
+        let r1 = ((oy1 - 1) * self.sh + self.kh)
+            .saturating_sub(self.ph)
+            .min(self.h);
+        (r0, r1.max(r0))
+    }
+
     fn band(&self, b: usize) -> (usize, usize) {
         let r = self.band_rows();
         (b * r, ((b + 1) * r).min(self.oh))
@@ -320,8 +329,7 @@ unsafe fn col2im_add(g: &Conv2dGeom, col: &[f32], oy0: usize, oy1: usize, dx: *m
     debug_assert_eq!(g.sw, 1);
     let (ow, p) = (g.ow, (oy1 - oy0) * g.ow);
     // The input rows this band reaches: only they are borrowed.
-    let r0 = (oy0 * g.sh).saturating_sub(g.ph).min(g.h);
-    let r1 = ((oy1 - 1) * g.sh + g.kh).saturating_sub(g.ph).min(g.h);
+    let (r0, r1) = g.reach((oy0, oy1));
     for ci in 0..g.cin {
         let rows = std::slice::from_raw_parts_mut(dx.add((ci * g.h + r0) * g.w), (r1 - r0) * g.w);
         for ky in 0..g.kh {
@@ -705,38 +713,6 @@ pub fn conv2d_backward_weight(
     Ok(())
 }
 
-/// `dx += col2im(W^T x dY)`: the input gradient, added to what `dx` holds.
-pub fn conv2d_backward_input(
-    g: &Conv2dGeom,
-    w: &[f32],
-    dy: &[f32],
-    dx: &mut [f32],
-    scratch: &mut Scratch,
-) -> Result<()> {
-    backward_input(g, w, dy, dx, false, scratch)
-}
-
-/// `dx = col2im(W^T x dY)`: [`conv2d_backward_input`] into a buffer whose old contents are
-/// never read (a gradient's first writer), each band's rows zeroed by its own task just
-/// before they are summed into, instead of the whole buffer beforehand. The same bits as
-/// zeroing `dx` and adding.
-pub fn conv2d_backward_input_overwrite(
-    g: &Conv2dGeom,
-    w: &[f32],
-    dy: &[f32],
-    dx: &mut [f32],
-    scratch: &mut Scratch,
-) -> Result<()> {
-    backward_input(g, w, dy, dx, true, scratch)
-}
-
-/// The input rows `r0..r1` that output rows `oy0..oy1` reach.
-fn reach(g: &Conv2dGeom, (oy0, oy1): (usize, usize)) -> (usize, usize) {
-    let r0 = (oy0 * g.sh).saturating_sub(g.ph).min(g.h);
-    let r1 = ((oy1 - 1) * g.sh + g.kh).saturating_sub(g.ph).min(g.h);
-    (r0, r1.max(r0))
-}
-
 /// Zeroes rows `r0..r1` of every one of the `cin` planes at `dx` (`h x w` each).
 ///
 /// # Safety
@@ -747,12 +723,15 @@ unsafe fn zero_rows(dx: *mut f32, (cin, h, w): (usize, usize, usize), (r0, r1): 
     }
 }
 
-fn backward_input(
+/// `dx += col2im(W^T x dY)`: the input gradient, added to what `dx` holds. With
+/// `(dx, true)` it is stored instead, `dx`'s old contents never read (a gradient's first
+/// writer): each band's rows are zeroed by its own task just before they are summed into,
+/// rather than the whole buffer beforehand; the same bits as zeroing `dx` and adding.
+pub fn conv2d_backward_input(
     g: &Conv2dGeom,
     w: &[f32],
     dy: &[f32],
-    dx: &mut [f32],
-    store: bool,
+    (dx, store): (&mut [f32], bool),
     scratch: &mut Scratch,
 ) -> Result<()> {
     const OP: &str = "conv2d_backward_input";
@@ -809,7 +788,7 @@ fn backward_input(
         let mut next = 0;
         for b in 0..=bands {
             let (r0, r1) = if b < bands {
-                reach(g, g.band(b))
+                g.reach(g.band(b))
             } else {
                 (g.h, g.h)
             };
@@ -838,11 +817,11 @@ fn backward_input(
                 if store {
                     // The rows of this band's reach that nothing has written: all of it for an
                     // even band; for an odd one, what its even neighbours do not reach.
-                    let (mut r0, mut r1) = reach(g, g.band(b));
+                    let (mut r0, mut r1) = g.reach(g.band(b));
                     if phase == 1 {
-                        r0 = r0.max(reach(g, g.band(b - 1)).1);
+                        r0 = r0.max(g.reach(g.band(b - 1)).1);
                         if b + 1 < bands {
-                            r1 = r1.min(reach(g, g.band(b + 1)).0);
+                            r1 = r1.min(g.reach(g.band(b + 1)).0);
                         }
                     }
                     if r0 < r1 {

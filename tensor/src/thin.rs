@@ -282,6 +282,17 @@ struct Dst {
     raw: Option<SyncPtr>,
 }
 
+impl Dst {
+    /// Where channel `c` starts, in the output and in `raw`.
+    ///
+    /// # Safety
+    /// `c` must be a channel of the destination.
+    unsafe fn channel(&self, c: usize) -> (*mut f32, Option<*mut f32>) {
+        let at = c * self.cstride;
+        (self.base.get().add(at), self.raw.map(|r| r.get().add(at)))
+    }
+}
+
 /// A band ready for the vector blocks: its output rows, filled slab (with [`SLACK`] floats
 /// past it) and tap offsets, where its outputs go, and the channel blocks to run.
 struct Ready<'a> {
@@ -548,8 +559,7 @@ pub(crate) fn thin_chain_forward(
         let oy0 = b * lay2.band_rows;
         let oy1 = (oy0 + lay2.band_rows).min(g2.oh);
         // conv1 rows r0..r1 feed conv2 rows oy0..oy1 (the rest is conv2's zero padding).
-        let r0 = (oy0 * g2.sh).saturating_sub(g2.ph).min(g1.oh);
-        let r1 = ((oy1 - 1) * g2.sh + g2.kh).saturating_sub(g2.ph).min(g1.oh);
+        let (r0, r1) = g2.reach((oy0, oy1));
         if r1 <= r0 {
             return;
         }
@@ -689,8 +699,7 @@ unsafe fn band_wide(b: &Ready) {
             let wb = b.wt[blk * k * LANES..][..k * LANES].as_ptr();
             let co0 = blk * LANES;
             let nco = (g.cout - co0).min(LANES);
-            let out = dst.base.get().add(co0 * dst.cstride);
-            let raw = dst.raw.map(|r| r.get().add(co0 * dst.cstride));
+            let out = dst.channel(co0);
             let c = dst.cstride;
             let v = &v;
             // One block shape per vector count and row pairing (const parameters).
@@ -699,7 +708,7 @@ unsafe fn band_wide(b: &Ready) {
                     store_8xv(
                         block_8xv::<$n, $pair>(b.offs, xs, v, wb),
                         v,
-                        (out, raw),
+                        out,
                         c,
                         nco,
                         b.ep,
@@ -893,15 +902,14 @@ unsafe fn part_avx2(
     let co0 = blk * LANES;
     let nco = (g.cout - co0).min(LANES);
     let wb = wt[blk * k * LANES + c0..][..(k - 1) * LANES + AVX2_CH].as_ptr();
-    let out = dst.base.get().add((co0 + c0) * dst.cstride);
-    let raw = dst.raw.map(|r| r.get().add((co0 + c0) * dst.cstride));
+    let out = dst.channel(co0 + c0);
     let (c, n) = (dst.cstride, (nco - c0).min(AVX2_CH));
     macro_rules! block {
         ($n:literal) => {
             store_avx2(
                 block_avx2::<$n>(offs, xs, v, wb),
                 v,
-                (out, raw),
+                out,
                 c,
                 n,
                 ep,
@@ -1121,15 +1129,14 @@ unsafe fn band_neon(b: &Ready) {
             let wb = b.wt[blk * k * LANES..][..k * LANES].as_ptr();
             let co0 = blk * LANES;
             let nco = (g.cout - co0).min(LANES);
-            let out = dst.base.get().add(co0 * dst.cstride);
-            let raw = dst.raw.map(|r| r.get().add(co0 * dst.cstride));
+            let out = dst.channel(co0);
             let (c, v) = (dst.cstride, &v);
             macro_rules! block {
                 ($n:literal) => {
                     store_neon(
                         block_neon::<$n>(b.offs, xs, v, wb),
                         v,
-                        (out, raw),
+                        out,
                         c,
                         nco,
                         b.ep,
