@@ -326,6 +326,30 @@ fn batch_norm_with_fused_leaky_relu() {
     check_bn_act(2, 3, 4, 4, BnMode::Eval, 19);
 }
 
+/// The fused convolution + eval-mode BatchNorm against finite differences: the input, the
+/// weights and gamma/beta, at the direct kernel's geometry (few outputs, stride 2) and the
+/// GEMM's (more outputs, stride 1). No activation: its kink would spoil the differences
+/// (`tests/fused.rs` checks the activated op against the unfused two, bit for bit).
+#[test]
+fn conv2d_bn_act_in_eval_mode() {
+    for (i, &(cin, cout, s, h, w)) in [(3, 8, 2, 9, 11), (4, 24, 1, 6, 7)].iter().enumerate() {
+        let mut rng = SplitMix64(40 + i as u64);
+        let mut p = Params::new();
+        let wid = p.add("w", rand_tensor(&[cout, cin, 3, 3], &mut rng));
+        let bn = bn_params(&mut p, cout, &mut rng);
+        Check {
+            params: p,
+            inputs: vec![rand_tensor(&[1, cin, h, w], &mut rng)],
+            eps: 1e-2,
+            tol: 2e-3,
+        }
+        .run(&move |g, x| {
+            let wv = g.param(wid);
+            g.conv2d_bn_act(x[0], wv, (s, 1), bn, BnMode::Eval, None)
+        });
+    }
+}
+
 #[test]
 fn batch_norm_both_modes() {
     check_bn(3, 4, 3, 5, BnMode::Train, 7);
