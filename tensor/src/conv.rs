@@ -6,6 +6,7 @@
 //! columns stay in cache; workers take contiguous runs of bands (see [`crate::scratch`]) and
 //! each GEMM inside is single-threaded.
 
+use crate::derived::{self, Form};
 use crate::error::ensure;
 use crate::gemm::{gemm, gemm_raw, View};
 use crate::scratch::{Scratch, SyncPtr, WeightKey, WorkerBuf};
@@ -572,59 +573,125 @@ fn forward(
         crate::thin::thin_forward(g, x, (w, key), y, raw, scratch, ep);
         return Ok(());
     }
+    // With a key, only the channels with a nonzero weight ([`crate::derived`]): their rows
+    // of W, the GEMM's product into `buf.acc` past the slab, stored from there.
     let bands = g.bands();
     // Too few bands to keep every thread busy (the small late layers): split output channels.
     let spatial = g.n * bands;
-    let co_chunks = channel_parts(spatial, g.cout.div_ceil(8), 1);
-    let co_per = g.cout.div_ceil(co_chunks);
+    let chunks = |rows: usize| {
+        let parts = channel_parts(spatial, rows.div_ceil(8), 1);
+        (parts, rows.div_ceil(parts))
+    };
+    // faer sums a one-row product in another order than a taller one's rows (which agree
+    // whatever their number): skip channels only where no chunk, dense or not, has one row.
+    let single = |rows: usize| {
+        let (parts, per) = chunks(rows);
+        (0..parts).any(|c| (rows - (c * per).min(rows)).min(per) == 1)
+    };
+    let d = key.map(|_| derived::take(g, w, key, (0, Form::Rows, false), scratch));
+    let live = d
+        .as_ref()
+        .filter(|d| d.skips(g) && !single(d.live.len()) && !single(g.cout));
+    let (wl, nlive) = live.map_or((w, g.cout), |d| (&d.rows[..], d.live.len()));
+    let (co_chunks, co_per) = chunks(nlive);
     let yp = SyncPtr(y.as_mut_ptr());
     let rawp = raw.map(|r| SyncPtr(r.as_mut_ptr()));
     let col_len = k * g.band_rows() * g.ow;
     let slab_len = if g.sw > 1 { phased_slab_len(g) } else { 0 };
-    scratch.run_dynamic(spatial * co_chunks, col_len, slab_len, |t, buf| {
-        let (s, cc) = (t / co_chunks, t % co_chunks);
-        let (ni, b) = (s / bands, s % bands);
-        let (oy0, oy1) = g.band(b);
-        let (co0, co1) = (cc * co_per, ((cc + 1) * co_per).min(g.cout));
-        if co0 >= co1 {
-            return;
-        }
-        let p = (oy1 - oy0) * g.ow;
-        let col = &mut buf.col[..k * p];
-        let xi = &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w];
-        if g.sw > 1 {
-            im2col_phased(g, xi, oy0, oy1, &mut buf.acc, col);
-        } else {
-            im2col(g, xi, oy0, oy1, col);
-        }
-        let wv = View {
-            data: &w[co0 * k..co1 * k],
-            rows: co1 - co0,
-            cols: k,
-            stride: k,
-        };
-        // SAFETY: task (ni, b, cc) writes only rows co0..co1, pixels of band b, of image ni.
-        unsafe {
-            let at = ni * g.cout * ohw + co0 * ohw + oy0 * g.ow;
-            let dst = yp.get().add(at);
-            // With `raw`, the product goes there and the epilogue reads it from there.
-            let prod = rawp.map_or(dst, |r| r.get().add(at));
-            gemm_raw(prod, ohw, wv, false, View::new(col, k, p), false, false);
-            if let Some(ep) = ep {
-                for co in co0..co1 {
-                    let row = std::slice::from_raw_parts_mut(dst.add((co - co0) * ohw), p);
-                    match rawp {
-                        Some(_) => {
-                            let src = std::slice::from_raw_parts(prod.add((co - co0) * ohw), p);
-                            ep.apply_from(co, src, row)
-                        }
-                        None => ep.apply(co, row),
-                    }
+    let prod_len = if live.is_some() {
+        co_per * g.band_rows() * g.ow
+    } else {
+        0
+    };
+    scratch.run_dynamic(
+        spatial * co_chunks,
+        col_len,
+        slab_len + prod_len,
+        |t, buf| {
+            let (s, cc) = (t / co_chunks, t % co_chunks);
+            let (ni, b) = (s / bands, s % bands);
+            let (oy0, oy1) = g.band(b);
+            let (co0, co1) = (cc * co_per, ((cc + 1) * co_per).min(nlive));
+            let p = (oy1 - oy0) * g.ow;
+            let (slab, prod_buf) = buf.acc.split_at_mut(slab_len);
+            if co0 < co1 {
+                let col = &mut buf.col[..k * p];
+                let xi = &x[ni * g.cin * g.h * g.w..(ni + 1) * g.cin * g.h * g.w];
+                if g.sw > 1 {
+                    im2col_phased(g, xi, oy0, oy1, slab, col);
+                } else {
+                    im2col(g, xi, oy0, oy1, col);
+                }
+                let wv = View {
+                    data: &wl[co0 * k..co1 * k],
+                    rows: co1 - co0,
+                    cols: k,
+                    stride: k,
+                };
+                if live.is_some() {
+                    let prod = &mut prod_buf[..(co1 - co0) * p];
+                    gemm(prod, p, wv, false, View::new(col, k, p), false, false);
+                } else {
+                    // SAFETY: task (ni, b, cc) writes only rows co0..co1, pixels of band b, of
+                    // image ni.
+                    unsafe { gemm_band(g, (ni, oy0, p), (co0, co1), wv, col, (yp, rawp), ep) };
                 }
             }
-        }
-    });
+            if let Some(d) = live {
+                let dead = derived::dead_share(g, nlive, cc, co_chunks);
+                // SAFETY: as above, for the live channels co0..co1 and the dead ones of this
+                // chunk's share.
+                unsafe {
+                    let base = |p: SyncPtr| SyncPtr(p.get().add(ni * g.cout * g.oh * g.ow));
+                    let out = derived::Out {
+                        y: base(yp),
+                        raw: rawp.map(base),
+                        ep,
+                    };
+                    let chans = co0..co1.max(co0);
+                    derived::store_live(g, &d.live, (chans, dead), (prod_buf, p), (oy0, oy1), out);
+                }
+            }
+        },
+    );
+    if let Some(d) = d {
+        derived::give_back(scratch, key, 0, d);
+    }
     Ok(())
+}
+
+/// The GEMM for rows `co0..co1` of W (`wv`) over a band's columns, into those channels'
+/// band of image `ni` (`p` pixels from output row `oy0`) of `y`, with `ep` applied; with
+/// `raw`, the product goes there and the epilogue reads it from there.
+///
+/// # Safety
+/// No other thread may touch those values meanwhile.
+unsafe fn gemm_band(
+    g: &Conv2dGeom,
+    (ni, oy0, p): (usize, usize, usize),
+    (co0, co1): (usize, usize),
+    wv: View,
+    col: &[f32],
+    (yp, rawp): (SyncPtr, Option<SyncPtr>),
+    ep: Option<&Epilogue>,
+) {
+    let (k, ohw) = (g.k(), g.oh * g.ow);
+    let at = ni * g.cout * ohw + co0 * ohw + oy0 * g.ow;
+    let dst = yp.get().add(at);
+    let prod = rawp.map_or(dst, |r| r.get().add(at));
+    gemm_raw(prod, ohw, wv, false, View::new(col, k, p), false, false);
+    if let Some(ep) = ep {
+        for co in co0..co1 {
+            let row = std::slice::from_raw_parts_mut(dst.add((co - co0) * ohw), p);
+            match rawp {
+                Some(_) => {
+                    let src = std::slice::from_raw_parts(prod.add((co - co0) * ohw), p);
+                    ep.apply_from(co, src, row)
+                }
+                None => ep.apply(co, row),
+            }
+        }
+    }
 }
 
 /// The `p` outputs from row `oy0` of image `ni` in `y [N, Cout, OH, OW]` (a band's output

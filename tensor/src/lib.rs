@@ -18,6 +18,7 @@
 pub mod alloc;
 pub mod batchnorm;
 pub mod conv;
+mod derived;
 pub mod dropout;
 pub mod elementwise;
 mod error;

@@ -30,8 +30,9 @@ pub struct WorkerBuf {
 }
 
 /// Names a weight tensor's values for the kernels that derive work from them (the direct
-/// convolution's reordered copy): `slot` a place (a parameter's index), `version` its values'
-/// version (autograd-lite's `Param::version`). The same key must always mean the same values.
+/// convolution's reordered copy, the output channels whose weights are all zero, which the
+/// forward then skips): `slot` a place (a parameter's index), `version` its values' version
+/// (autograd-lite's `Param::version`). The same key must always mean the same values.
 /// A [`Scratch`] keeps one derived copy per slot, redone when the slot's version changes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct WeightKey {
@@ -45,11 +46,11 @@ pub struct WeightKey {
 #[derive(Default, Debug)]
 pub struct Scratch {
     workers: Vec<WorkerBuf>,
-    /// Buffers one call prepares for all its workers (reordered weights of up to two layers),
+    /// Buffers one call prepares for all its workers (derived weights of up to two layers),
     /// for weights without a key.
-    pub(crate) shared: [Vec<f32>; 2],
-    /// Reordered weights kept between calls, by key (one per slot).
-    pub(crate) kept: Vec<(WeightKey, Vec<f32>)>,
+    pub(crate) shared: [crate::derived::Derived; 2],
+    /// Derived weights kept between calls, by key (one per slot).
+    pub(crate) kept: Vec<(WeightKey, crate::derived::Derived)>,
     /// The direct kernel's slabs when several tasks share each (filled beforehand).
     pub(crate) slabs: Vec<f32>,
 }
@@ -66,8 +67,8 @@ impl Scratch {
             .iter()
             .map(|w| 4 * (w.col.capacity() + w.acc.capacity()))
             .sum::<usize>()
-            + 4 * self.shared.iter().map(Vec::capacity).sum::<usize>()
-            + 4 * self.kept.iter().map(|(_, v)| v.capacity()).sum::<usize>()
+            + 4 * self.shared.iter().map(|d| d.floats()).sum::<usize>()
+            + 4 * self.kept.iter().map(|(_, d)| d.floats()).sum::<usize>()
             + 4 * self.slabs.capacity()
     }
 

@@ -11,6 +11,7 @@
 //! NEON and scalar blocks give the same bits.
 
 use crate::conv::{Conv2dGeom, Epilogue};
+use crate::derived::{self, Form, LANES};
 use crate::scratch::{Scratch, SyncPtr, WeightKey};
 #[allow(unused_imports)]
 use crate::simd::Level;
@@ -32,8 +33,6 @@ fn deep(g: &Conv2dGeom) -> bool {
     g.cin >= 32 && g.kh >= 3 && g.kw >= 3 && g.cout <= 64
 }
 
-/// Output channels of a register block.
-const LANES: usize = 8;
 /// Pixels of an AVX-512 vector.
 #[cfg(target_arch = "x86_64")]
 const COLS: usize = 16;
@@ -191,86 +190,6 @@ impl Phases {
     }
 }
 
-/// Weights as `[block][tap][8 channels]`, zero past Cout: one contiguous row per tap. The
-/// large ones (conv4 and on: 37-110 K floats) are reordered by the team, a run of blocks a
-/// task, rather than by the leader alone while the other threads wait.
-fn reorder_weights(g: &Conv2dGeom, w: &[f32], wt: &mut [f32], scratch: &mut Scratch) {
-    let (k, nblk) = (g.k(), g.cout.div_ceil(LANES));
-    if w.len() < 16 * 1024 {
-        return reorder_blocks(g, w, wt, 0);
-    }
-    let tasks = nblk.min(2 * rayon::current_num_threads());
-    let out = SyncPtr(wt.as_mut_ptr());
-    scratch.run_dynamic(tasks, 0, 0, |t, _| {
-        let (b0, b1) = (t * nblk / tasks, (t + 1) * nblk / tasks);
-        // SAFETY: task t alone writes blocks b0..b1 of `wt`, which holds `nblk` blocks.
-        let part = unsafe {
-            std::slice::from_raw_parts_mut(out.get().add(b0 * k * LANES), (b1 - b0) * k * LANES)
-        };
-        reorder_blocks(g, w, part, b0);
-    });
-}
-
-/// `w` reordered by [`reorder_weights`], taken out of the scratch for the call (give it back
-/// with [`give_back`]): with a key, the copy kept under the key's slot, reordered again only if
-/// its version changed; without one, `shared[which]` reordered now.
-fn take_reordered(
-    g: &Conv2dGeom,
-    w: &[f32],
-    key: Option<WeightKey>,
-    which: usize,
-    scratch: &mut Scratch,
-) -> Vec<f32> {
-    let kept = key.and_then(|k| scratch.kept.iter().position(|(kk, _)| kk.slot == k.slot));
-    // Removed while in use, so that a call that does not finish leaves no stale entry.
-    let (mut wt, valid) = match kept {
-        Some(i) => {
-            let (kk, v) = scratch.kept.swap_remove(i);
-            (v, Some(kk) == key)
-        }
-        None => (std::mem::take(&mut scratch.shared[which]), false),
-    };
-    if !valid {
-        wt.resize(g.cout.div_ceil(LANES) * g.k() * LANES, 0.0);
-        reorder_weights(g, w, &mut wt, scratch);
-    }
-    wt
-}
-
-/// Returns what [`take_reordered`] took: kept under `key`, or as `shared[which]`.
-fn give_back(scratch: &mut Scratch, key: Option<WeightKey>, which: usize, wt: Vec<f32>) {
-    match key {
-        Some(k) => scratch.kept.push((k, wt)),
-        None => scratch.shared[which] = wt,
-    }
-}
-
-/// Blocks `first..` of [`reorder_weights`] into `wt`: written in order, eight rows of `w`
-/// read side by side.
-fn reorder_blocks(g: &Conv2dGeom, w: &[f32], wt: &mut [f32], first: usize) {
-    let k = g.k();
-    for (b, out) in wt.chunks_exact_mut(k * LANES).enumerate() {
-        let blk = first + b;
-        let rows = &w[blk * LANES * k..((blk + 1) * LANES).min(g.cout) * k];
-        if rows.len() == LANES * k {
-            let r: [&[f32]; LANES] = std::array::from_fn(|c| &rows[c * k..][..k]);
-            for (tap, o) in out.chunks_exact_mut(LANES).enumerate() {
-                for (v, rc) in o.iter_mut().zip(&r) {
-                    *v = rc[tap];
-                }
-            }
-        } else {
-            // The last block, short of channels: zeros past Cout.
-            out.fill(0.0);
-            for (c, wc) in rows.chunks_exact(k).enumerate() {
-                for (tap, &v) in wc.iter().enumerate() {
-                    out[tap * LANES + c] = v;
-                }
-            }
-        }
-    }
-}
-
 /// Where a band's output goes: channel `c`, row `oy`, column `ox` at
 /// `base + c * cstride + (oy - row0) * ow + ox`; with `raw`, the values before the epilogue
 /// go to the same place from `raw` too.
@@ -318,7 +237,7 @@ enum Slab<'a> {
 ///
 /// # Safety
 /// `dst` must be valid for every output value of the band, and no other thread may touch
-/// them meanwhile; `wt` must come from [`reorder_weights`].
+/// them meanwhile; `wt` must be [`Form::Blocks`] of the geometry's `Cout` channels.
 #[allow(clippy::too_many_arguments)]
 unsafe fn band(
     g: &Conv2dGeom,
@@ -421,6 +340,9 @@ unsafe fn band_plain(b: &Ready) {
 
 /// `y = conv(x, w)` for the geometries [`takes`] picks, with `ep` applied as it is stored,
 /// and with `raw` the values before it stored there too; lengths were checked by the caller.
+/// With a `key`, output channels whose weights are all zero are not computed
+/// ([`crate::derived`]): the bands of the live ones go to a worker's buffer and are stored
+/// from there with the epilogue, and the dead ones are filled.
 pub(crate) fn thin_forward(
     g: &Conv2dGeom,
     x: &[f32],
@@ -435,59 +357,96 @@ pub(crate) fn thin_forward(
     let bands = g.oh.div_ceil(lay.band_rows);
     let slab_len = g.cin * lay.slab_rows(g, lay.band_rows) * g.sw * lay.wq;
     // The reordered weights, shared by the workers (taken out of the scratch meanwhile).
-    let wt = take_reordered(g, w, key, 0, scratch);
-    let (wt_ref, yp) = (&wt, SyncPtr(y.as_mut_ptr()));
+    let d = derived::take(g, w, key, (0, Form::Blocks, false), scratch);
+    let (d_ref, yp) = (&d, SyncPtr(y.as_mut_ptr()));
     let rawp = raw.map(|r| SyncPtr(r.as_mut_ptr()));
+    // The computed channels' geometry; with channels skipped, a band's go to `buf.acc` first.
+    let (skips, gl) = (
+        d.skips(g),
+        Conv2dGeom {
+            cout: d.live.len(),
+            ..*g
+        },
+    );
+    let band_len = lay.band_rows * g.ow;
     // Too few bands to keep every thread busy twice over (the small late layers): split the
     // channel blocks too. The parts of a band then share its slab, filled once beforehand
     // (each filling it for itself copied the deep layers' inputs 4-6 times over).
-    let nblk = g.cout.div_ceil(LANES);
+    let nblk = gl.cout.div_ceil(LANES);
     let spatial = g.n * bands;
-    let parts = crate::conv::channel_parts(spatial, nblk, 2);
+    let parts = crate::conv::channel_parts(spatial, nblk.max(1), 2);
     let slabs = (parts > 1).then(|| fill_slabs(g, &lay, x, slab_len, scratch));
     let (shared, buf_len) = (
         slabs.as_deref(),
         if parts > 1 { 0 } else { slab_len + SLACK },
     );
-    scratch.run_dynamic(spatial * parts, buf_len, 0, |t, buf| {
+    let acc_len = if skips { gl.cout * band_len } else { 0 };
+    scratch.run_dynamic(spatial * parts, buf_len, acc_len, |t, buf| {
         let (t, part) = (t / parts, t % parts);
         let blks = part * nblk / parts..(part + 1) * nblk / parts;
         let (ni, b) = (t / bands, t % bands);
         let oy0 = b * lay.band_rows;
         let oy1 = (oy0 + lay.band_rows).min(g.oh);
         let chw = g.cin * g.h * g.w;
+        // SAFETY: inside `y` and `raw` (as long as `y`): image ni starts there.
+        let (yi, rawi) = unsafe {
+            (
+                SyncPtr(yp.get().add(ni * g.cout * ohw)),
+                rawp.map(|r| SyncPtr(r.get().add(ni * g.cout * ohw))),
+            )
+        };
+        let dst = match skips {
+            false => Dst {
+                base: yi,
+                cstride: ohw,
+                row0: 0,
+                raw: rawi,
+            },
+            true => Dst {
+                base: SyncPtr(buf.acc.as_mut_ptr()),
+                cstride: band_len,
+                row0: oy0,
+                raw: None,
+            },
+        };
         let slab = match shared {
             Some(all) => Slab::Filled(&all[t * slab_len..][..slab_len + SLACK]),
             None => Slab::Fill(&mut buf.col),
         };
-        let dst = Dst {
-            // SAFETY: inside `y`: image ni starts there.
-            base: SyncPtr(unsafe { yp.get().add(ni * g.cout * ohw) }),
-            cstride: ohw,
-            row0: 0,
-            // SAFETY: as `base`, in `raw`, which is as long as `y`.
-            raw: rawp.map(|r| SyncPtr(unsafe { r.get().add(ni * g.cout * ohw) })),
-        };
-        // SAFETY: task (ni, b) alone writes output rows oy0..oy1 of image ni.
+        // SAFETY: task (ni, b, part) alone writes output rows oy0..oy1 of image ni in its
+        // channels (and in `buf.acc`, the worker's, which holds every live channel's band).
         unsafe {
+            let kernel_ep = if skips { None } else { ep };
+            let x = &x[ni * chw..][..chw];
             band(
-                g,
+                &gl,
                 &lay,
-                wt_ref,
-                &x[ni * chw..][..chw],
+                &d_ref.blocks,
+                x,
                 (oy0, oy1),
                 slab,
                 &mut buf.idx,
                 dst,
-                ep,
-                blks,
+                kernel_ep,
+                blks.clone(),
             );
+            if skips {
+                let chans = blks.start * LANES..(blks.end * LANES).min(gl.cout);
+                let dead = derived::dead_share(g, gl.cout, part, parts);
+                let out = derived::Out {
+                    y: yi,
+                    raw: rawi,
+                    ep,
+                };
+                let band = (&buf.acc[chans.start * band_len..], band_len);
+                derived::store_live(g, &d_ref.live, (chans, dead), band, (oy0, oy1), out);
+            }
         }
     });
     if let Some(s) = slabs {
         scratch.slabs = s;
     }
-    give_back(scratch, key, 0, wt);
+    derived::give_back(scratch, key, 0, d);
 }
 
 /// Every band's slab (`slab_len` floats apart, band `b` of image `n` at `n * bands + b`),
@@ -547,11 +506,12 @@ pub(crate) fn thin_chain_forward(
     let slab2 = g2.cin * lay2.slab_rows(g2, lay2.band_rows) * g2.sw * lay2.wq;
     let t1_len = g1.cout * rows1 * g1.ow;
     let [k1, k2] = keys;
-    let (wt1_buf, wt2_buf) = (
-        take_reordered(g1, w1, k1, 0, scratch),
-        take_reordered(g2, w2, k2, 1, scratch),
+    // Every channel computed: the chained bands have no room to store live ones apart.
+    let (d1, d2) = (
+        derived::take(g1, w1, k1, (0, Form::Blocks, true), scratch),
+        derived::take(g2, w2, k2, (1, Form::Blocks, true), scratch),
     );
-    let (wt1, wt2) = (&wt1_buf[..], &wt2_buf[..]);
+    let (wt1, wt2) = (&d1.blocks[..], &d2.blocks[..]);
     let yp = SyncPtr(y2.as_mut_ptr());
     // conv1's slab is consumed before conv2's is filled: one buffer holds either.
     scratch.run_dynamic(g1.n * bands, slab1.max(slab2) + SLACK, t1_len, |t, buf| {
@@ -617,8 +577,8 @@ pub(crate) fn thin_chain_forward(
             );
         }
     });
-    give_back(scratch, k1, 0, wt1_buf);
-    give_back(scratch, k2, 1, wt2_buf);
+    derived::give_back(scratch, k1, 0, d1);
+    derived::give_back(scratch, k2, 1, d2);
 }
 
 /// Up to three pixel vectors of a block: where each starts in the slab and in a channel's
