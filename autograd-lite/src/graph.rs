@@ -902,7 +902,13 @@ impl Graph {
                     conv2d_backward_weight(&g, gr.value(x).data(), dy, dw, true, s)
                 })?;
                 self.accumulate_or_store(x, |gr, dx, store, s| {
-                    conv2d_backward_input(&g, gr.value(w).data(), dy, (dx, store), s)
+                    conv2d_backward_input(
+                        &g,
+                        (gr.value(w).data(), gr.weight_key(w)),
+                        dy,
+                        (dx, store),
+                        s,
+                    )
                 })
             }
             Op::Linear {

@@ -133,7 +133,7 @@ fn bench(c: &mut Criterion) {
             let gf = 2.0 * l.g.macs() as f64 / 1e9;
             let f = median_ms(|| conv2d_forward(&l.g, &l.x, &l.w, &mut l.y, &mut s).unwrap());
             let di = median_ms(|| {
-                conv2d_backward_input(&l.g, &l.w, &l.y, (&mut l.dx, false), &mut s).unwrap()
+                conv2d_backward_input(&l.g, (&l.w, None), &l.y, (&mut l.dx, false), &mut s).unwrap()
             });
             let dw = median_ms(|| {
                 conv2d_backward_weight(&l.g, &l.x, &l.y, &mut l.dw, false, &mut s).unwrap()
@@ -163,7 +163,8 @@ fn bench(c: &mut Criterion) {
         group.bench_function(format!("{}/input_grad", l.name), |b| {
             b.iter(|| {
                 pool.install(|| {
-                    conv2d_backward_input(&l.g, &l.w, &l.y, (&mut l.dx, false), &mut s).unwrap()
+                    conv2d_backward_input(&l.g, (&l.w, None), &l.y, (&mut l.dx, false), &mut s)
+                        .unwrap()
                 })
             })
         });

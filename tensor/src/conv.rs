@@ -717,7 +717,7 @@ fn band_view<'a>(g: &Conv2dGeom, y: &'a [f32], ni: usize, oy0: usize, p: usize) 
 unsafe fn input_grad_band(
     g: &Conv2dGeom,
     gc: &Conv2dGeom,
-    wv: View,
+    (wv, live): (View, Option<&[usize]>),
     dy: &[f32],
     (ni, b): (usize, usize),
     buf: &mut WorkerBuf,
@@ -725,8 +725,21 @@ unsafe fn input_grad_band(
 ) {
     let (oy0, oy1) = g.band(b);
     let p = (oy1 - oy0) * g.ow;
-    let col = &mut buf.col[..gc.k() * p];
-    gemm(col, p, wv, true, band_view(g, dy, ni, oy0, p), false, false);
+    let (col, gathered) = buf.col.split_at_mut(gc.k() * g.band_rows() * g.ow);
+    let col = &mut col[..gc.k() * p];
+    let dyv = match live {
+        None => band_view(g, dy, ni, oy0, p),
+        Some(live) => {
+            // The live channels' rows of the band, side by side.
+            let all = band_view(g, dy, ni, oy0, p);
+            let rows = &mut gathered[..live.len() * p];
+            for (r, &co) in rows.chunks_exact_mut(p).zip(live) {
+                r.copy_from_slice(&all.data[co * all.stride..][..p]);
+            }
+            View::new(rows, live.len(), p)
+        }
+    };
+    gemm(col, p, wv, true, dyv, false, false);
     if g.sw > 1 {
         col2im_add_phased(gc, col, oy0, oy1, &mut buf.acc, dx);
     } else {
@@ -793,10 +806,14 @@ unsafe fn zero_rows(dx: *mut f32, (cin, h, w): (usize, usize, usize), (r0, r1): 
 /// `dx += col2im(W^T x dY)`: the input gradient, added to what `dx` holds. With
 /// `(dx, true)` it is stored instead, `dx`'s old contents never read (a gradient's first
 /// writer): each band's rows are zeroed by its own task just before they are summed into,
-/// rather than the whole buffer beforehand; the same bits as zeroing `dx` and adding.
+/// rather than the whole buffer beforehand; the same bits as zeroing `dx` and adding. With a
+/// `key` naming `w`'s values, the sums leave out the output channels whose weights are all
+/// zero ([`conv2d_forward_keyed`]'s dead channels), whose terms add ±0: the same values, and
+/// the same bits but for the sign of a sum that is exactly zero (a -0 that such a term would
+/// have turned into +0).
 pub fn conv2d_backward_input(
     g: &Conv2dGeom,
-    w: &[f32],
+    (w, key): (&[f32], Option<WeightKey>),
     dy: &[f32],
     (dx, store): (&mut [f32], bool),
     scratch: &mut Scratch,
@@ -806,8 +823,19 @@ pub fn conv2d_backward_input(
     check_len(OP, "weight", w.len(), g.cout * k)?;
     check_len(OP, "output gradient", dy.len(), g.n * g.cout * ohw)?;
     check_len(OP, "input gradient", dx.len(), g.n * chw)?;
+    // With a key, the sums run over the live output channels only (their weights' rows, and
+    // `dy`'s gathered band by band next to the columns).
+    let d = key.map(|_| derived::take(g, w, key, (0, Form::Rows, false), scratch));
+    let live = d.as_ref().filter(|d| d.skips(g) && !d.live.is_empty());
+    let (wl, nk) = live.map_or((w, g.cout), |d| (&d.rows[..], d.live.len()));
+    let live_list = live.map(|d| &d.live[..]);
     let bands = g.bands();
-    let col_len = k * g.band_rows() * g.ow;
+    let gathered = if live.is_some() {
+        nk * g.band_rows() * g.ow
+    } else {
+        0
+    };
+    let col_len = k * g.band_rows() * g.ow + gathered;
     let dxp = SyncPtr(dx.as_mut_ptr());
     let slab_len = if g.sw > 1 { phased_slab_len(g) } else { 0 };
     let threads = rayon::current_num_threads();
@@ -835,8 +863,8 @@ pub fn conv2d_backward_input(
             let kc = (c1 - c0) * taps;
             // Columns c0 * taps.. of W: the weights these channels' taps see.
             let wv = View {
-                data: &w[c0 * taps..(g.cout - 1) * k + c1 * taps],
-                rows: g.cout,
+                data: &wl[c0 * taps..(nk - 1) * k + c1 * taps],
+                rows: nk,
                 cols: kc,
                 stride: k,
             };
@@ -844,12 +872,31 @@ pub fn conv2d_backward_input(
                 // SAFETY: task (ni, c) alone touches channels c0..c1 of image ni.
                 unsafe {
                     let dxi = dxp.get().add(ni * chw + c0 * g.h * g.w);
-                    input_grad_band(g, &gc, wv, dy, (ni, b), buf, dxi);
+                    input_grad_band(g, &gc, (wv, live_list), dy, (ni, b), buf, dxi);
                 }
             }
         });
-        return Ok(());
+    } else {
+        input_grad_phases(g, (wl, nk, live_list), dy, (dxp, store), col_len, scratch);
     }
+    if let Some(d) = d {
+        derived::give_back(scratch, key, 0, d);
+    }
+    Ok(())
+}
+
+/// [`conv2d_backward_input`] band by band over all the input channels, even bands first, then
+/// odd: `nk` rows of `wl`, over the channels `live` names (all when `None`).
+fn input_grad_phases(
+    g: &Conv2dGeom,
+    (wl, nk, live_list): (&[f32], usize, Option<&[usize]>),
+    dy: &[f32],
+    (dxp, store): (SyncPtr, bool),
+    col_len: usize,
+    scratch: &mut Scratch,
+) {
+    let (k, chw, bands) = (g.k(), g.cin * g.h * g.w, g.bands());
+    let slab_len = if g.sw > 1 { phased_slab_len(g) } else { 0 };
     if store {
         // Rows no band reaches (none where the kernel is at least the stride) are zero.
         let mut next = 0;
@@ -895,9 +942,9 @@ pub fn conv2d_backward_input(
                         zero_rows(dxi, (g.cin, g.h, g.w), (r0, r1));
                     }
                 }
-                input_grad_band(g, g, View::new(w, g.cout, k), dy, (ni, b), buf, dxi);
+                let wv = View::new(wl, nk, k);
+                input_grad_band(g, g, (wv, live_list), dy, (ni, b), buf, dxi);
             }
         });
     }
-    Ok(())
 }

@@ -105,7 +105,7 @@ fn check(g: Conv2dGeom, seed: u64, threads: usize) {
         };
         conv2d_forward_fused(&g, &x, (&w, None), &mut fused, &mut s, &ep).unwrap();
         conv2d_forward(&g, &x, &w, &mut y, &mut s).unwrap();
-        conv2d_backward_input(&g, &w, &dy, (&mut dx, false), &mut s).unwrap();
+        conv2d_backward_input(&g, (&w, None), &dy, (&mut dx, false), &mut s).unwrap();
         conv2d_backward_weight(&g, &x, &dy, &mut dw, false, &mut s).unwrap();
     });
     // Sums of up to a few thousand products of values in [-1, 1]: f32 rounding stays below 1e-5

@@ -3,9 +3,12 @@
 //! direct kernel's geometries and the GEMM's, with and without the epilogue and the raw
 //! output; and a dead channel's values must be what its zero sum gives by hand: +0 before the
 //! epilogue, `act(shift)` after, and not computed at all (a NaN in the input does not reach
-//! them). One test: the level cap is process-wide.
+//! them). The input gradient, which leaves them out of its sums, must give the same values.
+//! One test: the level cap is process-wide.
 
-use tensor::conv::{conv2d_forward_fused_raw, conv2d_forward_keyed, Conv2dGeom, Epilogue};
+use tensor::conv::{
+    conv2d_backward_input, conv2d_forward_fused_raw, conv2d_forward_keyed, Conv2dGeom, Epilogue,
+};
 use tensor::dropout::SplitMix64;
 use tensor::simd::{level, set_max_level, Level};
 use tensor::{Scratch, Shape, Threads, WeightKey};
@@ -44,6 +47,16 @@ fn weights(g: &Conv2dGeom, seed: u64, dead: impl Fn(usize) -> bool) -> Vec<f32> 
 
 fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// The input gradient for `dy`, with `key` or without, added to `base` and stored.
+fn input_grad(g: &Conv2dGeom, w: &[f32], dy: &[f32], key: Option<WeightKey>) -> [Vec<f32>; 2] {
+    let mut s = Scratch::new();
+    let n = g.n * g.cin * g.h * g.w;
+    let (mut added, mut stored) = (rand_vec(n, 21), vec![f32::NAN; n]);
+    conv2d_backward_input(g, (w, key), dy, (&mut added, false), &mut s).unwrap();
+    conv2d_backward_input(g, (w, key), dy, (&mut stored, true), &mut s).unwrap();
+    [added, stored]
 }
 
 /// The plain, fused and fused-with-raw forwards of `w`, with `key` or without.
@@ -94,6 +107,32 @@ fn check(name: &str, g: &Conv2dGeom, dead: impl Fn(usize) -> bool + Copy, level:
                 f32::from_bits(b[i])
             );
         }
+    }
+    // The input gradient leaves the dead channels out of its sums: the same values, the same
+    // bits but for the sign of an exact zero.
+    let dy = rand_vec(g.n * g.cout * g.oh * g.ow, 15);
+    let (skip, all) = (input_grad(g, &w, &dy, key), input_grad(g, &w, &dy, None));
+    for (what, (a, b)) in ["added", "stored"].iter().zip(skip.iter().zip(&all)) {
+        let differ = a
+            .iter()
+            .zip(b)
+            .position(|(x, y)| x.to_bits() != y.to_bits() && !(*x == 0.0 && *y == 0.0));
+        if let Some(i) = differ {
+            panic!("{name} at {level:?}: {what} input gradient [{i}] is {:e} with dead channels left out, {:e} with them", a[i], b[i]);
+        }
+    }
+    // A NaN in a dead channel's output gradient reaches the sums only if they take it in.
+    if let Some(co) = (0..g.cout)
+        .find(|&c| dead(c))
+        .filter(|_| (0..g.cout).any(|c| !dead(c)))
+    {
+        let mut dy_nan = dy.clone();
+        dy_nan[co * g.oh * g.ow] = f32::NAN;
+        let [added, _] = input_grad(g, &w, &dy_nan, key);
+        assert!(
+            added.iter().all(|v| v.is_finite()),
+            "{name} at {level:?}: the input gradient summed over dead channel {co}"
+        );
     }
     let ohw = g.oh * g.ow;
     // A NaN in the input reaches every channel that is computed: the dead ones must not be.

@@ -80,10 +80,10 @@ fn outputs() -> Vec<f32> {
         let mut y = vec![0.0; dy.len()];
         conv2d_forward(&g, &x, &w, &mut y, &mut s).unwrap();
         let mut dx = vec![0.0; x.len()];
-        conv2d_backward_input(&g, &w, &dy, (&mut dx, false), &mut s).unwrap();
+        conv2d_backward_input(&g, (&w, None), &dy, (&mut dx, false), &mut s).unwrap();
         // The overwriting input gradient never reads what its buffer held.
         let mut dx_over = vec![f32::NAN; x.len()];
-        conv2d_backward_input(&g, &w, &dy, (&mut dx_over, true), &mut s).unwrap();
+        conv2d_backward_input(&g, (&w, None), &dy, (&mut dx_over, true), &mut s).unwrap();
         let mut dw = vec![0.0; w.len()];
         conv2d_backward_weight(&g, &x, &dy, &mut dw, false, &mut s).unwrap();
         // The fused forward that keeps its own output: that output is the plain forward's,

@@ -37,7 +37,7 @@ fn encoder(h: usize, w: usize, reps: usize, s: &mut Scratch) -> Vec<Vec<f32>> {
         }
         if i == 0 {
             let mut dx = vec![0.0; x.len()];
-            conv2d_backward_input(&g, &wt, &y, (&mut dx, false), s).unwrap();
+            conv2d_backward_input(&g, (&wt, None), &y, (&mut dx, false), s).unwrap();
             outs.push(dx);
         }
         outs.push(y.clone());
