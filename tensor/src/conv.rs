@@ -573,8 +573,6 @@ fn forward(
         crate::thin::thin_forward(g, x, (w, key), y, raw, scratch, ep);
         return Ok(());
     }
-    // With a key, only the channels with a nonzero weight ([`crate::derived`]): their rows
-    // of W, the GEMM's product into `buf.acc` past the slab, stored from there.
     let bands = g.bands();
     // Too few bands to keep every thread busy (the small late layers): split output channels.
     let spatial = g.n * bands;
@@ -588,6 +586,8 @@ fn forward(
         let (parts, per) = chunks(rows);
         (0..parts).any(|c| (rows - (c * per).min(rows)).min(per) == 1)
     };
+    // With a key, only the channels with a nonzero weight ([`crate::derived`]): their rows
+    // of W, the GEMM's product into `buf.acc` past the slab, stored from there.
     let d = key.map(|_| derived::take(g, w, key, (0, Form::Rows, false), scratch));
     let live = d
         .as_ref()

@@ -4,10 +4,12 @@
 //!
 //! A channel whose weights are all zero puts out +0 at every pixel for finite inputs: its
 //! every multiply-add adds ±0 to a sum that starts at +0 and so stays +0. For weights named by
-//! a key the kernels compute only the live channels and store the dead ones' value directly,
-//! with the same bits as computing them. Training drives some filters' weights to zero (the
-//! released weights' subnormal ones are flushed on load): 17 of conv3's 64 output channels
-//! and 90 of conv5's 192, about 15 % of the network's multiply-adds.
+//! a key the forward computes only the live channels and stores the dead ones' value
+//! directly, with the same bits as computing them; the input gradient sums over the live
+//! channels only, with the same values (a dropped term could only have turned a -0 sum into
+//! +0). Training drives some filters' weights to zero (the released weights' subnormal ones
+//! are flushed on load): 17 of conv3's 64 output channels and 90 of conv5's 192, about 15 % of
+//! the network's multiply-adds.
 
 use crate::conv::{Conv2dGeom, Epilogue};
 use crate::scratch::{Scratch, SyncPtr, WeightKey};
