@@ -6,13 +6,10 @@ use tensor::conv::{
     conv2d_backward_input, conv2d_backward_weight, conv2d_chain_forward_fused, conv2d_forward,
     conv2d_forward_fused, Conv2dGeom, Epilogue,
 };
-use tensor::dropout::SplitMix64;
 use tensor::{Scratch, Shape, Threads, WeightKey};
 
-fn rand_vec(n: usize, seed: u64) -> Vec<f32> {
-    let mut r = SplitMix64(seed);
-    (0..n).map(|_| r.uniform() * 2.0 - 1.0).collect()
-}
+mod common;
+use common::rand_vec;
 
 /// For each output and each tap, the input index it reads (None in the padding).
 fn taps(g: &Conv2dGeom, mut f: impl FnMut(usize, usize, Option<usize>)) {

@@ -9,24 +9,11 @@
 use tensor::conv::{
     conv2d_backward_input, conv2d_forward_fused_raw, conv2d_forward_keyed, Conv2dGeom, Epilogue,
 };
-use tensor::dropout::SplitMix64;
 use tensor::simd::{level, set_max_level, Level};
-use tensor::{Scratch, Shape, Threads, WeightKey};
+use tensor::{Scratch, Threads, WeightKey};
 
-fn rand_vec(n: usize, seed: u64) -> Vec<f32> {
-    let mut r = SplitMix64(seed);
-    (0..n).map(|_| r.uniform() * 2.0 - 1.0).collect()
-}
-
-fn geom(cin: usize, (h, w): (usize, usize), cout: usize, k: usize, s: usize) -> Conv2dGeom {
-    Conv2dGeom::new(
-        Shape::from([2, cin, h, w]),
-        Shape::from([cout, cin, k, k]),
-        [s, s],
-        [k / 2, k / 2],
-    )
-    .unwrap()
-}
+mod common;
+use common::{bits, geom, rand_vec};
 
 /// Weights with the channels `dead` says zero (some as -0.0), and scattered zeros and -0.0s
 /// among the live ones.
@@ -43,10 +30,6 @@ fn weights(g: &Conv2dGeom, seed: u64, dead: impl Fn(usize) -> bool) -> Vec<f32> 
         }
     }
     w
-}
-
-fn bits(v: &[f32]) -> Vec<u32> {
-    v.iter().map(|x| x.to_bits()).collect()
 }
 
 /// The input gradient for `dy`, with `key` or without, added to `base` and stored.
@@ -177,14 +160,14 @@ fn skipping_dead_channels_keeps_the_bits() {
     let pool = Threads::new(2).unwrap();
     let cases: Vec<(&str, Conv2dGeom)> = vec![
         // Direct kernel: few output channels; few inputs at stride 2 with 64 columns; deep.
-        ("direct 8->16 s2", geom(8, (40, 96), 16, 3, 2)),
-        ("direct 16->64 5x5 s2", geom(16, (20, 128), 64, 5, 2)),
-        ("direct deep 64->64", geom(64, (10, 36), 64, 3, 1)),
+        ("direct 8->16 s2", geom(2, 8, (40, 96), 16, 3, 2)),
+        ("direct 16->64 5x5 s2", geom(2, 16, (20, 128), 64, 5, 2)),
+        ("direct deep 64->64", geom(2, 64, (10, 36), 64, 3, 1)),
         // A deep layer with too few bands: channel blocks split across the threads.
-        ("direct deep 192->64 small", geom(192, (4, 16), 64, 3, 1)),
+        ("direct deep 192->64 small", geom(2, 192, (4, 16), 64, 3, 1)),
         // im2col + GEMM at strides 2 and 1.
-        ("gemm 64->192 s2", geom(64, (16, 32), 192, 3, 2)),
-        ("gemm 24->40 s1", geom(24, (9, 30), 40, 3, 1)),
+        ("gemm 64->192 s2", geom(2, 64, (16, 32), 192, 3, 2)),
+        ("gemm 24->40 s1", geom(2, 24, (9, 30), 40, 3, 1)),
     ];
     let full = level();
     pool.install(|| {

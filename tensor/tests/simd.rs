@@ -8,34 +8,21 @@
 use tensor::batchnorm::{batch_norm_backward, batch_norm_eval, batch_norm_train, eval_affine};
 use tensor::conv::{
     conv2d_backward_input, conv2d_backward_weight, conv2d_chain_forward_fused, conv2d_forward,
-    conv2d_forward_fused_raw, Conv2dGeom, Epilogue,
+    conv2d_forward_fused_raw, Epilogue,
 };
-use tensor::dropout::SplitMix64;
 use tensor::simd::{level, set_max_level, Level};
+
+mod common;
+use common::{bits, geom, rand_vec};
 use tensor::{Scratch, Shape, Threads};
-
-fn rand_vec(n: usize, seed: u64) -> Vec<f32> {
-    let mut r = SplitMix64(seed);
-    (0..n).map(|_| r.uniform() * 2.0 - 1.0).collect()
-}
-
-fn geom(cin: usize, h: usize, w: usize, cout: usize, k: usize, s: usize) -> Conv2dGeom {
-    Conv2dGeom::new(
-        Shape::from([1, cin, h, w]),
-        Shape::from([cout, cin, k, k]),
-        [s, s],
-        [k / 2, k / 2],
-    )
-    .unwrap()
-}
 
 /// Every output of the kernels under test, concatenated.
 fn outputs() -> Vec<f32> {
     let mut s = Scratch::new();
     let mut all = Vec::new();
     // The chained direct pair, 100 output columns: 16-pixel vectors and a masked rest.
-    let g1 = geom(6, 64, 200, 8, 5, 2);
-    let g2 = geom(8, g1.oh, g1.ow, 16, 3, 2);
+    let g1 = geom(1, 6, (64, 200), 8, 5, 2);
+    let g2 = geom(1, 8, (g1.oh, g1.ow), 16, 3, 2);
     let x = rand_vec(6 * 64 * 200, 1);
     let (w1, w2) = (rand_vec(8 * g1.k(), 2), rand_vec(16 * g2.k(), 3));
     let (k1, b1, k2, b2) = (
@@ -62,13 +49,13 @@ fn outputs() -> Vec<f32> {
     // rows; rows of 8 and 5: two rows to a vector), im2col + GEMM at strides 2 and 1 (more than 64 outputs), the direct kernel at few
     // input channels, and both gradients of each.
     for (i, g) in [
-        geom(64, 16, 40, 64, 3, 2),
-        geom(64, 9, 20, 32, 3, 1),
-        geom(64, 9, 20, 96, 3, 2),
-        geom(48, 7, 12, 80, 3, 1),
-        geom(192, 4, 8, 64, 3, 1),
-        geom(64, 9, 10, 40, 3, 2),
-        geom(16, 20, 70, 24, 5, 2),
+        geom(1, 64, (16, 40), 64, 3, 2),
+        geom(1, 64, (9, 20), 32, 3, 1),
+        geom(1, 64, (9, 20), 96, 3, 2),
+        geom(1, 48, (7, 12), 80, 3, 1),
+        geom(1, 192, (4, 8), 64, 3, 1),
+        geom(1, 64, (9, 10), 40, 3, 2),
+        geom(1, 16, (20, 70), 24, 5, 2),
     ]
     .into_iter()
     .enumerate()
@@ -121,7 +108,6 @@ fn outputs() -> Vec<f32> {
             &mut want,
         )
         .unwrap();
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&raw), bits(&y), "raw output of {g:?} at {:?}", level());
         assert_eq!(
             bits(&act),
