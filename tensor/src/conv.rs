@@ -588,10 +588,8 @@ fn forward(
     };
     // With a key, only the channels with a nonzero weight ([`crate::derived`]): their rows
     // of W, the GEMM's product into `buf.acc` past the slab, stored from there.
-    let d = key.map(|_| derived::take(g, w, key, (0, Form::Rows, false), scratch));
-    let live = d
-        .as_ref()
-        .filter(|d| d.skips(g) && !single(d.live.len()) && !single(g.cout));
+    let d = derived::take(g, w, key, (0, Form::Rows, false), scratch);
+    let live = Some(&d).filter(|d| d.skips(g) && !single(d.live.len()) && !single(g.cout));
     let (wl, nlive) = live.map_or((w, g.cout), |d| (&d.rows[..], d.live.len()));
     let (co_chunks, co_per) = chunks(nlive);
     let yp = SyncPtr(y.as_mut_ptr());
@@ -654,9 +652,7 @@ fn forward(
             }
         },
     );
-    if let Some(d) = d {
-        derived::give_back(scratch, key, 0, d);
-    }
+    derived::give_back(scratch, key, 0, d);
     Ok(())
 }
 
@@ -825,8 +821,8 @@ pub fn conv2d_backward_input(
     check_len(OP, "input gradient", dx.len(), g.n * chw)?;
     // With a key, the sums run over the live output channels only (their weights' rows, and
     // `dy`'s gathered band by band next to the columns).
-    let d = key.map(|_| derived::take(g, w, key, (0, Form::Rows, false), scratch));
-    let live = d.as_ref().filter(|d| d.skips(g) && !d.live.is_empty());
+    let d = derived::take(g, w, key, (0, Form::Rows, false), scratch);
+    let live = Some(&d).filter(|d| d.skips(g) && !d.live.is_empty());
     let (wl, nk) = live.map_or((w, g.cout), |d| (&d.rows[..], d.live.len()));
     let live_list = live.map(|d| &d.live[..]);
     let bands = g.bands();
@@ -879,9 +875,7 @@ pub fn conv2d_backward_input(
     } else {
         input_grad_phases(g, (wl, nk, live_list), dy, (dxp, store), col_len, scratch);
     }
-    if let Some(d) = d {
-        derived::give_back(scratch, key, 0, d);
-    }
+    derived::give_back(scratch, key, 0, d);
     Ok(())
 }
 
