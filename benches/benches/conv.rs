@@ -1,8 +1,11 @@
 //! conv2d forward, input-gradient and weight-gradient for the eight UL-VIO visual-encoder
-//! layers (trained weights: `ULVIO_WEIGHTS`, default the embedded ones) at 256 x 512
-//! (`ULVIO_SIZE=HxW` to change), batch 1, on 2 threads (`ULVIO_THREADS` to change), in
-//! GFLOP/s; and the
-//! whole encoder's conv + BatchNorm + LeakyReLU chain.
+//! layers (trained weights as the model loads them, subnormals flushed: `ULVIO_WEIGHTS`,
+//! default the embedded ones; each named by a key, as the network's are, so that the direct
+//! kernel keeps its reordered copy and the output channels whose weights are all zero are
+//! skipped) at 256 x 512 (`ULVIO_SIZE=HxW` to change), batch 1, on 2 threads
+//! (`ULVIO_THREADS` to change); and the whole encoder's conv + BatchNorm + LeakyReLU chain.
+//! GFLOP/s count every multiply-add of the layer, the skipped channels' too, so a layer with
+//! dead channels can show more than the FMA peak.
 //!
 //! `cargo bench -p ulvio-benches --bench conv`; criterion's "elem/s" is FLOP/s (2 per MAC). A table
 //! of medians is printed first.
@@ -10,9 +13,11 @@
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::time::Instant;
 use tensor::batchnorm::batch_norm_eval;
-use tensor::conv::{conv2d_backward_input, conv2d_backward_weight, conv2d_forward, Conv2dGeom};
+use tensor::conv::{
+    conv2d_backward_input, conv2d_backward_weight, conv2d_forward_keyed, Conv2dGeom,
+};
 use tensor::dropout::SplitMix64;
-use tensor::{Scratch, Shape, Threads};
+use tensor::{Scratch, Shape, Threads, WeightKey};
 use vio_model::net::VISUAL_LAYERS;
 
 struct Layer {
@@ -20,24 +25,28 @@ struct Layer {
     g: Conv2dGeom,
     x: Vec<f32>,
     w: Vec<f32>,
+    key: Option<WeightKey>,
     y: Vec<f32>,
     dx: Vec<f32>,
     dw: Vec<f32>,
 }
 
-/// The eight layers at `h x w`: the trained weights of [`benches::bench_checkpoint`], and
+/// The eight layers at `h x w`: the trained weights of [`benches::bench_model`], and
 /// uniform inputs and gradients.
 fn layers(h: usize, w: usize) -> Vec<Layer> {
-    let ck = benches::bench_checkpoint();
-    let trained = |name: &str| match ck.get(&format!("visual_encoder.{name}.conv.weight")) {
-        Some(vio_model::weights::Value::F32(t)) => Some(t.data().to_vec()),
-        _ => None,
+    let m = benches::bench_model(false);
+    let trained = |name: &str| {
+        let id = m
+            .params()
+            .id(&format!("visual_encoder.{name}.conv.weight"))?;
+        Some(m.params().get(id).value.data().to_vec())
     };
     let mut rng = SplitMix64(1);
     let (mut h, mut w) = (h, w);
     VISUAL_LAYERS
         .iter()
-        .map(|&(name, cin, cout, k, s)| {
+        .enumerate()
+        .map(|(slot, &(name, cin, cout, k, s))| {
             let g = Conv2dGeom::new(
                 Shape::from([1, cin, h, w]),
                 Shape::from([cout, cin, k, k]),
@@ -52,6 +61,7 @@ fn layers(h: usize, w: usize) -> Vec<Layer> {
                 g,
                 x: v(cin * g.h * g.w),
                 w: trained(name).unwrap_or_else(|| v(cout * g.k())),
+                key: Some(WeightKey { slot, version: 0 }),
                 y: v(cout * g.oh * g.ow),
                 dx: v(cin * g.h * g.w),
                 dw: v(cout * g.k()),
@@ -88,7 +98,7 @@ fn encoder_forward(ls: &mut [Layer], s: &mut Scratch) {
     for i in 0..ls.len() {
         let (head, tail) = ls.split_at_mut(i + 1);
         let l = &mut head[i];
-        conv2d_forward(&l.g, &l.x, &l.w, &mut l.y, s).unwrap();
+        conv2d_forward_keyed(&l.g, &l.x, (&l.w, l.key), &mut l.y, s).unwrap();
         let c = l.g.cout;
         let ones = [1.0f32; 512];
         let zeros = [0.0f32; 512];
@@ -121,7 +131,8 @@ fn bench(c: &mut Criterion) {
     let mut s = Scratch::new();
     pool.install(|| {
         println!(
-            "\n{threads} threads, {h} x {w}, batch 1, kernels {:?}: median ms (GFLOP/s)",
+            "\n{threads} threads, {h} x {w}, batch 1, kernels {:?}: median ms (GFLOP/s of the \
+             layer's full MACs)",
             tensor::simd::level()
         );
         println!(
@@ -131,9 +142,12 @@ fn bench(c: &mut Criterion) {
         let mut total = 0.0;
         for l in ls.iter_mut() {
             let gf = 2.0 * l.g.macs() as f64 / 1e9;
-            let f = median_ms(|| conv2d_forward(&l.g, &l.x, &l.w, &mut l.y, &mut s).unwrap());
+            let f = median_ms(|| {
+                conv2d_forward_keyed(&l.g, &l.x, (&l.w, l.key), &mut l.y, &mut s).unwrap()
+            });
             let di = median_ms(|| {
-                conv2d_backward_input(&l.g, (&l.w, None), &l.y, (&mut l.dx, false), &mut s).unwrap()
+                conv2d_backward_input(&l.g, (&l.w, l.key), &l.y, (&mut l.dx, false), &mut s)
+                    .unwrap()
             });
             let dw = median_ms(|| {
                 conv2d_backward_weight(&l.g, &l.x, &l.y, &mut l.dw, false, &mut s).unwrap()
@@ -158,12 +172,16 @@ fn bench(c: &mut Criterion) {
     for l in ls.iter_mut() {
         group.throughput(Throughput::Elements(2 * l.g.macs() as u64));
         group.bench_function(format!("{}/forward", l.name), |b| {
-            b.iter(|| pool.install(|| conv2d_forward(&l.g, &l.x, &l.w, &mut l.y, &mut s).unwrap()))
+            b.iter(|| {
+                pool.install(|| {
+                    conv2d_forward_keyed(&l.g, &l.x, (&l.w, l.key), &mut l.y, &mut s).unwrap()
+                })
+            })
         });
         group.bench_function(format!("{}/input_grad", l.name), |b| {
             b.iter(|| {
                 pool.install(|| {
-                    conv2d_backward_input(&l.g, (&l.w, None), &l.y, (&mut l.dx, false), &mut s)
+                    conv2d_backward_input(&l.g, (&l.w, l.key), &l.y, (&mut l.dx, false), &mut s)
                         .unwrap()
                 })
             })
